@@ -1,0 +1,47 @@
+"""The ``sessile`` command line: a thin typer layer over the Python API.
+
+Each command lives in ``sessile.commands.<name>`` and exposes ``register(app)``.
+User errors (:class:`~sessile.errors.SessileError`, config errors, missing or
+corrupt files) are printed as one line on stderr and exit with status 2.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+import typer
+
+from .config import ConfigError
+from .errors import SessileError
+
+app = typer.Typer(
+    name="sessile",
+    help="Grow colonies of rod-shaped bacteria and find their microdomains.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+# Commands, in the order `sessile --help` lists them.
+_COMMAND_MODULES = ["config"]
+
+for _name in _COMMAND_MODULES:
+    importlib.import_module(f"sessile.commands.{_name}").register(app)
+
+
+def _fail(message: str) -> None:
+    print(f"sessile: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the console script; exit status 2 on user errors."""
+    try:
+        app(args=argv, standalone_mode=True)
+    except (SessileError, ConfigError) as exc:
+        _fail(str(exc))
+    except FileNotFoundError as exc:
+        _fail(f"{exc.filename or exc}: file not found")
+    except OSError as exc:  # e.g. h5py on a corrupt file
+        name = getattr(exc, "filename", None)
+        _fail(f"{name + ': ' if name else ''}{exc.strerror or exc}")

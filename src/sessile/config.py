@@ -1,0 +1,196 @@
+"""Configuration: pydantic models for physics, growth, seeding, run and analysis.
+
+Every parameter of the model (thesis §2.3, MODEL-NOTES "Units and default
+parameters") has a default and can be set from a TOML file. Unknown keys are
+rejected, and every error names the offending field.
+"""
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+import tomli_w
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+__all__ = [
+    "PhysicsConfig", "GrowthConfig", "SeedConfig", "RunConfig", "AnalysisConfig", "Config",
+    "ConfigError", "load_config", "dump_toml", "format_validation_error",
+]
+
+
+class ConfigError(ValueError):
+    """A configuration problem, with a one-line message that names the field or file."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+class PhysicsConfig(_Section):
+    """Contact law, drag and body properties (thesis eqs 2.1-2.8), reduced units."""
+
+    diameter: float = Field(1.0, gt=0, description="cell diameter d [d]")
+    density: float = Field(1.0, gt=0, description="mass density rho [rho d^3 / d^3]")
+    stiffness: float = Field(2e6, gt=0, description="Hertz stiffness k_n [M g / d^(3/2)] (eq 2.6)")
+    damping_normal: float = Field(2.2e2, ge=0, description="normal damping gamma_n [(g/d)^(1/2)] (eq 2.6)")
+    damping_tangential: float = Field(2.2e2, ge=0, description="tangential damping gamma_t [(g/d)^(1/2)] (eq 2.7)")
+    friction_cell: float = Field(0.1, ge=0, description="Coulomb friction coefficient mu_cc, cell-cell")
+    friction_wall: float = Field(
+        0.8, ge=0,
+        description="Coulomb friction coefficient mu_cw, cell-wall; the 2D model has no walls, so it is unused there",
+    )
+    drag: float = Field(0.04, ge=0, description="Stokes drag factor beta [(g/d)^(1/2)] (eq 2.8)")
+
+
+class GrowthConfig(_Section):
+    """Exponential elongation and division (thesis eq 2.4, §2.1)."""
+
+    rate: float = Field(2 * math.log(2), gt=0, description="growth rate alpha, dl/dt = alpha l [(g/d)^(1/2)]")
+    split_mean: float = Field(4.0, gt=0, description="mean division length <l_split> [d]")
+    split_std: float = Field(0.3, ge=0, description="standard deviation sigma_l of the division length [d]")
+    split_min: float = Field(3.0, gt=0, description="lower truncation of the division-length Gaussian [d]")
+    split_max: float = Field(5.0, gt=0, description="upper truncation of the division-length Gaussian [d]")
+    fraction_min: float = Field(0.45, gt=0, lt=1, description="lower bound of the daughter fraction p")
+    fraction_max: float = Field(0.55, gt=0, lt=1, description="upper bound of the daughter fraction p")
+
+    @model_validator(mode="after")
+    def _ranges(self):
+        if self.split_min > self.split_max:
+            raise ValueError(f"split_min ({self.split_min}) must not exceed split_max ({self.split_max})")
+        if not self.split_min <= self.split_mean <= self.split_max:
+            raise ValueError(f"split_mean ({self.split_mean}) must lie in [split_min, split_max]")
+        if self.fraction_min > self.fraction_max:
+            raise ValueError(f"fraction_min ({self.fraction_min}) must not exceed fraction_max ({self.fraction_max})")
+        return self
+
+
+class SeedConfig(_Section):
+    """Initial configuration (thesis §3.2)."""
+
+    kind: Literal["two", "one", "file"] = Field("two", description="two random cells, one cell, or from a file")
+    length: float = Field(3.0, gt=0, description="seed cell length l_initial [d]")
+    separation_min: float = Field(1.5, ge=0, description="minimum centre distance of the two seeds [d]")
+    separation_max: float = Field(3.0, gt=0, description="maximum centre distance of the two seeds [d]")
+    file: str | None = Field(None, description="sessile HDF5 file to start from (kind = 'file'); its last frame")
+
+    @model_validator(mode="after")
+    def _ranges(self):
+        if self.separation_min > self.separation_max:
+            raise ValueError(
+                f"separation_min ({self.separation_min}) must not exceed separation_max ({self.separation_max})")
+        if self.kind == "file" and not self.file:
+            raise ValueError("kind = 'file' needs 'file' set to a sessile trajectory")
+        return self
+
+
+class RunConfig(_Section):
+    """Integration, neighbour list, stopping and output."""
+
+    dt: float = Field(1e-3, gt=0, description="time step tau [(d/g)^(1/2)]")
+    substeps: int | Literal["auto"] = Field(
+        1, description="integration sub-steps per step: an integer >= 1, or 'auto' from the stability criterion")
+    seed: int = Field(0, ge=0, description="seed of the random number generator")
+    until_time: float | None = Field(None, gt=0, description="stop at this simulated time")
+    until_cells: int | None = Field(4096, gt=0, description="stop when the colony has at least this many cells")
+    max_steps: int | None = Field(None, gt=0, description="stop after this many steps")
+    frame_interval: float = Field(0.25, gt=0, description="simulated time between trajectory frames")
+    skin: float = Field(0.5, gt=0, description="Verlet-list skin [d]")
+    max_overlap: float = Field(0.5, gt=0, description="overlap (in d) above which the run is stopped as a blow-up")
+    threads: int | None = Field(None, ge=1, description="numba threads; default: all cores")
+    backend: Literal["cpu", "cuda", "auto"] = Field("cpu", description="compute backend")
+
+    @model_validator(mode="after")
+    def _substeps(self):
+        if isinstance(self.substeps, int) and self.substeps < 1:
+            raise ValueError(f"substeps must be >= 1 or 'auto', got {self.substeps}")
+        return self
+
+
+class AnalysisConfig(_Section):
+    """Microdomain analysis (thesis chapter 4, MODEL-NOTES "Analysis definitions")."""
+
+    contact_distance: float = Field(1.2, gt=0, description="contact threshold delta_t on the axis distance [d]")
+    mappings: list[str] = Field(["heaviside", "signum", "linear"], description="contact-angle mappings to run")
+    ct: list[float] = Field([0.96], description="threshold contact angles c_t in [0, 1]")
+    repeats: int = Field(10, ge=1, description="community-detection repeats with distinct seeds")
+    algorithm: Literal["leiden", "louvain"] = Field("leiden", description="optimiser for the signed objective")
+    linear_exponent: float = Field(1.0, gt=0, description="exponent n of the polynomial mapping (eq 4.5)")
+    sigmoid_steepness: float = Field(50.0, gt=0, description="steepness a of the sigmoid mapping (eq A.2)")
+    bulk_margin: float | None = Field(
+        None, ge=0, description="bulk particles lie this far inside the colony edge [d]; default 2 <l_split>")
+    seed: int = Field(0, ge=0, description="base seed; repeat r uses seed + r")
+
+    @model_validator(mode="after")
+    def _ct(self):
+        for c in self.ct:
+            if not 0.0 <= c <= 1.0:
+                raise ValueError(f"ct values must lie in [0, 1], got {c}")
+        return self
+
+
+class Config(_Section):
+    """The whole configuration of a sessile run, as read from TOML."""
+
+    physics: PhysicsConfig = PhysicsConfig()
+    growth: GrowthConfig = GrowthConfig()
+    seed: SeedConfig = SeedConfig()
+    run: RunConfig = RunConfig()
+    analysis: AnalysisConfig = AnalysisConfig()
+
+    def to_json(self) -> str:
+        return self.model_dump_json()
+
+    @classmethod
+    def from_json(cls, text: str) -> "Config":
+        return cls.model_validate(json.loads(text))
+
+
+def format_validation_error(err: ValidationError, source: str = "config") -> str:
+    """One line naming each offending field, e.g. ``physics.stiffness: Input should be greater than 0 (got -1)``."""
+    parts = []
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        msg = e["msg"]
+        if e["type"] == "extra_forbidden":
+            msg = "unknown key"
+        got = e.get("input")
+        got_s = "" if isinstance(got, dict) else f" (got {got!r})"
+        parts.append(f"{loc}: {msg}{got_s}")
+    return f"{source}: invalid configuration: " + "; ".join(parts)
+
+
+def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
+    """Load a TOML config (or the defaults when ``path`` is None) and apply nested ``overrides``.
+
+    Raises :class:`ConfigError` with a one-line message naming the file or field.
+    """
+    data: dict = {}
+    source = "config"
+    if path is not None:
+        p = Path(path)
+        source = str(p)
+        try:
+            data = tomllib.loads(p.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"{p}: config file not found") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    for section, values in (overrides or {}).items():
+        data.setdefault(section, {})
+        if not isinstance(data[section], dict):
+            raise ConfigError(f"{source}: '{section}' must be a table")
+        data[section].update(values)
+    try:
+        return Config.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc, source)) from None
+
+
+def dump_toml(config: Config) -> str:
+    """The configuration as TOML text (None values are left out, meaning 'not set')."""
+    def clean(d):
+        return {k: clean(v) if isinstance(v, dict) else v for k, v in d.items() if v is not None}
+    return tomli_w.dumps(clean(config.model_dump()))
