@@ -1,0 +1,418 @@
+"""Geometry and quality of microdomains: enclosing circles, sizes and the silhouette index.
+
+A partition is given as ``labels``, an (N,) integer array with the domain of each
+cell (any integer values; they are compressed internally). Contact edges are two
+(E,) integer arrays ``i, j`` of cell indices, as returned by
+:func:`sessile.analysis.contacts.contact_network`.
+
+Lengths are in cell diameters d.
+
+Quantities (thesis §4.4):
+
+- smallest enclosing circle of each domain's centres, R_sigma, and its N-weighted
+  mean r_sigma (eq 4.20);
+- domain sizes N_sigma;
+- the silhouette index C of the thesis (eqs 4.12-4.18, with the MODEL-NOTES rulings).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from ..colony import Colony
+from ..errors import InputError
+
+__all__ = [
+    "Circle", "smallest_enclosing_circle", "DomainRadii", "enclosing_radius",
+    "DomainSizes", "domain_sizes", "Silhouette", "silhouette", "domain_adjacency",
+]
+
+# Relative and absolute slack of the point-in-circle test, so that points on the
+# circle (up to rounding) count as inside.
+_REL_EPS = 1e-12
+_ABS_EPS = 1e-12
+
+
+# --------------------------------------------------------------------------- enclosing circle
+# Hand-written because no maintained library (numpy/scipy/networkx/igraph) offers
+# the smallest enclosing circle. This is the randomised incremental algorithm of
+# Welzl (1991) in the iterative form of de Berg et al., "Computational Geometry",
+# §4.7 (MiniDisc / MiniDiscWithPoint / MiniDiscWith2Points), expected O(n) for a
+# random order. Degenerate triples (collinear or duplicate points) fall back to
+# the circle on their farthest pair, which is then the exact answer.
+
+@numba.njit(cache=True, inline="always")
+def _inside(cx, cy, r, px, py):
+    dx = px - cx
+    dy = py - cy
+    return math.sqrt(dx * dx + dy * dy) <= r * (1.0 + _REL_EPS) + _ABS_EPS
+
+
+@numba.njit(cache=True, inline="always")
+def _diametral(ax, ay, bx, by):
+    cx = 0.5 * (ax + bx)
+    cy = 0.5 * (ay + by)
+    r = max(math.hypot(ax - cx, ay - cy), math.hypot(bx - cx, by - cy))
+    return cx, cy, r
+
+
+@numba.njit(cache=True)
+def _circumcircle(ax, ay, bx, by, px, py):
+    """Circle through three points; the farthest-pair circle when they are (nearly) collinear."""
+    # Work relative to a for accuracy.
+    bx -= ax
+    by -= ay
+    px -= ax
+    py -= ay
+    det = 2.0 * (bx * py - by * px)
+    scale = (bx * bx + by * by) * (px * px + py * py)
+    if det * det <= 1e-24 * scale or det == 0.0:
+        d_ab = bx * bx + by * by
+        d_ap = px * px + py * py
+        d_bp = (bx - px) ** 2 + (by - py) ** 2
+        if d_ab >= d_ap and d_ab >= d_bp:
+            cx, cy, r = _diametral(0.0, 0.0, bx, by)
+        elif d_ap >= d_bp:
+            cx, cy, r = _diametral(0.0, 0.0, px, py)
+        else:
+            cx, cy, r = _diametral(bx, by, px, py)
+        return cx + ax, cy + ay, r
+    b2 = bx * bx + by * by
+    p2 = px * px + py * py
+    cx = (py * b2 - by * p2) / det
+    cy = (bx * p2 - px * b2) / det
+    r = max(math.hypot(cx, cy), math.hypot(cx - bx, cy - by), math.hypot(cx - px, cy - py))
+    return cx + ax, cy + ay, r
+
+
+@numba.njit(cache=True)
+def _min_disc(xs, ys):
+    """Smallest circle enclosing the points (xs, ys), taken in the given (random) order."""
+    n = xs.shape[0]
+    cx, cy, r = xs[0], ys[0], 0.0
+    for a in range(1, n):
+        if _inside(cx, cy, r, xs[a], ys[a]):
+            continue
+        # a lies on the boundary of the disc of points 0..a
+        cx, cy, r = _diametral(xs[0], ys[0], xs[a], ys[a])
+        for b in range(1, a):
+            if _inside(cx, cy, r, xs[b], ys[b]):
+                continue
+            # a and b lie on the boundary of the disc of points 0..b plus a
+            cx, cy, r = _diametral(xs[a], ys[a], xs[b], ys[b])
+            for c in range(b):
+                if not _inside(cx, cy, r, xs[c], ys[c]):
+                    cx, cy, r = _circumcircle(xs[a], ys[a], xs[b], ys[b], xs[c], ys[c])
+    return cx, cy, r
+
+
+@numba.njit(cache=True)
+def _grouped_min_discs(x, y, order, offsets):
+    k = offsets.shape[0] - 1
+    out = np.empty((k, 3))
+    for g in range(k):
+        idx = order[offsets[g]:offsets[g + 1]]
+        cx, cy, r = _min_disc(x[idx], y[idx])
+        out[g, 0] = cx
+        out[g, 1] = cy
+        out[g, 2] = r
+    return out
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A circle with centre (x, y) and radius [d]."""
+
+    x: float
+    y: float
+    radius: float
+
+
+def _points_2d(points, name="points") -> np.ndarray:
+    if isinstance(points, Colony):
+        points = points.x
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] < 2:
+        raise InputError(f"{name}: expected an (N, 2) array of centres, got shape {pts.shape}")
+    pts = np.ascontiguousarray(pts[:, :2])
+    if not np.all(np.isfinite(pts)):
+        bad = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
+        raise InputError(f"{name}: non-finite coordinate at index {bad}: {pts[bad].tolist()}")
+    return pts
+
+
+def smallest_enclosing_circle(points, *, seed: int = 0) -> Circle:
+    """Smallest circle containing all ``points`` (Welzl's algorithm).
+
+    Parameters
+    ----------
+    points : (N, 2) array or Colony
+        Positions [d]; a Colony's centres (3D colonies: their xy projection).
+    seed : int
+        Seed of the random insertion order (the result does not depend on it
+        beyond rounding; it fixes the run time and makes runs reproducible).
+
+    Robust to duplicate and collinear points. One point gives radius 0.
+    """
+    pts = _points_2d(points)
+    if len(pts) == 0:
+        raise InputError("points: the smallest enclosing circle needs at least one point")
+    perm = np.random.default_rng(seed).permutation(len(pts))
+    cx, cy, r = _min_disc(np.ascontiguousarray(pts[perm, 0]), np.ascontiguousarray(pts[perm, 1]))
+    return Circle(float(cx), float(cy), float(r))
+
+
+# --------------------------------------------------------------------------- labels and sizes
+def _labels(labels, n: int, name: str = "labels") -> tuple[np.ndarray, np.ndarray]:
+    """(unique labels, compressed labels 0..K-1) with a check of shape and dtype."""
+    lab = np.asarray(labels)
+    if lab.shape != (n,):
+        raise InputError(f"{name}: expected shape ({n},) (one label per cell), got {lab.shape}")
+    if lab.dtype.kind not in "iub":
+        if lab.dtype.kind == "f" and np.all(np.isfinite(lab)) and np.all(lab == np.round(lab)):
+            lab = lab.astype(np.int64)
+        else:
+            raise InputError(f"{name}: domain labels must be integers, got dtype {lab.dtype}")
+    uniq, inv = np.unique(lab, return_inverse=True)
+    return uniq, inv.astype(np.int64).reshape(n)
+
+
+def _grouping(inv: np.ndarray, k: int, seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Cell indices sorted by domain (random order within a domain when seed is given) and offsets."""
+    if seed is None:
+        order = np.argsort(inv, kind="stable")
+    else:
+        perm = np.random.default_rng(seed).permutation(len(inv))
+        order = perm[np.argsort(inv[perm], kind="stable")]
+    offsets = np.zeros(k + 1, dtype=np.int64)
+    np.cumsum(np.bincount(inv, minlength=k), out=offsets[1:])
+    return order.astype(np.int64), offsets
+
+
+@dataclass(frozen=True)
+class DomainSizes:
+    """Domain number sizes N_sigma.
+
+    labels : (K,) the domain labels; sizes : (K,) cells per domain;
+    mean : N / K, the average domain number size (Fig 5.13);
+    weighted_mean : sum N_sigma^2 / sum N_sigma, the size of the domain of a random cell.
+    """
+
+    labels: np.ndarray
+    sizes: np.ndarray
+    mean: float
+    weighted_mean: float
+
+
+def domain_sizes(labels) -> DomainSizes:
+    """Number of cells in each domain, N_sigma, and its averages."""
+    lab = np.asarray(labels)
+    uniq, inv = _labels(lab, lab.shape[0] if lab.ndim else -1)
+    if len(uniq) == 0:
+        raise InputError("labels: empty partition")
+    sizes = np.bincount(inv, minlength=len(uniq))
+    return DomainSizes(uniq, sizes, float(sizes.mean()), float((sizes.astype(float) ** 2).sum() / sizes.sum()))
+
+
+@dataclass(frozen=True)
+class DomainRadii:
+    """Smallest enclosing circles of the domains (eq 4.20).
+
+    labels, sizes : (K,) domain labels and N_sigma; centres : (K, 2) [d];
+    radius : (K,) R_sigma [d]; weighted : r_sigma = sum N R / sum N [d].
+    """
+
+    labels: np.ndarray
+    sizes: np.ndarray
+    centres: np.ndarray
+    radius: np.ndarray
+    weighted: float
+
+
+def enclosing_radius(colony, labels, *, seed: int = 0) -> DomainRadii:
+    """R_sigma of every domain and the N-weighted mean radius r_sigma (eq 4.20).
+
+    ``colony`` is a Colony or an (N, 2) array of centres [d] (3D: xy projection).
+    A one-cell domain has R = 0.
+    """
+    pts = _points_2d(colony, "colony" if isinstance(colony, Colony) else "points")
+    uniq, inv = _labels(labels, len(pts))
+    if len(uniq) == 0:
+        raise InputError("labels: empty partition")
+    order, offsets = _grouping(inv, len(uniq), seed=seed)
+    out = _grouped_min_discs(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), order, offsets)
+    sizes = np.diff(offsets)
+    weighted = float((sizes * out[:, 2]).sum() / sizes.sum())
+    return DomainRadii(uniq, sizes, out[:, :2].copy(), out[:, 2].copy(), weighted)
+
+
+# --------------------------------------------------------------------------- silhouette
+def _edges(i, j, n: int) -> tuple[np.ndarray, np.ndarray]:
+    i = np.asarray(i)
+    j = np.asarray(j)
+    if i.shape != j.shape or i.ndim != 1:
+        raise InputError(f"edges: i and j must be 1-D arrays of equal length, got shapes {i.shape} and {j.shape}")
+    if i.size and (i.dtype.kind not in "iu" or j.dtype.kind not in "iu"):
+        raise InputError(f"edges: cell indices must be integers, got dtypes {i.dtype} and {j.dtype}")
+    i = i.astype(np.int64)
+    j = j.astype(np.int64)
+    if i.size:
+        lo, hi = min(i.min(), j.min()), max(i.max(), j.max())
+        if lo < 0 or hi >= n:
+            raise InputError(f"edges: cell index out of range [0, {n}): got {lo if lo < 0 else hi}")
+    return i, j
+
+
+def domain_adjacency(labels_compressed: np.ndarray, i: np.ndarray, j: np.ndarray, k: int):
+    """CSR adjacency (indptr (K+1,), indices) of the domain graph: domains joined by a contact edge."""
+    a = labels_compressed[i]
+    b = labels_compressed[j]
+    cross = a != b
+    key = np.unique(np.concatenate([a[cross] * k + b[cross], b[cross] * k + a[cross]]))
+    src = key // k
+    dst = key % k
+    indptr = np.zeros(k + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src, minlength=k), out=indptr[1:])
+    return indptr, dst.astype(np.int64)
+
+
+def _abs_dot_sums_2d(u, inv, k, qcell, qgroup):
+    """sum_{j in group} |u_i . u_j| for each query (cell i, group), exact, O(log n) per query.
+
+    With alpha = theta mod pi, |cos(alpha_j - alpha_i)| = cos(alpha_j - alpha_i) for
+    |alpha_j - alpha_i| <= pi/2 and minus it otherwise. Within a group sorted by alpha
+    the first set is one contiguous range, so prefix sums of cos(alpha) and sin(alpha)
+    give the sum: 2 * (range sum) - (group sum), projected on (cos alpha_i, sin alpha_i).
+    """
+    alpha = np.mod(np.arctan2(u[:, 1], u[:, 0]), np.pi)
+    alpha[alpha >= np.pi] = 0.0
+    key = inv * 4.0 + alpha          # alpha < pi < 4 keeps the groups apart
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    cs = np.concatenate([[0.0], np.cumsum(np.cos(alpha[order]))])
+    sn = np.concatenate([[0.0], np.cumsum(np.sin(alpha[order]))])
+    starts = np.searchsorted(skey, np.arange(k) * 4.0, side="left")
+    ends = np.searchsorted(skey, np.arange(k) * 4.0 + 3.999, side="right")
+    aq = alpha[qcell]
+    base = qgroup * 4.0
+    lo = np.searchsorted(skey, base + np.maximum(aq - np.pi / 2, 0.0), side="left")
+    hi = np.searchsorted(skey, base + np.minimum(aq + np.pi / 2, np.pi), side="right")
+    g0, g1 = starts[qgroup], ends[qgroup]
+    c_in = cs[hi] - cs[lo]
+    s_in = sn[hi] - sn[lo]
+    c_all = cs[g1] - cs[g0]
+    s_all = sn[g1] - sn[g0]
+    return np.cos(aq) * (2 * c_in - c_all) + np.sin(aq) * (2 * s_in - s_all)
+
+
+@numba.njit(cache=True)
+def _abs_dot_sums_loop(u, order, offsets, qcell, qgroup):
+    """Direct sum_{j in group} |u_i . u_j| for each query; any dimension."""
+    out = np.empty(qcell.shape[0])
+    dim = u.shape[1]
+    for q in range(qcell.shape[0]):
+        i = qcell[q]
+        g = qgroup[q]
+        total = 0.0
+        for m in range(offsets[g], offsets[g + 1]):
+            j = order[m]
+            dot = 0.0
+            for a in range(dim):
+                dot += u[i, a] * u[j, a]
+            total += abs(dot)
+        out[q] = total
+    return out
+
+
+@dataclass(frozen=True)
+class Silhouette:
+    """The silhouette index of a partition (eqs 4.12-4.18).
+
+    index : C, mean over domains of the domain-mean silhouette (eq 4.18);
+    cell : (N,) silhouette width s(i) (eq 4.16); domain : (K,) domain means (eq 4.17);
+    labels : (K,) the domain labels matching ``domain``.
+    """
+
+    index: float
+    cell: np.ndarray
+    domain: np.ndarray
+    labels: np.ndarray
+
+
+def silhouette(u, labels, i, j, *, method: str = "auto") -> Silhouette:
+    """The thesis's silhouette index C of a partition of the contact network.
+
+    Parameters
+    ----------
+    u : (N, dim) unit axes (a Colony is accepted too).
+    labels : (N,) int domain labels.
+    i, j : (E,) int contact edges; they define which domains are adjacent.
+    method : "auto" (exact prefix sums in 2D, direct sums in 3D), "prefix" or "direct".
+
+    Definitions (MODEL-NOTES): d(i, j) = 1 - |u_i . u_j| (eq 4.12); a(i) is the
+    mean distance to the other cells of i's domain (4.13); b(i) the smallest mean
+    distance to the cells of an *adjacent* domain, i.e. one joined to i's domain
+    by at least one contact edge (4.14-4.15); s = (b - a) / max(a, b) (4.16).
+    Conventions: a cell alone in its domain gets s = -1; a cell of a domain that
+    has no adjacent domain gets s = 0; s = 0 when a = b = 0.
+
+    Cost: O(Q log N) in 2D for Q = N + sum over cells of the number of domains
+    adjacent to the cell's domain; the direct method costs the sum of the sizes
+    of those domains.
+    """
+    if isinstance(u, Colony):
+        u = u.u
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    if u.ndim != 2 or u.shape[1] not in (2, 3):
+        raise InputError(f"u: expected an (N, 2) or (N, 3) array of axes, got shape {u.shape}")
+    n = len(u)
+    uniq, inv = _labels(labels, n)
+    k = len(uniq)
+    if k == 0:
+        raise InputError("labels: empty partition")
+    ei, ej = _edges(i, j, n)
+    if method not in ("auto", "prefix", "direct"):
+        raise InputError(f"method: expected 'auto', 'prefix' or 'direct', got {method!r}")
+    if method == "prefix" and u.shape[1] != 2:
+        raise InputError("method: 'prefix' works for 2D axes only")
+    use_prefix = method == "prefix" or (method == "auto" and u.shape[1] == 2)
+
+    sizes = np.bincount(inv, minlength=k)
+    indptr, nbr = domain_adjacency(inv, ei, ej, k)
+    deg = np.diff(indptr)
+    cell_deg = deg[inv]
+    # queries: (cell, own domain) for every cell, then (cell, adjacent domain)
+    q_total = int(cell_deg.sum())
+    q_cell_adj = np.repeat(np.arange(n, dtype=np.int64), cell_deg)
+    first = np.repeat(np.cumsum(cell_deg) - cell_deg, cell_deg)
+    q_group_adj = nbr[np.repeat(indptr[inv], cell_deg) + (np.arange(q_total) - first)]
+    qcell = np.concatenate([np.arange(n, dtype=np.int64), q_cell_adj])
+    qgroup = np.concatenate([inv, q_group_adj])
+    if use_prefix:
+        sums = _abs_dot_sums_2d(u, inv, k, qcell, qgroup)
+    else:
+        order, offsets = _grouping(inv, k)
+        sums = _abs_dot_sums_loop(u, order, offsets, qcell, qgroup)
+
+    own = sums[:n] - np.einsum("ij,ij->i", u, u)            # remove the self term |u_i.u_i| = 1
+    n_own = sizes[inv]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a = 1.0 - own / (n_own - 1)
+    mean_d = 1.0 - sums[n:] / sizes[q_group_adj]
+    b = np.full(n, np.inf)
+    if q_total:
+        starts = np.flatnonzero(cell_deg > 0)
+        b[starts] = np.minimum.reduceat(mean_d, (np.cumsum(cell_deg) - cell_deg)[starts])
+    s = np.zeros(n)
+    ok = (n_own > 1) & (cell_deg > 0)
+    a_ok = np.clip(a[ok], 0.0, 1.0)
+    b_ok = np.clip(b[ok], 0.0, 1.0)
+    denom = np.maximum(a_ok, b_ok)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s[ok] = np.where(denom > 0, (b_ok - a_ok) / np.where(denom > 0, denom, 1.0), 0.0)
+    s[n_own == 1] = -1.0
+    domain_mean = np.bincount(inv, weights=s, minlength=k) / sizes
+    return Silhouette(float(domain_mean.mean()), s, domain_mean, uniq)
