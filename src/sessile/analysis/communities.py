@@ -1,0 +1,207 @@
+"""Microdomains by signed community detection on the contact network (thesis §4.1, §4.5).
+
+The objective is Q = sum_{i != j} J_ij delta(s_i, s_j) (eq 4.2 without null model;
+MODEL-NOTES "Objective"), with J from a contact-angle mapping. It is reported normalised
+by sum_{i != j} |J_ij|, so that Q lies in [-1, 1] (both sums count each edge twice).
+
+Algorithms (``algorithm=``):
+
+- ``"auto"`` (default): ``"components"`` when every weight is >= 0 (Heaviside), because
+  then the optimum is exactly the connected components of the edges with J > 0; else
+  ``"leiden"``.
+- ``"components"``: :func:`scipy.sparse.csgraph.connected_components` of the J > 0 edges
+  (deterministic; only optimal for J >= 0, refused otherwise).
+- ``"leiden"``: igraph's ``Graph.community_leiden(objective_function="CPM", resolution=0,
+  n_iterations=-1)`` (accepts negative weights). igraph draws from Python's ``random``
+  module; it is seeded with ``seed`` before the call and its state restored after.
+- ``"louvain"``: :func:`sessile.analysis.louvain.louvain`, our own signed Louvain.
+
+Edges with J = 0 carry no link and are left out of the graph handed to the optimiser.
+"""
+from __future__ import annotations
+
+import logging
+import random
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+
+from ..errors import InputError
+from .contacts import ContactNetwork
+from .louvain import louvain, relabel
+from .mappings import Mapping, check_ct, get_mapping
+
+__all__ = [
+    "Partition", "ALGORITHMS", "signed_quality", "normalised_quality", "connected_components",
+    "leiden", "optimise", "detect_communities",
+]
+
+logger = logging.getLogger(__name__)
+
+ALGORITHMS = ("auto", "components", "leiden", "louvain")
+
+
+@dataclass(frozen=True, eq=False)
+class Partition:
+    """One community-detection result.
+
+    Attributes
+    ----------
+    membership : (N,) int64
+        Domain label of each cell, 0..K-1 in order of first appearance.
+    quality : float
+        Q / sum_{i != j} |J_ij| in [-1, 1]; 0 when no edge has a nonzero weight.
+    seed : int
+        Seed of this repeat (``seed + r``); recorded also for the deterministic algorithm.
+    algorithm : str
+        ``"components"``, ``"leiden"`` or ``"louvain"``.
+    repeat : int
+        Repeat index r.
+    """
+
+    membership: np.ndarray
+    quality: float
+    seed: int
+    algorithm: str
+    repeat: int = 0
+
+    @property
+    def n_domains(self) -> int:
+        """Number of domains K."""
+        return int(self.membership.max()) + 1 if self.membership.size else 0
+
+    @property
+    def sizes(self) -> np.ndarray:
+        """(K,) int64 number of cells N_sigma in each domain."""
+        return np.bincount(self.membership, minlength=self.n_domains)
+
+
+def _edge_arrays(network: ContactNetwork, weights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (network.n_edges,):
+        raise InputError(f"weights: expected one value per edge, shape ({network.n_edges},), got {w.shape}")
+    if not np.all(np.isfinite(w)):
+        raise InputError("weights: edge weights must be finite")
+    return network.i, network.j, w
+
+
+def signed_quality(network: ContactNetwork, weights, membership) -> tuple[float, float]:
+    """(Q, sum_{i != j} |J_ij|) for a partition; each undirected edge counts twice (eq 4.2)."""
+    i, j, w = _edge_arrays(network, weights)
+    m = np.asarray(membership)
+    if m.shape != (network.n,):
+        raise InputError(f"membership: expected shape ({network.n},), got {m.shape}")
+    same = m[i] == m[j]
+    return 2.0 * float(w[same].sum()), 2.0 * float(np.abs(w).sum())
+
+
+def normalised_quality(network: ContactNetwork, weights, membership) -> float:
+    """Q / sum_{i != j} |J_ij| (dimensionless, in [-1, 1]); 0.0 if all weights are 0."""
+    q, norm = signed_quality(network, weights, membership)
+    return q / norm if norm > 0 else 0.0
+
+
+def connected_components(network: ContactNetwork, weights) -> np.ndarray:
+    """(N,) labels of the connected components of the edges with J > 0 (eq 4.1, 4.3)."""
+    i, j, w = _edge_arrays(network, weights)
+    keep = w > 0
+    adj = sparse.coo_array((np.ones(int(keep.sum())), (i[keep], j[keep])), shape=(network.n, network.n))
+    _, labels = csgraph.connected_components(adj.tocsr(), directed=False)
+    return relabel(labels)
+
+
+def _nonzero_graph(network: ContactNetwork, w: np.ndarray):
+    import igraph
+
+    keep = w != 0
+    edges = np.column_stack([network.i[keep], network.j[keep]])
+    return igraph.Graph(n=network.n, edges=edges, edge_attrs={"weight": w[keep]}, directed=False)
+
+
+def leiden(network: ContactNetwork, weights, seed: int = 0, graph=None) -> np.ndarray:
+    """(N,) labels from igraph's Leiden, CPM at resolution 0 on signed weights.
+
+    ``graph``, an igraph Graph of the nonzero-weight edges with attribute ``"weight"``, may
+    be passed to reuse it across repeats. The result is reproducible for a given ``seed``.
+    """
+    _, _, w = _edge_arrays(network, weights)
+    g = _nonzero_graph(network, w) if graph is None else graph
+    state = random.getstate()
+    try:
+        random.seed(seed)
+        clusters = g.community_leiden(objective_function="CPM", weights="weight", resolution=0,
+                                      n_iterations=-1)
+    finally:
+        random.setstate(state)
+    return relabel(np.asarray(clusters.membership, dtype=np.int64))
+
+
+def _resolve(algorithm: str, w: np.ndarray) -> str:
+    algo = str(algorithm).lower()
+    if algo not in ALGORITHMS:
+        raise InputError(f"algorithm: unknown algorithm {algorithm!r}; valid: {', '.join(ALGORITHMS)}")
+    if algo == "auto":
+        return "components" if np.all(w >= 0) else "leiden"
+    if algo == "components" and np.any(w < 0):
+        raise InputError("algorithm: 'components' is only optimal for non-negative weights (e.g. heaviside); "
+                         "use 'leiden' or 'louvain' for signed mappings")
+    return algo
+
+
+def optimise(network: ContactNetwork, weights, repeats: int = 10, seed: int = 0,
+             algorithm: str = "auto") -> list[Partition]:
+    """``repeats`` partitions maximising Q for given edge ``weights`` (E,), seeds seed + r."""
+    if int(repeats) != repeats or repeats < 1:
+        raise InputError(f"repeats: must be a positive integer, got {repeats!r}")
+    if int(seed) != seed or seed < 0:
+        raise InputError(f"seed: must be a non-negative integer, got {seed!r}")
+    _, _, w = _edge_arrays(network, weights)
+    algo = _resolve(algorithm, w)
+    results = []
+    if algo == "components":
+        membership = connected_components(network, w)
+        quality = normalised_quality(network, w, membership)
+        return [Partition(membership, quality, int(seed) + r, algo, r) for r in range(int(repeats))]
+    graph = _nonzero_graph(network, w) if algo == "leiden" else None
+    for r in range(int(repeats)):
+        s = int(seed) + r
+        if algo == "leiden":
+            membership = leiden(network, w, seed=s, graph=graph)
+        else:
+            membership = louvain(network.n, network.i, network.j, w, seed=s)
+        results.append(Partition(membership, normalised_quality(network, w, membership), s, algo, r))
+    logger.debug("%s: %d repeats, K = %s", algo, repeats, [p.n_domains for p in results])
+    return results
+
+
+def detect_communities(network: ContactNetwork, mapping: str | Mapping = "linear", ct: float = 0.96,
+                       repeats: int = 10, seed: int = 0, algorithm: str = "auto",
+                       **mapping_params) -> list[Partition]:
+    """Microdomains of a contact network for one mapping and threshold c_t.
+
+    Parameters
+    ----------
+    network : ContactNetwork
+        From :func:`sessile.analysis.contacts.contact_network`.
+    mapping : str or Mapping
+        A registered mapping name (``"heaviside"``, ``"signum"``, ``"linear"``,
+        ``"sigmoid"``) or a :class:`Mapping` object; ``mapping_params`` go to
+        :func:`get_mapping` (``exponent=``, ``steepness=``).
+    ct : float
+        Threshold contact angle c_t in [0, 1].
+    repeats : int
+        Number of repeats r = 0..repeats-1, each with seed ``seed + r`` (default 10).
+    algorithm : str
+        ``"auto"``, ``"components"``, ``"leiden"`` or ``"louvain"`` (module docstring).
+
+    Returns
+    -------
+    list of :class:`Partition`, one per repeat.
+    """
+    if not isinstance(network, ContactNetwork):
+        raise InputError(f"network: expected a ContactNetwork, got {type(network).__name__}")
+    m = mapping if isinstance(mapping, Mapping) else get_mapping(mapping, **mapping_params)
+    weights = m(network.angle, check_ct(ct))
+    return optimise(network, weights, repeats=repeats, seed=seed, algorithm=algorithm)
