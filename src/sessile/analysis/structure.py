@@ -1,0 +1,370 @@
+"""Spatial structure: bulk selection, g(r) (eq 4.9), C2(r) (eq 4.19) and its first
+zero crossing, contact statistics, radial profiles and Pearson's r (eq 4.21).
+
+Lengths are in cell diameters d. Positions are the cell centres; the colony lies
+on a substrate, so 3D colonies are measured in their xy projection (the axes keep
+their three components in C2).
+
+"Bulk" cells (MODEL-NOTES): centres more than ``margin`` inside the colony edge,
+the edge being the smallest circle enclosing all centres. The default margin is
+2 <l_split> (the mean of the colony's l_split, or of the default growth model,
+4 d, when l_split is unknown, as for experimental colonies), i.e. 8 d.
+"""
+from __future__ import annotations
+
+import logging
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.stats import pearsonr
+
+from ..colony import Colony
+from ..config import GrowthConfig
+from ..errors import InputError
+from .domains import smallest_enclosing_circle
+
+__all__ = [
+    "cell_area", "centre_of_mass", "RadialProfile", "radial_profile",
+    "default_margin", "bulk_mask", "RadialDistribution", "radial_distribution",
+    "PairCorrelation", "polar_pair_correlation", "first_zero_crossing",
+    "contact_numbers", "ContactStatistics", "bulk_contact_statistics",
+    "Histogram", "contact_angle_distribution", "Pearson", "pearson_correlation",
+]
+
+log = logging.getLogger(__name__)
+
+
+def _colony(colony) -> Colony:
+    if not isinstance(colony, Colony):
+        raise InputError(f"colony: expected a Colony, got {type(colony).__name__}")
+    if colony.n == 0:
+        raise InputError("colony: no cells")
+    try:
+        colony.validate_finite()
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    return colony
+
+
+def cell_area(length, diameter: float = 1.0) -> np.ndarray:
+    """Area of a 2D spherocylinder, A = (l - d) d + pi d^2 / 4 [d^2] (l end-to-end length)."""
+    length = np.asarray(length, dtype=np.float64)
+    return (length - diameter) * diameter + np.pi * diameter ** 2 / 4.0
+
+
+def centre_of_mass(colony: Colony) -> np.ndarray:
+    """(2,) centre of mass of the colony in the plane [d], cells weighted by their area
+    (2D) or volume (3D), i.e. by their mass at uniform density."""
+    colony = _colony(colony)
+    d = colony.diameter
+    if colony.dim == 2:
+        w = cell_area(colony.length, d)
+    else:
+        w = np.pi * d ** 2 / 4.0 * (colony.length - d) + np.pi * d ** 3 / 6.0
+    return (w[:, None] * colony.x[:, :2]).sum(axis=0) / w.sum()
+
+
+# --------------------------------------------------------------------------- radial profiles
+@dataclass(frozen=True)
+class RadialProfile:
+    """Mean of a per-cell quantity in radial shells.
+
+    edges : (B+1,) shell edges [d]; r : (B,) shell mid-points [d];
+    value : (B,) mean over the cells in each shell (NaN where empty); count : (B,) cells per shell.
+    """
+
+    edges: np.ndarray
+    r: np.ndarray
+    value: np.ndarray
+    count: np.ndarray
+
+
+def _edges(bins, rmax: float, width: float, name: str) -> np.ndarray:
+    if bins is None:
+        rmax = max(float(rmax), width)
+        edges = np.arange(0.0, rmax + width, width)
+    elif np.ndim(bins) == 0:
+        nb = int(bins)
+        if nb < 1 or nb != bins:
+            raise InputError(f"{name}: number of bins must be a positive integer, got {bins!r}")
+        edges = np.linspace(0.0, max(float(rmax), 1e-12) * (1 + 1e-9), nb + 1)
+    else:
+        edges = np.asarray(bins, dtype=np.float64)
+        if edges.ndim != 1 or len(edges) < 2 or not np.all(np.isfinite(edges)):
+            raise InputError(f"{name}: expected at least two finite bin edges, got {bins!r}")
+        if np.any(np.diff(edges) <= 0) or edges[0] < 0:
+            raise InputError(f"{name}: bin edges must be non-negative and increasing, got {edges.tolist()}")
+    return edges
+
+
+def radial_profile(r, values, bins=None, *, default_width: float = 1.0, name: str = "bins") -> RadialProfile:
+    """Shell means of ``values`` (N,) at distances ``r`` (N,) [d]; shells are (e_k, e_k+1]
+    (the first also holds r = e_0). ``bins``: None (width ``default_width`` out to max r),
+    an int, or edges."""
+    r = np.asarray(r, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
+    edges = _edges(bins, r.max() if r.size else 0.0, default_width, name)
+    k = np.searchsorted(edges, r, side="left") - 1
+    k[r == edges[0]] = 0
+    ok = (k >= 0) & (k < len(edges) - 1) & np.isfinite(values)
+    nb = len(edges) - 1
+    count = np.bincount(k[ok], minlength=nb)
+    total = np.bincount(k[ok], weights=values[ok], minlength=nb)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        value = np.where(count > 0, total / np.maximum(count, 1), np.nan)
+    return RadialProfile(edges, 0.5 * (edges[1:] + edges[:-1]), value, count)
+
+
+# --------------------------------------------------------------------------- bulk
+def default_margin(colony: Colony) -> float:
+    """2 <l_split> [d]: from the colony's l_split where known, else from the default growth model."""
+    ls = colony.l_split[np.isfinite(colony.l_split)] if colony.n else np.empty(0)
+    mean = float(ls.mean()) if ls.size else GrowthConfig().split_mean
+    return 2.0 * mean
+
+
+def _margin(colony: Colony, margin) -> float:
+    if margin is None:
+        return default_margin(colony)
+    m = float(margin)
+    if not np.isfinite(m) or m < 0:
+        raise InputError(f"margin: must be a finite length >= 0 [d], got {margin!r}")
+    return m
+
+
+def bulk_mask(colony: Colony, margin: float | None = None) -> np.ndarray:
+    """(N,) bool: cells whose centre lies more than ``margin`` [d] inside the colony edge,
+    the smallest circle enclosing all centres (default margin 2 <l_split>)."""
+    colony = _colony(colony)
+    m = _margin(colony, margin)
+    circle = smallest_enclosing_circle(colony.x[:, :2])
+    dist = np.hypot(colony.x[:, 0] - circle.x, colony.x[:, 1] - circle.y)
+    return circle.radius - dist > m
+
+
+# --------------------------------------------------------------------------- g(r)
+@dataclass(frozen=True)
+class RadialDistribution:
+    """g(r) of the bulk (eq 4.9).
+
+    edges : (B+1,) [d]; r : (B,) shell mid-points [d]; g : (B,);
+    n_bulk : number of centre cells; density : N / (pi R^2) [1/d^2]; margin [d].
+    """
+
+    edges: np.ndarray
+    r: np.ndarray
+    g: np.ndarray
+    n_bulk: int
+    density: float
+    margin: float
+
+
+def _pair_edges(bins, margin: float, width: float) -> np.ndarray:
+    rmax = margin if margin > 0 else 8.0
+    return _edges(bins, rmax, width, "bins")
+
+
+def radial_distribution(colony: Colony, bins=None, margin: float | None = None) -> RadialDistribution:
+    """Radial distribution function g(r) with bulk cells as centres and all cells as partners.
+
+    g(r_k) = n_k / (N_bulk rho pi (e_k+1^2 - e_k^2)), with n_k the number of
+    (bulk centre, other cell) pairs at centre distance in (e_k, e_k+1] and rho = N / (pi R^2)
+    the mean number density inside the enclosing circle of radius R (this replaces
+    the (N - 1) phi_0 of eq 4.9, MODEL-NOTES). Pairs are counted with
+    ``scipy.spatial.cKDTree.count_neighbors``. Default bins: width 0.05 d out to the
+    margin (so every shell about a bulk centre lies inside the colony).
+    With no bulk cell, g is NaN (and a warning is logged).
+    """
+    colony = _colony(colony)
+    m = _margin(colony, margin)
+    edges = _pair_edges(bins, m, 0.05)
+    x = colony.x[:, :2]
+    circle = smallest_enclosing_circle(x)
+    density = colony.n / (np.pi * circle.radius ** 2) if circle.radius > 0 else np.inf
+    bulk = circle.radius - np.hypot(x[:, 0] - circle.x, x[:, 1] - circle.y) > m
+    nb = int(bulk.sum())
+    if nb == 0:
+        log.warning("g(r): no cell lies more than %.3g d inside the colony edge (R = %.3g d)", m, circle.radius)
+        g = np.full(len(edges) - 1, np.nan)
+    else:
+        cum = cKDTree(x).count_neighbors(cKDTree(x[bulk]), edges, cumulative=True).astype(np.float64)
+        shell_area = np.pi * np.diff(edges ** 2)
+        g = np.diff(cum) / (nb * density * shell_area)
+    return RadialDistribution(edges, 0.5 * (edges[1:] + edges[:-1]), g, nb, float(density), m)
+
+
+# --------------------------------------------------------------------------- C2(r)
+@dataclass(frozen=True)
+class PairCorrelation:
+    """Equal-time polar pair correlation C2(r) (eq 4.19).
+
+    edges : (B+1,) [d]; r : (B,) mid-points [d]; c2 : (B,) (NaN where no pair);
+    count : (B,) pairs per shell; zero_crossing : first zero crossing [d] (NaN if none);
+    n_bulk : centre cells; margin [d].
+    """
+
+    edges: np.ndarray
+    r: np.ndarray
+    c2: np.ndarray
+    count: np.ndarray
+    zero_crossing: float
+    n_bulk: int
+    margin: float
+
+
+def polar_pair_correlation(colony: Colony, bins=None, margin: float | None = None) -> PairCorrelation:
+    """C2(r) = < (dim (u_i . u_j)^2 - 1) / (dim - 1) > over pairs at distance r (eq 4.19).
+
+    In 2D the summand is cos(2 (theta_i - theta_j)). Pairs have a bulk centre i and
+    any partner j != i (as for g(r)); shells are (e_k, e_k+1]. Default bins: width
+    0.25 d out to the margin. Also returns the first zero crossing, linearly
+    interpolated between shell mid-points (:func:`first_zero_crossing`).
+    """
+    colony = _colony(colony)
+    m = _margin(colony, margin)
+    edges = _pair_edges(bins, m, 0.25)
+    nbins = len(edges) - 1
+    x = colony.x[:, :2]
+    bulk = bulk_mask(colony, m)
+    bulk_idx = np.flatnonzero(bulk)
+    total = np.zeros(nbins)
+    count = np.zeros(nbins, dtype=np.int64)
+    if bulk_idx.size:
+        pairs = cKDTree(x[bulk_idx]).sparse_distance_matrix(cKDTree(x), edges[-1], output_type="ndarray")
+        ci = bulk_idx[pairs["i"]]
+        cj = pairs["j"].astype(np.int64)
+        dist = pairs["v"]
+        keep = ci != cj
+        ci, cj, dist = ci[keep], cj[keep], dist[keep]
+        k = np.searchsorted(edges, dist, side="left") - 1
+        ok = (k >= 0) & (k < nbins)
+        dim = colony.dim
+        cosines = np.einsum("ij,ij->i", colony.u[ci[ok]], colony.u[cj[ok]])
+        total = np.bincount(k[ok], weights=(dim * cosines ** 2 - 1.0) / (dim - 1), minlength=nbins)
+        count = np.bincount(k[ok], minlength=nbins)
+    else:
+        log.warning("C2(r): no cell lies more than %.3g d inside the colony edge", m)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c2 = np.where(count > 0, total / np.maximum(count, 1), np.nan)
+    r = 0.5 * (edges[1:] + edges[:-1])
+    return PairCorrelation(edges, r, c2, count, first_zero_crossing(r, c2), int(bulk_idx.size), m)
+
+
+def first_zero_crossing(r, y) -> float:
+    """First r where y changes sign, linearly interpolated between samples (NaN if never).
+
+    Non-finite samples are skipped. A sample exactly 0 is returned as is.
+    """
+    r = np.asarray(r, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if r.shape != y.shape or r.ndim != 1:
+        raise InputError(f"first_zero_crossing: r and y must be 1-D of equal length, got {r.shape} and {y.shape}")
+    ok = np.isfinite(r) & np.isfinite(y)
+    r, y = r[ok], y[ok]
+    if y.size == 0:
+        return float("nan")
+    zero = np.flatnonzero(y == 0)
+    change = np.flatnonzero(np.sign(y[:-1]) * np.sign(y[1:]) < 0)
+    first_zero = zero[0] if zero.size else np.inf
+    first_change = change[0] if change.size else np.inf
+    if first_zero == np.inf and first_change == np.inf:
+        return float("nan")
+    if first_zero <= first_change:
+        return float(r[int(first_zero)])
+    k = int(first_change)
+    return float(r[k] + (r[k + 1] - r[k]) * y[k] / (y[k] - y[k + 1]))
+
+
+# --------------------------------------------------------------------------- contacts
+def contact_numbers(n: int, i, j) -> np.ndarray:
+    """(n,) contact number N_c of each cell: how many contact edges (i, j) it is part of."""
+    i = np.asarray(i, dtype=np.int64)
+    j = np.asarray(j, dtype=np.int64)
+    return np.bincount(i, minlength=n)[:n] + np.bincount(j, minlength=n)[:n]
+
+
+@dataclass(frozen=True)
+class ContactStatistics:
+    """Contacts of the bulk (thesis §5.2.1).
+
+    bulk : (N,) bool mask; contact_number : (N_bulk,) N_c of the bulk cells;
+    angle : (E_bulk,) contact angles |u_i . u_j| of the edges with at least one bulk end.
+    """
+
+    bulk: np.ndarray
+    contact_number: np.ndarray
+    angle: np.ndarray
+
+
+def bulk_contact_statistics(colony: Colony, i, j, angle=None, margin: float | None = None) -> ContactStatistics:
+    """Contact numbers and contact angles of the bulk cells, from contact edges (i, j).
+
+    ``angle`` (E,) defaults to |u_i . u_j| computed here.
+    """
+    colony = _colony(colony)
+    i = np.asarray(i, dtype=np.int64)
+    j = np.asarray(j, dtype=np.int64)
+    if i.shape != j.shape or i.ndim != 1:
+        raise InputError(f"edges: i and j must be 1-D arrays of equal length, got {i.shape} and {j.shape}")
+    if i.size and (min(i.min(), j.min()) < 0 or max(i.max(), j.max()) >= colony.n):
+        raise InputError(f"edges: cell index out of range [0, {colony.n})")
+    if angle is None:
+        angle = np.abs(np.einsum("ij,ij->i", colony.u[i], colony.u[j]))
+    angle = np.asarray(angle, dtype=np.float64)
+    if angle.shape != i.shape:
+        raise InputError(f"angle: expected shape {i.shape} (one per edge), got {angle.shape}")
+    bulk = bulk_mask(colony, margin)
+    nc = contact_numbers(colony.n, i, j)
+    return ContactStatistics(bulk, nc[bulk], angle[bulk[i] | bulk[j]])
+
+
+@dataclass(frozen=True)
+class Histogram:
+    """edges : (B+1,); density : (B,) probability density; counts : (B,)."""
+
+    edges: np.ndarray
+    density: np.ndarray
+    counts: np.ndarray
+
+
+def contact_angle_distribution(angle, bins=20) -> Histogram:
+    """Histogram of contact angles c = |u_i . u_j| on [0, 1] (``bins``: int or edges)."""
+    angle = np.asarray(angle, dtype=np.float64)
+    if angle.size and (not np.all(np.isfinite(angle)) or angle.min() < 0 or angle.max() > 1 + 1e-12):
+        raise InputError("angle: contact angles must be finite and lie in [0, 1]")
+    counts, edges = np.histogram(np.clip(angle, 0.0, 1.0), bins=bins, range=(0.0, 1.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        density = counts / (counts.sum() * np.diff(edges))
+    return Histogram(edges, density, counts)
+
+
+# --------------------------------------------------------------------------- Pearson
+@dataclass(frozen=True)
+class Pearson:
+    """Pearson's r (eq 4.21), its two-sided p-value and the number n of pairs used."""
+
+    r: float
+    pvalue: float
+    n: int
+
+
+def pearson_correlation(x, y) -> Pearson:
+    """Pearson correlation of two feature-size series (eq 4.21, ``scipy.stats.pearsonr``).
+
+    Pairs where either value is NaN are left out. Fewer than two pairs, or a
+    constant series, give r = NaN.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if x.shape != y.shape or x.ndim != 1:
+        raise InputError(f"pearson_correlation: x and y must be 1-D of equal length, got {x.shape} and {y.shape}")
+    ok = np.isfinite(x) & np.isfinite(y)
+    n = int(ok.sum())
+    if n < 2 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
+        return Pearson(float("nan"), float("nan"), n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = pearsonr(x[ok], y[ok])
+    return Pearson(float(res.statistic), float(res.pvalue), n)
