@@ -102,7 +102,7 @@ def test_image_y_axis_is_flipped_so_the_colony_is_not_mirrored(tmp_path, k12_tab
 def test_nearest_axis_distances_match_brute_force(k12_table):
     rows = _frame(k12_table, 88)
     frame = read_cellprofiler_frame(example_k12_path(), frame=88)
-    fast = frame.nearest_axis_distance_px()
+    fast = frame.nearest_axis_distance_px
     slow = pair_distance_matrix(frame.centre_px, frame.axis_px, frame.half_length_px).min(axis=1)
     np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-9)
     assert len(rows) == frame.n

@@ -41,6 +41,7 @@ from __future__ import annotations
 import logging
 import os
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -179,28 +180,28 @@ class CellProfilerFrame:
         """(N,) half-length of each mask's axis segment, (MaxFeret - MinFeret)/2 [px]."""
         return 0.5 * np.maximum(self.feret_px - self.width_px, 0.0)
 
+    @cached_property
     def nearest_axis_distance_px(self) -> np.ndarray:
-        """(N,) axis distance from each cell to its nearest neighbour [px]."""
+        """(N,) axis distance from each cell to its nearest neighbour [px] (computed once)."""
         return nearest_axis_distances(self.centre_px, self.axis_px, self.half_length_px)
 
     def estimate_diameter_px(self) -> float:
         """Cell diameter d [px] from neighbour spacing (see :func:`estimate_diameter_px`)."""
-        return estimate_diameter_px(self.centre_px, self.axis_px, self.half_length_px)
+        if self.n < 2:
+            estimate_diameter_px(self.centre_px, self.axis_px, self.half_length_px)  # raises
+        return float(np.median(self.nearest_axis_distance_px))
 
     def to_colony(self, diameter_px: float | None = None) -> Colony:
         """The frame as a Colony in cell diameters (see the module docstring).
 
         ``diameter_px`` is the cell diameter d [px]; None estimates it from the data.
         """
-        nearest = self.nearest_axis_distance_px()
         if diameter_px is None:
-            if self.n < 2:
-                estimate_diameter_px(self.centre_px, self.axis_px, self.half_length_px)  # raises
-            d = float(np.median(nearest))
+            d = self.estimate_diameter_px()
             logger.info("%s frame %d: cell diameter estimated as %.3f px", self.path, self.frame, d)
         else:
             d = _check_diameter(diameter_px)
-        self._warn_if_crossing(nearest)
+        self._warn_if_crossing(self.nearest_axis_distance_px)
         x = np.column_stack([self.centre_px[:, 0], -self.centre_px[:, 1]]) / d
         u = np.column_stack([self.axis_px[:, 0], -self.axis_px[:, 1]])
         length = (2.0 * self.half_length_px + d) / d
