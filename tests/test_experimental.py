@@ -156,6 +156,17 @@ def test_k12_colony_analyses_cleanly_with_the_contact_network():
     network = contacts.contact_network(colony, 1.2)
     assert network.contact_number.mean() == pytest.approx(mean_contact_number(colony, 1.2), rel=1e-12)
     assert np.all((network.angle >= 0) & (network.angle <= 1))
+    communities = pytest.importorskip("sessile.analysis.communities")
+    order = pytest.importorskip("sessile.analysis.order")
+    whole = order.nematic_order(colony.u)
+    for mapping in ("heaviside", "linear"):
+        partitions = communities.detect_communities(network, mapping, ct=0.96, repeats=2, seed=0)
+        for partition in partitions:
+            assert partition.membership.shape == (colony.n,)
+            assert 1 < partition.n_domains < colony.n
+            assert -1.0 <= partition.quality <= 1.0
+            # microdomains are more ordered than the colony as a whole
+            assert order.domain_nematic_order(colony.u, partition.membership).weighted > whole
 
 
 def test_diameter_px_override_scales_positions_and_lengths():
