@@ -1,0 +1,201 @@
+"""Local packing fraction eta from a Voronoi tessellation (thesis eq 5.1) and its radial profile.
+
+Each cell is represented by ``points_per_cell`` (default 10) points evenly spaced
+along its axis segment, from one cap centre to the other (x +- (l - d)/2 u). The
+points of all cells are tessellated with ``scipy.spatial.Voronoi`` and
+
+    eta_i = A_i / sum_k a_k^(i),   A_i = (l_i - d) d + pi d^2 / 4,
+
+where a_k^(i) are the areas of the Voronoi cells of cell i's points.
+
+Boundary clipping: each Voronoi cell is intersected with the disc of radius
+``clip_radius`` (default d) about its own point. Because a Voronoi cell holds the
+points nearest to its generator, the union of these clipped cells is exactly the
+union of the discs about all axis points, i.e. the colony outline (capsules of
+radius d/2) grown by d/2, up to a scalloping below 0.01 d for 10 points per cell.
+Cells in the bulk are smaller than that disc and are not changed; cells at the
+edge or next to a hole end d/2 outside the cell surface. To make every Voronoi
+cell finite, a ring of ghost points is placed 3 d outside the colony; ghosts
+farther than 2 clip_radius from every point cannot change a clipped cell.
+
+Lengths in d, areas in d^2; 2D (3D colonies: xy projection of centres and axes).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from itertools import chain
+
+import numba
+import numpy as np
+from scipy.spatial import Voronoi
+
+from ..colony import Colony
+from ..errors import InputError
+from .domains import smallest_enclosing_circle
+from .structure import RadialProfile, _colony, cell_area, centre_of_mass, radial_profile
+
+__all__ = ["PackingFraction", "axis_points", "packing_fraction", "radial_packing_fraction"]
+
+#: Ghost ring distance outside the points' enclosing circle, in units of clip_radius.
+_GHOST_OFFSET = 3.0
+
+
+def axis_points(colony: Colony, points_per_cell: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """Points evenly spaced on each axis segment: ((N * n, 2) positions [d], (N * n,) owner index).
+
+    Near-spherical cells (l - d < 1e-3 d) get a segment of 1e-3 d so their points stay distinct.
+    """
+    n = int(points_per_cell)
+    x = colony.x[:, :2]
+    u = colony.u[:, :2]
+    if colony.dim == 3:
+        norm = np.linalg.norm(u, axis=1)
+        u = np.where(norm[:, None] > 1e-12, u / np.maximum(norm, 1e-12)[:, None], np.array([1.0, 0.0]))
+        half = 0.5 * np.maximum(colony.length - colony.diameter, 0.0) * norm
+    else:
+        half = 0.5 * np.maximum(colony.length - colony.diameter, 0.0)
+    half = np.maximum(half, 0.5e-3 * colony.diameter)
+    s = np.linspace(-1.0, 1.0, n) if n > 1 else np.zeros(1)
+    pts = x[:, None, :] + (half[:, None] * s[None, :])[:, :, None] * u[:, None, :]
+    owner = np.repeat(np.arange(colony.n, dtype=np.int64), n)
+    return pts.reshape(-1, 2), owner
+
+
+@numba.njit(cache=True)
+def _edge_disc_area(ax, ay, bx, by, r):
+    """Signed area of (disc of radius r at the origin) intersected with triangle (0, a, b)."""
+    dx = bx - ax
+    dy = by - ay
+    qa = dx * dx + dy * dy
+    qb = 2.0 * (ax * dx + ay * dy)
+    qc = ax * ax + ay * ay - r * r
+    ts = np.empty(4)
+    ts[0] = 0.0
+    m = 1
+    disc = qb * qb - 4.0 * qa * qc
+    if qa > 0.0 and disc > 0.0:
+        sq = math.sqrt(disc)
+        t1 = (-qb - sq) / (2.0 * qa)
+        t2 = (-qb + sq) / (2.0 * qa)
+        if 0.0 < t1 < 1.0:
+            ts[m] = t1
+            m += 1
+        if 0.0 < t2 < 1.0:
+            ts[m] = t2
+            m += 1
+    ts[m] = 1.0
+    m += 1
+    area = 0.0
+    for k in range(m - 1):
+        p0x = ax + ts[k] * dx
+        p0y = ay + ts[k] * dy
+        p1x = ax + ts[k + 1] * dx
+        p1y = ay + ts[k + 1] * dy
+        mx = 0.5 * (p0x + p1x)
+        my = 0.5 * (p0y + p1y)
+        cross = p0x * p1y - p0y * p1x
+        if mx * mx + my * my <= r * r:
+            area += 0.5 * cross
+        else:
+            area += 0.5 * r * r * math.atan2(cross, p0x * p1x + p0y * p1y)
+    return area
+
+
+@numba.njit(cache=True)
+def _clipped_areas(points, vertices, region_ptr, region_vertices, point_region, radius):
+    """Area of each point's Voronoi polygon intersected with the disc of ``radius`` about it (NaN if unbounded)."""
+    n = points.shape[0]
+    out = np.empty(n)
+    for p in range(n):
+        reg = point_region[p]
+        start = region_ptr[reg]
+        stop = region_ptr[reg + 1]
+        if stop - start < 3:
+            out[p] = 0.0
+            continue
+        cx = points[p, 0]
+        cy = points[p, 1]
+        total = 0.0
+        bounded = True
+        for k in range(start, stop):
+            va = region_vertices[k]
+            vb = region_vertices[start + (k + 1 - start) % (stop - start)]
+            if va < 0 or vb < 0:
+                bounded = False
+                break
+            total += _edge_disc_area(vertices[va, 0] - cx, vertices[va, 1] - cy,
+                                     vertices[vb, 0] - cx, vertices[vb, 1] - cy, radius)
+        out[p] = abs(total) if bounded else np.nan
+    return out
+
+
+def _clipped_voronoi_areas(points: np.ndarray, radius: float) -> np.ndarray:
+    """(P,) area of each point's Voronoi cell clipped to the disc of ``radius`` about it.
+
+    Coincident points (e.g. two identical cells) share their cell's area equally.
+    """
+    uniq, inverse, counts = np.unique(points, axis=0, return_inverse=True, return_counts=True)
+    if len(uniq) < len(points):
+        return (_clipped_voronoi_areas(uniq, radius) / counts)[inverse.reshape(-1)]
+    circle = smallest_enclosing_circle(points)
+    ring_r = circle.radius + _GHOST_OFFSET * radius
+    n_ghost = max(16, int(np.ceil(2 * np.pi * ring_r / radius)))
+    phi = 2 * np.pi * np.arange(n_ghost) / n_ghost
+    ghosts = np.column_stack([circle.x + ring_r * np.cos(phi), circle.y + ring_r * np.sin(phi)])
+    vor = Voronoi(np.vstack([points, ghosts]))
+    lens = np.fromiter(map(len, vor.regions), dtype=np.int64, count=len(vor.regions))
+    region_ptr = np.zeros(len(lens) + 1, dtype=np.int64)
+    np.cumsum(lens, out=region_ptr[1:])
+    region_vertices = np.fromiter(chain.from_iterable(vor.regions), dtype=np.int64, count=int(region_ptr[-1]))
+    return _clipped_areas(points, vor.vertices, region_ptr, region_vertices,
+                          vor.point_region[: len(points)].astype(np.int64), float(radius))
+
+
+@dataclass(frozen=True)
+class PackingFraction:
+    """Local packing fraction (eq 5.1).
+
+    eta : (N,) A_i / sum of the clipped Voronoi areas of the cell's points;
+    cell_area : (N,) A_i [d^2]; voronoi_area : (N,) the denominator [d^2].
+    """
+
+    eta: np.ndarray
+    cell_area: np.ndarray
+    voronoi_area: np.ndarray
+
+
+def packing_fraction(colony: Colony, *, points_per_cell: int = 10, clip_radius: float | None = None) -> PackingFraction:
+    """Local packing fraction eta_i of every cell (eq 5.1), boundary clipped as in the module notes.
+
+    ``clip_radius`` [d] defaults to the cell diameter (outline grown by d/2).
+    Cost: one Voronoi tessellation of N * points_per_cell points.
+    """
+    colony = _colony(colony)
+    if int(points_per_cell) != points_per_cell or points_per_cell < 1:
+        raise InputError(f"points_per_cell: must be a positive integer, got {points_per_cell!r}")
+    radius = colony.diameter if clip_radius is None else float(clip_radius)
+    if not np.isfinite(radius) or radius <= 0:
+        raise InputError(f"clip_radius: must be a positive length [d], got {clip_radius!r}")
+    pts, owner = axis_points(colony, int(points_per_cell))
+    areas = _clipped_voronoi_areas(pts, radius)
+    vor_area = np.bincount(owner, weights=areas, minlength=colony.n)
+    a = cell_area(colony.length, colony.diameter)
+    return PackingFraction(a / vor_area, a, vor_area)
+
+
+def radial_packing_fraction(colony: Colony, bins=None, *, eta=None, centre=None, **kwargs) -> RadialProfile:
+    """eta(r): mean local packing fraction in radial shells about the centre of mass.
+
+    ``bins`` int or edges [d] (default width 2 d); ``eta`` (N,) reuses a computed
+    :func:`packing_fraction`; other keywords go to :func:`packing_fraction`.
+    """
+    colony = _colony(colony)
+    if eta is None:
+        eta = packing_fraction(colony, **kwargs).eta
+    eta = np.asarray(eta, dtype=np.float64)
+    if eta.shape != (colony.n,):
+        raise InputError(f"eta: expected shape ({colony.n},), got {eta.shape}")
+    c = centre_of_mass(colony) if centre is None else np.asarray(centre, dtype=np.float64)[:2]
+    r = np.hypot(colony.x[:, 0] - c[0], colony.x[:, 1] - c[1])
+    return radial_profile(r, eta, bins, default_width=2.0)
