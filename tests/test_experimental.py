@@ -195,7 +195,7 @@ def test_missing_frame_lists_the_available_ones():
         read_cellprofiler(example_k12_path(), frame=85)
 
 
-def test_ids_and_parents_come_from_image_and_object_numbers(k12_table):
+def test_ids_and_parents_come_from_image_and_object_numbers():
     rows = _frame(pd.read_csv(example_k12_path()), 89)
     colony = read_cellprofiler(example_k12_path(), frame=89)
     np.testing.assert_array_equal(colony.id, 89 * ID_STRIDE + rows.ObjectNumber.to_numpy())

@@ -5,7 +5,6 @@ file, the column and, for bad values, the line of the file (1-based, the header 
 """
 from __future__ import annotations
 
-import logging
 import os
 
 import numpy as np
@@ -14,8 +13,6 @@ import pandas as pd
 from ..errors import InputError
 
 __all__ = ["read_table", "require_columns", "numeric_column", "integer_column", "select_frame", "format_frames"]
-
-logger = logging.getLogger(__name__)
 
 
 def read_table(path) -> pd.DataFrame:
