@@ -23,7 +23,7 @@ app = typer.Typer(
 )
 
 # Commands, in the order `sessile --help` lists them.
-_COMMAND_MODULES = ["config"]
+_COMMAND_MODULES = ["config", "import_"]
 
 for _name in _COMMAND_MODULES:
     importlib.import_module(f"sessile.commands.{_name}").register(app)
