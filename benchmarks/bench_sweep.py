@@ -1,0 +1,56 @@
+"""Benchmark: a c_t sweep, 3 mappings x 20 c_t x 10 repeats on a 4096-cell colony (target < 15 s).
+
+    python benchmarks/bench_sweep.py                       # Leiden (default)
+    python benchmarks/bench_sweep.py --algorithm louvain   # our signed Louvain
+    python benchmarks/bench_sweep.py --smoke               # tiny size, for the test suite
+
+Mappings heaviside (connected components), signum and linear; c_t = 0.5 .. 0.99. The
+contact network is built once; its time is included. Each (mapping, c_t) also computes
+the normalised quality of every repeat (part of detection).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from sessile.analysis.communities import detect_communities
+from sessile.analysis.contacts import contact_network
+from sessile.analysis.synthetic import patches_for_cells, planted_domains
+
+
+def run(n_cells, n_ct, repeats, algorithm):
+    colony, _ = planted_domains(n_side=patches_for_cells(n_cells), patch_size=8.0, angle_noise=0.15, seed=0)
+    warm = contact_network(colony)
+    detect_communities(warm, "linear", 0.9, repeats=1, algorithm="louvain")  # load numba caches
+    cts = np.linspace(0.5, 0.99, n_ct)
+    t0 = time.perf_counter()
+    net = contact_network(colony)
+    per_mapping = {}
+    for mapping in ("heaviside", "signum", "linear"):
+        t1 = time.perf_counter()
+        algo = "auto" if mapping == "heaviside" else algorithm
+        n_domains = [np.mean([p.n_domains for p in detect_communities(net, mapping, ct, repeats=repeats,
+                                                                        algorithm=algo)]) for ct in cts]
+        per_mapping[mapping] = (time.perf_counter() - t1, n_domains)
+    total = time.perf_counter() - t0
+    print(f"N = {colony.n}, contacts = {net.n_edges}, {n_ct} c_t x {repeats} repeats, algorithm = {algorithm}")
+    for mapping, (t, k) in per_mapping.items():
+        print(f"  {mapping:10s} {t:7.2f} s   <K> from {k[0]:.0f} (c_t = {cts[0]:.2f}) to {k[-1]:.0f} (c_t = {cts[-1]:.2f})")
+    print(f"  total      {total:7.2f} s")
+    return total, per_mapping
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--smoke", action="store_true", help="tiny size")
+    parser.add_argument("--algorithm", default="leiden", choices=["leiden", "louvain"])
+    args = parser.parse_args(argv)
+    if args.smoke:
+        return run(200, 3, 2, args.algorithm)
+    return run(4096, 20, 10, args.algorithm)
+
+
+if __name__ == "__main__":
+    main()
