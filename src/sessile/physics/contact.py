@@ -1,0 +1,103 @@
+"""The pair contact law of the Volfson model in 2D (thesis eqs 2.5-2.7, MODEL-NOTES).
+
+Plain scalar Python; the engine compiles it with ``numba.njit(inline="always")``.
+
+Each pair of rods interacts through one pair of virtual spheres of diameter d
+placed at the closest points of the two axis segments. With r_ij the distance of
+the sphere centres, the overlap is delta = d - r_ij and n_ij points from j to i:
+
+    F_n = max(0, k_n delta^(3/2) - gamma_n M_e delta v_n)            (2.6, clamped)
+    F_t = -gamma_t M_e delta^(1/2) v_t,   |F_t| <= mu F_n             (2.7, capped)
+    F_ij = F_n n_ij + F_t                                              (2.5)
+
+M_e = m_i m_j / (m_i + m_j). The relative velocity is taken at the contact point
+c (the midpoint of the two sphere centres) and includes omega x r for both
+bodies. The torques act about each centre of mass with the force applied at c,
+so total force and total torque about any origin cancel exactly.
+"""
+from __future__ import annotations
+
+import math
+
+from .geometry import segment_parameters
+
+__all__ = ["pair_force_2d"]
+
+
+def pair_force_2d(i, j, pos, axis, half, vel, omega, mass, law):
+    """Contact force on rod i from rod j, and the torques on both (2D).
+
+    Arrays, indexed by rod: ``pos`` (N, 2) centres [d], ``axis`` (N, 2) unit axes,
+    ``half`` (N,) axis half-lengths (l - d)/2, ``vel`` (N, 2) velocities, ``omega``
+    (N,) angular velocities about z, ``mass`` (N,). ``law`` is the tuple
+    ``(diameter, stiffness, damping_normal, damping_tangential, friction)``.
+
+    Returns ``(fx, fy, torque_i, torque_j, overlap)``: the force on i (the force
+    on j is its negative), the z-torques about each centre of mass, and the
+    overlap delta (<= 0 when the rods do not touch, then all forces are zero).
+    """
+    diameter, stiffness, damping_normal, damping_tangential, friction = law
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    xj = pos[j, 0]
+    yj = pos[j, 1]
+    uxi = axis[i, 0]
+    uyi = axis[i, 1]
+    uxj = axis[j, 0]
+    uyj = axis[j, 1]
+    hi = half[i]
+    hj = half[j]
+    rx = xi - xj
+    ry = yi - yj
+    b = uxi * uxj + uyi * uyj
+    s, t = segment_parameters(b, uxi * rx + uyi * ry, uxj * rx + uyj * ry, hi, hj)
+    # sphere centres and their separation (from j to i)
+    pix = xi + s * uxi
+    piy = yi + s * uyi
+    pjx = xj + t * uxj
+    pjy = yj + t * uyj
+    dx = pix - pjx
+    dy = piy - pjy
+    dist = math.sqrt(dx * dx + dy * dy)
+    overlap = diameter - dist
+    if overlap <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, overlap
+    if dist > 1e-12 * diameter:
+        nx = dx / dist
+        ny = dy / dist
+    else:  # axes cross: any normal is as good; take the normal of rod i
+        nx = -uyi
+        ny = uxi
+    # contact point and lever arms
+    cx = 0.5 * (pix + pjx)
+    cy = 0.5 * (piy + pjy)
+    aix = cx - xi
+    aiy = cy - yi
+    ajx = cx - xj
+    ajy = cy - yj
+    # relative velocity at the contact point, omega x a = (-w a_y, w a_x)
+    wi = omega[i]
+    wj = omega[j]
+    vrx = (vel[i, 0] - wi * aiy) - (vel[j, 0] - wj * ajy)
+    vry = (vel[i, 1] + wi * aix) - (vel[j, 1] + wj * ajx)
+    vn = vrx * nx + vry * ny
+    vtx = vrx - vn * nx
+    vty = vry - vn * ny
+    reduced_mass = mass[i] * mass[j] / (mass[i] + mass[j])
+    fn = stiffness * overlap * math.sqrt(overlap) - damping_normal * reduced_mass * overlap * vn
+    if fn < 0.0:
+        fn = 0.0
+    coef = damping_tangential * reduced_mass * math.sqrt(overlap)
+    ftx = -coef * vtx
+    fty = -coef * vty
+    ft = math.sqrt(ftx * ftx + fty * fty)
+    cap = friction * fn
+    if ft > cap:
+        scale = cap / ft
+        ftx *= scale
+        fty *= scale
+    fx = fn * nx + ftx
+    fy = fn * ny + fty
+    torque_i = aix * fy - aiy * fx
+    torque_j = -(ajx * fy - ajy * fx)
+    return fx, fy, torque_i, torque_j, overlap

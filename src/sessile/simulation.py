@@ -1,0 +1,422 @@
+"""The simulation driver: seeding, the step loop, division, writers, resume.
+
+A script reads as composition::
+
+    from sessile import Simulation, load_config
+    from sessile.simulation import TrajectoryOutput
+
+    sim = Simulation(load_config())                 # defaults of thesis §2.3
+    sim.attach(TrajectoryOutput("run.h5", interval=0.25))
+    sim.run(until_cells=4096)
+    colony = sim.colony()
+"""
+from __future__ import annotations
+
+import logging
+import math
+import signal
+import sys
+import threading
+import time as _time
+
+import numpy as np
+from tqdm import tqdm
+
+from .colony import Colony
+from .config import Config
+from .engine.backend import get_backend
+from .engine.state import EngineState
+from .errors import BlowUpError, InputError
+from .physics import bodies
+from .physics.geometry import segment_distance_2d
+
+__all__ = ["Simulation", "TrajectoryOutput", "STABILITY_TARGET"]
+
+log = logging.getLogger(__name__)
+
+#: With ``run.substeps = "auto"`` each step of length dt is split into
+#: n = ceil(dt * omega_max / STABILITY_TARGET) sub-steps, where omega_max bounds the
+#: fastest contact frequency (see :func:`sessile.engine.cpu.kernels.forces`).
+#: Velocity Verlet is stable for dt * omega < 2; the target keeps a margin of 2.
+STABILITY_TARGET = 1.0
+
+#: Slots are re-sorted by cell-list bin (for memory locality) at the end of every
+#: step that is a multiple of this; a fixed schedule keeps resumed runs exact.
+SORT_EVERY = 200
+
+
+class TrajectoryOutput:
+    """Write frames to an HDF5 trajectory every ``interval`` of simulated time.
+
+    The frame holds the whole dynamic state (the forces of the last evaluation and
+    the RNG state included), so a run can be resumed from its last frame exactly.
+    """
+
+    def __init__(self, path, interval: float = 0.25, *, resume: bool = False):
+        if not interval > 0:
+            raise InputError(f"frame interval must be positive, got {interval}")
+        self.path = path
+        self.interval = float(interval)
+        self.resume = resume
+        self._writer = None
+
+    def open(self, sim: "Simulation") -> None:
+        from .io.trajectory import TrajectoryWriter
+
+        self._writer = TrajectoryWriter(self.path, config_json=sim.config.to_json(), dim=2, resume=self.resume)
+
+    def add_lineage(self, ids, parents, birth_time) -> None:
+        self._writer.add_lineage(ids, parents, birth_time)
+
+    def add_divisions(self, ids, time) -> None:
+        self._writer.add_divisions(ids, time)
+
+    def write(self, sim: "Simulation") -> None:
+        n = sim.state.n
+        self._writer.append_frame(
+            sim.colony(),
+            extra={"force": sim.state.force[:n].copy(), "torque": sim.state.torque[:n, None].copy()},
+            state=sim.resume_state(),
+        )
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+
+class Simulation:
+    """A growing 2D colony under the Volfson model.
+
+    Parameters
+    ----------
+    config : Config
+        The resolved configuration (physics, growth, seed, run).
+    backend : str, optional
+        "cpu", "cuda" or "auto"; default ``config.run.backend``.
+    colony : Colony, optional
+        Start from this snapshot instead of ``config.seed``.
+    """
+
+    def __init__(self, config: Config, *, backend: str | None = None, colony: Colony | None = None,
+                 _restore: dict | None = None):
+        self.config = config
+        run = config.run
+        self.backend = get_backend(backend or run.backend, physics=config.physics, skin=run.skin,
+                                   threads=run.threads)
+        self.rng = np.random.default_rng(run.seed)
+        self.step = 0
+        self.writers: list = []
+        self._rate2 = 0.0
+        self._stop_requested = False
+        self.state = EngineState.allocate(64)
+        if _restore is not None:
+            self._load(_restore["colony"])
+            self.step = int(_restore["state"]["step"])
+            self.rng.bit_generator.state = _restore["state"]["rng"]
+            self.next_id = int(_restore["state"]["next_id"])
+            self._rate2 = float(_restore["state"].get("rate2", 0.0))
+            n = self.state.n
+            self.state.force[:n] = _restore["force"]
+            self.state.torque[:n] = _restore["torque"].reshape(n)
+            self.backend.rebuild(self.state, sort=False)  # keep the slot order of the frame
+        else:
+            if colony is None:
+                colony = self._seed_colony()
+            self._load(colony)
+            self.next_id = int(self.state.ids[: self.state.n].max()) + 1 if self.state.n else 0
+            self.backend.rebuild(self.state)
+            self._rate2 = self.backend.compute_forces(self.state)[1]
+
+    # ------------------------------------------------------------------ set-up
+    @property
+    def dt(self) -> float:
+        return self.config.run.dt
+
+    @property
+    def t(self) -> float:
+        """Simulated time, step * dt [sqrt(d/g)]."""
+        return self.step * self.dt
+
+    @property
+    def n(self) -> int:
+        return self.state.n
+
+    def _draw_split(self, k: int) -> np.ndarray:
+        """k division lengths from N(split_mean, split_std) truncated to [split_min, split_max]."""
+        g = self.config.growth
+        out = self.rng.normal(g.split_mean, g.split_std, k)
+        bad = (out < g.split_min) | (out > g.split_max)
+        while bad.any():
+            out[bad] = self.rng.normal(g.split_mean, g.split_std, int(bad.sum()))
+            bad = (out < g.split_min) | (out > g.split_max)
+        return out
+
+    def _seed_colony(self) -> Colony:
+        seed = self.config.seed
+        d = self.config.physics.diameter
+        if seed.kind == "file":
+            from .io.trajectory import read_colony
+
+            col = read_colony(seed.file)
+            if col.dim != 2:
+                raise InputError(f"seed.file: {seed.file} holds a {col.dim}D colony; the engine is 2D")
+            return col
+        if seed.kind == "one":
+            theta = self.rng.uniform(0, 2 * np.pi, 1)
+            x = np.zeros((1, 2))
+        else:
+            half = 0.5 * (seed.length - d)
+            for _ in range(10_000):
+                theta = self.rng.uniform(0, 2 * np.pi, 2)
+                r = self.rng.uniform(seed.separation_min, seed.separation_max)
+                phi = self.rng.uniform(0, 2 * np.pi)
+                x = 0.5 * r * np.array([[math.cos(phi), math.sin(phi)], [-math.cos(phi), -math.sin(phi)]])
+                gap = segment_distance_2d(x[0, 0], x[0, 1], math.cos(theta[0]), math.sin(theta[0]), half,
+                                          x[1, 0], x[1, 1], math.cos(theta[1]), math.sin(theta[1]), half)
+                if gap >= d:
+                    break
+            else:  # pragma: no cover - only for absurd seed settings
+                raise InputError("seed: could not place two non-overlapping seed cells; widen separation_max")
+        k = len(theta)
+        return Colony(x=x, u=np.column_stack([np.cos(theta), np.sin(theta)]), length=np.full(k, seed.length),
+                      id=np.arange(k), parent=np.full(k, -1), l_split=self._draw_split(k),
+                      birth_time=np.zeros(k), diameter=d)
+
+    def _load(self, colony: Colony) -> None:
+        if colony.dim != 2:
+            raise InputError(f"colony: the engine is 2D, got a {colony.dim}D colony")
+        colony.validate_finite()
+        p = self.config.physics
+        n = colony.n
+        s = self.state
+        s.reserve(max(n, 1))
+        s.n = n
+        s.pos[:n] = colony.x
+        s.theta[:n] = np.arctan2(colony.u[:, 1], colony.u[:, 0])
+        s.axis[:n] = np.column_stack([np.cos(s.theta[:n]), np.sin(s.theta[:n])])
+        s.length[:n] = colony.length
+        s.half[:n] = 0.5 * (colony.length - p.diameter)
+        s.vel[:n] = colony.v
+        s.omega[:n] = colony.omega[:, 0]
+        s.mass[:n] = bodies.mass(colony.length, p.diameter, p.density)
+        s.inertia[:n] = bodies.inertia_perp(colony.length, p.diameter, p.density)
+        split = colony.l_split.copy()
+        missing = ~np.isfinite(split)
+        if missing.any():
+            split[missing] = self._draw_split(int(missing.sum()))
+        s.l_split[:n] = split
+        s.ids[:n] = colony.id
+        s.parent[:n] = colony.parent
+        birth = colony.birth_time.copy()
+        birth[~np.isfinite(birth)] = colony.t
+        s.birth_time[:n] = birth
+        s.force[:n] = 0.0
+        s.torque[:n] = 0.0
+        self.step = int(colony.step)
+
+    # ------------------------------------------------------------------ resume
+    @classmethod
+    def resume(cls, path, *, backend: str | None = None, threads: int | None = None) -> "Simulation":
+        """Continue the run stored in the trajectory ``path`` from its last frame.
+
+        The trajectory keeps growing in place. On the CPU with the same thread
+        count the continued run equals an uninterrupted one bit for bit.
+        """
+        from .io.trajectory import Trajectory
+
+        with Trajectory(path) as traj:
+            if len(traj) == 0:
+                raise InputError(f"{path}: has no complete frame to resume from")
+            config = Config.from_json(traj.config_json)
+            if threads is not None:
+                config.run.threads = threads
+            restore = {
+                "colony": traj.frame(-1),
+                "force": traj.extra(-1, "force"),
+                "torque": traj.extra(-1, "torque"),
+                "state": traj.state(-1),
+            }
+        sim = cls(config, backend=backend, _restore=restore)
+        sim._resume_path = path
+        return sim
+
+    def resume_state(self) -> dict:
+        """The JSON-able part of the dynamic state that is not in the Colony arrays."""
+        return {"step": self.step, "rng": self.rng.bit_generator.state, "next_id": self.next_id,
+                "rate2": self._rate2}
+
+    # ------------------------------------------------------------------ output
+    def attach(self, writer) -> None:
+        """Add a writer (e.g. :class:`TrajectoryOutput`); it fires every ``writer.interval``."""
+        self.writers.append(writer)
+
+    def colony(self) -> Colony:
+        """The current snapshot (copies of the live slots)."""
+        s = self.state
+        n = s.n
+        return Colony(x=s.pos[:n].copy(), u=s.axis[:n].copy(), length=s.length[:n].copy(), id=s.ids[:n].copy(),
+                      parent=s.parent[:n].copy(), l_split=s.l_split[:n].copy(), v=s.vel[:n].copy(),
+                      omega=s.omega[:n, None].copy(), birth_time=s.birth_time[:n].copy(), t=self.t,
+                      step=self.step, diameter=self.config.physics.diameter)
+
+    # ------------------------------------------------------------------ stepping
+    def _substeps(self) -> int:
+        sub = self.config.run.substeps
+        if sub == "auto":
+            return max(1, math.ceil(self.dt * math.sqrt(self._rate2) / STABILITY_TARGET))
+        return sub
+
+    def _advance(self) -> list:
+        """One step of length dt; returns the division events (new ids, parents, mother ids)."""
+        run = self.config.run
+        nsub = self._substeps()
+        h = self.dt / nsub
+        growth = 1.0 + self.config.growth.rate * h  # eq 3.11
+        for _ in range(nsub):
+            rep = self.backend.step(self.state, h, growth)
+            if not rep.finite or rep.max_overlap > run.max_overlap:
+                self._blow_up(rep)
+            self._rate2 = rep.max_rate2
+        self.step += 1
+        events = self._divide()
+        if self.step % SORT_EVERY == 0:
+            self.backend.rebuild(self.state, sort=True)
+        return events
+
+    def _blow_up(self, rep) -> None:
+        what = "non-finite positions" if not rep.finite else f"overlap {rep.max_overlap:.3g} d > run.max_overlap"
+        raise BlowUpError(
+            f"blow-up at step {self.step} (t = {self.t:.4g}, N = {self.n}): {what}. The time step "
+            f"run.dt = {self.dt:g} is too large for physics.stiffness = {self.config.physics.stiffness:g}; "
+            f"use a smaller run.dt or run.substeps = 'auto'. No frame was written for this state.")
+
+    def _divide(self):
+        s = self.state
+        n = s.n
+        mothers = np.flatnonzero(s.length[:n] >= s.l_split[:n])
+        k = mothers.size
+        if k == 0:
+            return None
+        g = self.config.growth
+        fraction = self.rng.uniform(g.fraction_min, g.fraction_max, k)
+        new_split = self._draw_split(2 * k)
+        new_ids = np.arange(self.next_id, self.next_id + 2 * k, dtype=np.int64)
+        self.next_id += 2 * k
+        mother_ids = s.ids[mothers].copy()
+        s.reserve(n + k)
+        self.backend.divide(s, mothers.astype(np.int64), fraction, new_split, new_ids, self.t)
+        return new_ids, np.repeat(mother_ids, 2), mother_ids
+
+    def _emit(self, events, writers) -> None:
+        if events is None:
+            return
+        new_ids, parents, mother_ids = events
+        for w in writers:
+            w.add_lineage(new_ids, parents, np.full(new_ids.size, self.t))
+            w.add_divisions(mother_ids, np.full(mother_ids.size, self.t))
+
+    def _write(self, writers) -> None:
+        for w in writers:
+            w.write(self)
+
+    def run(self, *, until_time: float | None = None, until_cells: int | None = None,
+            steps: int | None = None, progress: bool | None = None) -> "Simulation":
+        """Advance until a time, a cell count or a number of steps (whichever comes first).
+
+        Order of operations in each step of length dt (split into sub-steps when
+        ``run.substeps`` > 1 or "auto"):
+
+        1. half kick with the forces of the previous evaluation, drift, rotate, grow
+           l <- l (1 + alpha dt) (eq 3.11), update mass and inertia;
+        2. rebuild the Verlet list if any axis moved more than half the skin;
+        3. evaluate contact forces (velocity-dependent terms with the half-step
+           velocities) and drag; stop with :class:`BlowUpError` on NaN or an
+           overlap above ``run.max_overlap``;
+        4. second half kick;
+        5. divide every cell with l >= l_split;
+        6. every SORT_EVERY steps, re-sort the slots by bin and rebuild the list;
+        7. fire writers whose interval has elapsed.
+
+        The final state is always written as the last frame. Ctrl-C stops at the
+        end of the current step, writes that state and closes the file.
+        """
+        if until_time is None and until_cells is None and steps is None:
+            raise InputError("run: give until_time, until_cells or steps")
+        if until_time is not None and not until_time > 0:
+            raise InputError(f"until_time must be positive, got {until_time}")
+        if until_cells is not None and until_cells < 1:
+            raise InputError(f"until_cells must be >= 1, got {until_cells}")
+        stop_step = None
+        if until_time is not None:
+            stop_step = round(until_time / self.dt)
+        if steps is not None:
+            stop_step = self.step + steps if stop_step is None else min(stop_step, self.step + steps)
+        every = {id(w): max(1, round(w.interval / self.dt)) for w in self.writers}
+        fresh = []
+        for w in self.writers:
+            w.open(self)
+            if not getattr(w, "resume", False):
+                fresh.append(w)
+                s = self.state
+                w.add_lineage(s.ids[: s.n], s.parent[: s.n], s.birth_time[: s.n])
+        if fresh:
+            self._write(fresh)
+        bar = tqdm(total=until_cells, unit="cells", disable=(None if progress is None else not progress),
+                   dynamic_ncols=True, leave=False)
+        previous = self._install_sigint()
+        start_wall = _time.perf_counter()
+        particle_steps = 0
+        last_written = self.step
+        try:
+            while not self._done(stop_step, until_cells):
+                events = self._advance()
+                particle_steps += self.n
+                self._emit(events, self.writers)
+                due = [w for w in self.writers if self.step % every[id(w)] == 0]
+                if due:
+                    self._write(due)
+                    last_written = self.step
+                if not bar.disable and self.step % 50 == 0:
+                    elapsed = _time.perf_counter() - start_wall
+                    bar.n = self.n if until_cells else 0
+                    bar.set_postfix_str(f"N={self.n} t={self.t:.3f} {particle_steps / max(elapsed, 1e-9):.3g} p-steps/s",
+                                        refresh=False)
+                    bar.refresh()
+                if self._stop_requested:
+                    log.warning("interrupted at step %d (t = %.4g); writing the last frame", self.step, self.t)
+                    break
+            if self.writers and last_written != self.step:
+                self._write(self.writers)
+        finally:
+            self._restore_sigint(previous)
+            bar.close()
+            for w in self.writers:
+                w.close()
+        self.wall_time = _time.perf_counter() - start_wall
+        self.particle_steps = particle_steps
+        return self
+
+    def _done(self, stop_step, until_cells) -> bool:
+        if stop_step is not None and self.step >= stop_step:
+            return True
+        if until_cells is not None and self.n >= until_cells:
+            return True
+        return False
+
+    # ------------------------------------------------------------------ Ctrl-C
+    def _install_sigint(self):
+        if threading.current_thread() is not threading.main_thread():
+            return None
+        self._stop_requested = False
+
+        def handler(signum, frame):
+            if self._stop_requested:  # second Ctrl-C: stop now
+                raise KeyboardInterrupt
+            self._stop_requested = True
+
+        return signal.signal(signal.SIGINT, handler)
+
+    def _restore_sigint(self, previous) -> None:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
