@@ -30,9 +30,8 @@ def run(n_cells, n_ct, repeats, algorithm):
     per_mapping = {}
     for mapping in ("heaviside", "signum", "linear"):
         t1 = time.perf_counter()
-        algo = "auto" if mapping == "heaviside" else algorithm
         n_domains = [np.mean([p.n_domains for p in detect_communities(net, mapping, ct, repeats=repeats,
-                                                                        algorithm=algo)]) for ct in cts]
+                                                                        algorithm=algorithm)]) for ct in cts]
         per_mapping[mapping] = (time.perf_counter() - t1, n_domains)
     total = time.perf_counter() - t0
     print(f"N = {colony.n}, contacts = {net.n_edges}, {n_ct} c_t x {repeats} repeats, algorithm = {algorithm}")

@@ -51,7 +51,9 @@ def test_heaviside_optimum_equals_connected_components(noisy_planted, disordered
         w = get_mapping("heaviside")(net.angle, ct)
         components = connected_components(net, w)
         assert components.max() > 5
-        for part in optimise(net, w, repeats=3, seed=11, algorithm=algorithm):
+        parts = optimise(net, w, repeats=3, seed=11, algorithm=algorithm, components_if_nonnegative=False)
+        assert {p.algorithm for p in parts} == {algorithm}
+        for part in parts:
             # Canonical labels (order of first appearance): identical partitions are equal arrays.
             np.testing.assert_array_equal(part.membership, components)
             assert nmi(part.membership, components) == pytest.approx(1.0)
@@ -69,8 +71,9 @@ def test_connected_components_match_networkx(disordered):
     assert nmi(connected_components(disordered, w), expected) == pytest.approx(1.0)
 
 
-def test_heaviside_uses_components_and_has_quality_one(noisy_planted):
-    parts = detect_communities(noisy_planted[0], "heaviside", 0.96, repeats=4, seed=3)
+@pytest.mark.parametrize("algorithm", ["auto", "leiden", "louvain", "components"])
+def test_heaviside_uses_components_and_has_quality_one(noisy_planted, algorithm):
+    parts = detect_communities(noisy_planted[0], "heaviside", 0.96, repeats=4, seed=3, algorithm=algorithm)
     assert [p.algorithm for p in parts] == ["components"] * 4
     assert [p.seed for p in parts] == [3, 4, 5, 6] and [p.repeat for p in parts] == [0, 1, 2, 3]
     assert all(p.quality == pytest.approx(1.0) for p in parts)
@@ -137,6 +140,7 @@ def test_louvain_on_analytic_graphs():
     w = np.array([1, 1, 1, 1, 1, 1, -1.0])
     for algorithm in ("louvain", "leiden"):
         m = optimise(net, w, repeats=2, algorithm=algorithm)[0].membership
+        assert optimise(net, w, algorithm=algorithm)[0].algorithm == algorithm
         np.testing.assert_array_equal(m, [0, 0, 0, 1, 1, 1])
     # All-negative graph: singletons.
     net = _network(4, [(0, 1), (1, 2), (2, 3)])
@@ -191,7 +195,7 @@ def test_partition_labels_and_sizes(noisy_planted):
 def test_network_without_edges():
     net = _network(3, [])
     for algorithm in ("auto", "leiden", "louvain"):
-        p = optimise(net, np.zeros(0), repeats=1, algorithm=algorithm)[0]
+        p = optimise(net, np.zeros(0), repeats=1, algorithm=algorithm, components_if_nonnegative=False)[0]
         np.testing.assert_array_equal(p.membership, [0, 1, 2])
         assert p.quality == 0.0
 

@@ -4,17 +4,19 @@ The objective is Q = sum_{i != j} J_ij delta(s_i, s_j) (eq 4.2 without null mode
 MODEL-NOTES "Objective"), with J from a contact-angle mapping. It is reported normalised
 by sum_{i != j} |J_ij|, so that Q lies in [-1, 1] (both sums count each edge twice).
 
-Algorithms (``algorithm=``):
+When every weight is >= 0 (Heaviside) the optimum is exactly the connected components of
+the edges with J > 0, so these are computed directly and deterministically
+(:func:`scipy.sparse.csgraph.connected_components`), whatever ``algorithm`` says, unless
+``components_if_nonnegative=False``. Otherwise ``algorithm=`` picks the optimiser:
 
-- ``"auto"`` (default): ``"components"`` when every weight is >= 0 (Heaviside), because
-  then the optimum is exactly the connected components of the edges with J > 0; else
-  ``"leiden"``.
-- ``"components"``: :func:`scipy.sparse.csgraph.connected_components` of the J > 0 edges
-  (deterministic; only optimal for J >= 0, refused otherwise).
-- ``"leiden"``: igraph's ``Graph.community_leiden(objective_function="CPM", resolution=0,
-  n_iterations=-1)`` (accepts negative weights). igraph draws from Python's ``random``
-  module; it is seeded with ``seed`` before the call and its state restored after.
+- ``"leiden"`` (default; ``"auto"`` is the same): igraph's
+  ``Graph.community_leiden(objective_function="CPM", resolution=0, n_iterations=-1)``
+  (accepts negative weights). igraph draws from Python's ``random`` module; it is seeded
+  with ``seed`` before the call and its state restored after.
 - ``"louvain"``: :func:`sessile.analysis.louvain.louvain`, our own signed Louvain.
+- ``"components"``: only for J >= 0; refused for signed weights.
+
+:attr:`Partition.algorithm` records what actually ran.
 
 Edges with J = 0 carry no link and are left out of the graph handed to the optimiser.
 """
@@ -138,27 +140,34 @@ def leiden(network: ContactNetwork, weights, seed: int = 0, graph=None) -> np.nd
     return relabel(np.asarray(clusters.membership, dtype=np.int64))
 
 
-def _resolve(algorithm: str, w: np.ndarray) -> str:
+def _resolve(algorithm: str, w: np.ndarray, components_if_nonnegative: bool) -> str:
     algo = str(algorithm).lower()
     if algo not in ALGORITHMS:
         raise InputError(f"algorithm: unknown algorithm {algorithm!r}; valid: {', '.join(ALGORITHMS)}")
+    nonnegative = bool(np.all(w >= 0))
+    if nonnegative and (components_if_nonnegative or algo == "components"):
+        return "components"
     if algo == "auto":
-        return "components" if np.all(w >= 0) else "leiden"
-    if algo == "components" and np.any(w < 0):
+        return "leiden"
+    if algo == "components":
         raise InputError("algorithm: 'components' is only optimal for non-negative weights (e.g. heaviside); "
                          "use 'leiden' or 'louvain' for signed mappings")
     return algo
 
 
-def optimise(network: ContactNetwork, weights, repeats: int = 10, seed: int = 0,
-             algorithm: str = "auto") -> list[Partition]:
-    """``repeats`` partitions maximising Q for given edge ``weights`` (E,), seeds seed + r."""
+def optimise(network: ContactNetwork, weights, repeats: int = 10, seed: int = 0, algorithm: str = "leiden",
+             components_if_nonnegative: bool = True) -> list[Partition]:
+    """``repeats`` partitions maximising Q for given edge ``weights`` (E,), seeds seed + r.
+
+    ``algorithm`` and ``components_if_nonnegative`` as in the module docstring; pass
+    ``components_if_nonnegative=False`` to run the general optimiser on J >= 0 too.
+    """
     if int(repeats) != repeats or repeats < 1:
         raise InputError(f"repeats: must be a positive integer, got {repeats!r}")
     if int(seed) != seed or seed < 0:
         raise InputError(f"seed: must be a non-negative integer, got {seed!r}")
     _, _, w = _edge_arrays(network, weights)
-    algo = _resolve(algorithm, w)
+    algo = _resolve(algorithm, w, components_if_nonnegative)
     results = []
     if algo == "components":
         membership = connected_components(network, w)
@@ -177,8 +186,8 @@ def optimise(network: ContactNetwork, weights, repeats: int = 10, seed: int = 0,
 
 
 def detect_communities(network: ContactNetwork, mapping: str | Mapping = "linear", ct: float = 0.96,
-                       repeats: int = 10, seed: int = 0, algorithm: str = "auto",
-                       **mapping_params) -> list[Partition]:
+                       repeats: int = 10, seed: int = 0, algorithm: str = "leiden",
+                       components_if_nonnegative: bool = True, **mapping_params) -> list[Partition]:
     """Microdomains of a contact network for one mapping and threshold c_t.
 
     Parameters
@@ -194,7 +203,9 @@ def detect_communities(network: ContactNetwork, mapping: str | Mapping = "linear
     repeats : int
         Number of repeats r = 0..repeats-1, each with seed ``seed + r`` (default 10).
     algorithm : str
-        ``"auto"``, ``"components"``, ``"leiden"`` or ``"louvain"`` (module docstring).
+        Optimiser for signed weights: ``"leiden"`` (default) or ``"louvain"``.
+    components_if_nonnegative : bool
+        Use the exact connected components when all weights are >= 0 (default True).
 
     Returns
     -------
@@ -204,4 +215,5 @@ def detect_communities(network: ContactNetwork, mapping: str | Mapping = "linear
         raise InputError(f"network: expected a ContactNetwork, got {type(network).__name__}")
     m = mapping if isinstance(mapping, Mapping) else get_mapping(mapping, **mapping_params)
     weights = m(network.angle, check_ct(ct))
-    return optimise(network, weights, repeats=repeats, seed=seed, algorithm=algorithm)
+    return optimise(network, weights, repeats=repeats, seed=seed, algorithm=algorithm,
+                    components_if_nonnegative=components_if_nonnegative)

@@ -73,7 +73,7 @@ def _sizes(partitions) -> np.ndarray:
 
 
 def resampled_network_test(network: ContactNetwork, mapping: str | Mapping = "linear", ct: float = 0.96,
-                           n_resamples: int = 10, repeats: int = 1, seed: int = 0, algorithm: str = "auto",
+                           n_resamples: int = 10, repeats: int = 1, seed: int = 0, algorithm: str = "leiden",
                            **mapping_params) -> ResamplingResult:
     """Compare domain sizes of ``network`` with those of angle-permuted copies (§5.6).
 
