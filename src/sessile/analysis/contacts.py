@@ -165,8 +165,8 @@ class ContactNetwork:
     def adjacency(self, weights=None) -> sparse.csr_array:
         """Symmetric (N, N) sparse adjacency matrix J with ``J[i, j] = J[j, i] = weights``.
 
-        Without ``weights`` every edge has weight 1. Edges with weight 0 are kept as
-        explicit entries only if present; callers that need them removed use ``eliminate_zeros``.
+        Without ``weights`` every edge has weight 1. Edges of weight 0 stay as explicit
+        zeros (call ``eliminate_zeros()`` to drop them).
         """
         w = self._check_weights(weights)
         if w is None:
