@@ -106,6 +106,7 @@ class Simulation:
                                    threads=run.threads)
         self.rng = np.random.default_rng(run.seed)
         self.step = 0
+        self.t0 = 0.0  # simulated time at step 0
         self.writers: list = []
         self._rate2 = 0.0
         self._stop_requested = False
@@ -113,6 +114,7 @@ class Simulation:
         if _restore is not None:
             self._load(_restore["colony"])
             self.step = int(_restore["state"]["step"])
+            self.t0 = float(_restore["state"].get("t0", 0.0))
             self.rng.bit_generator.state = _restore["state"]["rng"]
             self.next_id = int(_restore["state"]["next_id"])
             self._rate2 = float(_restore["state"].get("rate2", 0.0))
@@ -135,8 +137,8 @@ class Simulation:
 
     @property
     def t(self) -> float:
-        """Simulated time, step * dt [sqrt(d/g)]."""
-        return self.step * self.dt
+        """Simulated time, t0 + step * dt [sqrt(d/g)]."""
+        return self.t0 + self.step * self.dt
 
     @property
     def n(self) -> int:
@@ -213,7 +215,8 @@ class Simulation:
         s.birth_time[:n] = birth
         s.force[:n] = 0.0
         s.torque[:n] = 0.0
-        self.step = int(colony.step)
+        self.step = 0
+        self.t0 = float(colony.t)
 
     # ------------------------------------------------------------------ resume
     @classmethod
@@ -243,8 +246,8 @@ class Simulation:
 
     def resume_state(self) -> dict:
         """The JSON-able part of the dynamic state that is not in the Colony arrays."""
-        return {"step": self.step, "rng": self.rng.bit_generator.state, "next_id": self.next_id,
-                "rate2": self._rate2}
+        return {"step": self.step, "t0": self.t0, "rng": self.rng.bit_generator.state,
+                "next_id": self.next_id, "rate2": self._rate2}
 
     # ------------------------------------------------------------------ output
     def attach(self, writer) -> None:
@@ -349,7 +352,7 @@ class Simulation:
             raise InputError(f"until_cells must be >= 1, got {until_cells}")
         stop_step = None
         if until_time is not None:
-            stop_step = round(until_time / self.dt)
+            stop_step = round((until_time - self.t0) / self.dt)
         if steps is not None:
             stop_step = self.step + steps if stop_step is None else min(stop_step, self.step + steps)
         every = {id(w): max(1, round(w.interval / self.dt)) for w in self.writers}

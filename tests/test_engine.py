@@ -1,0 +1,197 @@
+"""Engine behaviour: third law, neighbour list, collisions, growth, symmetry, blow-up."""
+import math
+
+import numpy as np
+import pytest
+
+from reference.naive_engine import brute_force_pairs, dense_random_rods
+from sessile import BlowUpError, Colony, load_config
+from sessile.physics.geometry import segment_distance_2d
+from sessile.simulation import Simulation
+
+STILL = {"growth": {"rate": 1e-12}}  # growth switched off (rate must be > 0)
+
+
+def _sim(colony, **overrides):
+    over = {k: dict(v) for k, v in STILL.items()}
+    for section, values in overrides.items():
+        over.setdefault(section, {}).update(values)
+    return Simulation(load_config(overrides=over), colony=colony)
+
+
+def _kinetic(sim):
+    s, n = sim.state, sim.state.n
+    return 0.5 * (s.mass[:n] * (s.vel[:n] ** 2).sum(1)).sum() + 0.5 * (s.inertia[:n] * s.omega[:n] ** 2).sum()
+
+
+def _list_pairs(state):
+    pairs = set()
+    for i in range(state.n):
+        for j in state.nbr[i, : state.nbr_count[i]]:
+            pairs.add((min(i, int(j)), max(i, int(j))))
+    return pairs
+
+
+def test_forces_obey_newtons_third_law():
+    rng = np.random.default_rng(3)
+    x, u, length = dense_random_rods(400, rng, density=0.3)
+    v = rng.normal(0, 2, (400, 2))
+    omega = rng.normal(0, 2, (400, 1))
+    sim = _sim(Colony(x=x, u=u, length=length, v=v, omega=omega), physics={"drag": 0.0})
+    max_overlap, _ = sim.backend.compute_forces(sim.state)
+    assert max_overlap > 0.1  # plenty of contacts
+    s, n = sim.state, sim.state.n
+    f, tq, pos = s.force[:n], s.torque[:n], s.pos[:n]
+    scale = np.abs(f).max()
+    assert np.abs(f.sum(axis=0)).max() < 1e-12 * scale * n
+    total_torque = (pos[:, 0] * f[:, 1] - pos[:, 1] * f[:, 0]).sum() + tq.sum()
+    assert abs(total_torque) < 1e-11 * scale * n * np.abs(pos).max()
+
+
+def test_neighbour_list_equals_brute_force_on_dense_configuration():
+    rng = np.random.default_rng(7)
+    x, u, length = dense_random_rods(600, rng, density=0.45)
+    sim = _sim(Colony(x=x, u=u, length=length))
+    s = sim.state
+    cutoff = 1.0 + sim.config.run.skin
+    expected = brute_force_pairs(s.pos[: s.n], s.axis[: s.n], s.half[: s.n], cutoff)
+    assert _list_pairs(s) == expected
+    assert len(expected) > 600
+
+
+def test_verlet_list_never_misses_a_contact_while_growing_and_dividing():
+    # a short, real growing run: after every step, every contact must be in the list
+    cfg = load_config(overrides={"run": {"seed": 5}})
+    sim = Simulation(cfg)
+    sim.run(until_cells=60, progress=False)
+    rebuilds = sim.backend.rebuilds
+    for _ in range(400):
+        sim._advance()
+        s = sim.state
+        contacts = brute_force_pairs(s.pos[: s.n], s.axis[: s.n], s.half[: s.n], 1.0)
+        assert contacts <= _list_pairs(s)
+    assert sim.n > 60 and sim.backend.rebuilds > rebuilds  # divisions and rebuilds happened
+
+
+def _mechanical_energy(sim):
+    """Kinetic energy plus the Hertz elastic energy (2/5) k delta^(5/2) of the one contact."""
+    s = sim.state
+    d = segment_distance_2d(*s.pos[0], *s.axis[0], s.half[0], *s.pos[1], *s.axis[1], s.half[1])
+    overlap = max(0.0, 1.0 - d)
+    return _kinetic(sim) + 0.4 * sim.config.physics.stiffness * overlap ** 2.5
+
+
+def _head_on(substeps):
+    col = Colony(x=[[-2.6, 0], [2.6, 0]], u=[[1, 0], [1, 0]], length=[3, 3], v=[[5, 0], [-5, 0]])
+    sim = _sim(col, run={"substeps": substeps})
+    k0 = _kinetic(sim)
+    ks, es = [], []
+    for _ in range(300):
+        sim._advance()
+        ks.append(_kinetic(sim))
+        es.append(_mechanical_energy(sim))
+    return sim, k0, np.array(ks), np.array(es)
+
+
+def test_head_on_collision_loses_kinetic_energy_and_never_gains_it():
+    sim, k0, ks, es = _head_on(1)
+    assert ks.min() < 0.1 * k0  # the rods did collide (energy went into the spring)
+    assert ks.max() < k0
+    assert ks[-1] < 0.99 * k0
+    v = sim.state.vel[:2]
+    assert v[0, 0] < 0 < v[1, 0]  # they bounced back
+
+
+def test_resolved_collision_never_gains_mechanical_energy():
+    # At dt = 1e-3 a collision at relative speed 10 lasts only ~6 steps and the
+    # Verlet energy error reaches ~2 % during contact; resolved with 16 sub-steps,
+    # kinetic plus elastic energy decreases monotonically.
+    sim, k0, ks, es = _head_on(16)
+    assert np.all(np.diff(es) <= 1e-12 * k0)
+    assert ks.min() < 0.1 * k0
+
+
+def test_elastic_collision_conserves_energy_without_dissipation():
+    col = Colony(x=[[-2.6, 0], [2.6, 0]], u=[[1, 0], [1, 0]], length=[3, 3], v=[[5, 0], [-5, 0]])
+    sim = _sim(col, physics={"drag": 0.0, "damping_normal": 0.0, "damping_tangential": 0.0})
+    k0 = _kinetic(sim)
+    for _ in range(300):
+        sim._advance()
+    assert _kinetic(sim) == pytest.approx(k0, rel=2e-3)
+
+
+def test_parallel_rods_pressed_together_separate():
+    col = Colony(x=[[0, -0.4], [0.5, 0.4]], u=[[1, 0], [1, 0]], length=[3.5, 3.5], l_split=[5, 5])
+    sim = _sim(col)
+    for _ in range(500):
+        sim._advance()
+    c = sim.colony()
+    assert abs(c.x[1, 1] - c.x[0, 1]) > 1.0  # no longer overlapping
+    # still parallel to each other (point symmetry about the contact): no jump to a rod end
+    assert abs(c.u[0] @ c.u[1]) == pytest.approx(1.0, abs=1e-12)
+    assert c.v[0, 1] < 0 < c.v[1, 1]
+
+
+def test_colony_grows_exponentially_at_rate_alpha():
+    cfg = load_config(overrides={"run": {"seed": 11}})
+    sim = Simulation(cfg)
+    times, counts = [], []
+    while sim.n < 400:
+        sim.run(steps=50, progress=False)
+        times.append(sim.t)
+        counts.append(sim.n)
+    times, counts = np.array(times), np.array(counts)
+    past_first = times > 1.0
+    slope = np.polyfit(times[past_first], np.log(counts[past_first]), 1)[0]
+    assert slope == pytest.approx(cfg.growth.rate, rel=0.03)
+
+
+def test_rotating_the_initial_configuration_rotates_the_trajectory():
+    grown = Simulation(load_config(overrides={"run": {"seed": 4}}))
+    grown.run(until_cells=12, progress=False)
+    start = grown.colony()
+    phi = 0.7
+    rot = np.array([[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]])
+    runs = []
+    for rotate in (False, True):
+        c = start
+        if rotate:
+            c = Colony(x=c.x @ rot.T, u=c.u @ rot.T, length=c.length, id=c.id, parent=c.parent,
+                       l_split=c.l_split, v=c.v @ rot.T, omega=c.omega, birth_time=c.birth_time, t=c.t)
+        sim = Simulation(load_config(overrides={"run": {"seed": 8}}), colony=c)
+        sim.run(steps=1000, progress=False)
+        runs.append(sim.colony())
+    a, b = runs
+    assert a.n == b.n > 12
+    ia, ib = np.argsort(a.id), np.argsort(b.id)
+    np.testing.assert_allclose(a.x[ia] @ rot.T, b.x[ib], atol=1e-6)
+    np.testing.assert_allclose(a.v[ia] @ rot.T, b.v[ib], atol=1e-5)
+    # axes agree up to the sign of u (a rod has no head)
+    dots = np.abs(((a.u[ia] @ rot.T) * b.u[ib]).sum(1))
+    np.testing.assert_allclose(dots, 1.0, atol=1e-9)
+
+
+def test_blow_up_stops_with_a_clear_message():
+    grown = Simulation(load_config(overrides={"run": {"seed": 4}}))
+    grown.run(until_cells=40, progress=False)
+    sim = Simulation(load_config(overrides={"run": {"seed": 4, "dt": 0.01}}), colony=grown.colony())
+    with pytest.raises(BlowUpError, match=r"run\.dt = 0\.01 is too large"):
+        sim.run(steps=100, progress=False)
+
+
+def test_run_is_reproducible_from_the_seed():
+    out = []
+    for _ in range(2):
+        sim = Simulation(load_config(overrides={"run": {"seed": 9}}))
+        sim.run(until_cells=50, progress=False)
+        out.append(sim.colony())
+    np.testing.assert_array_equal(out[0].x, out[1].x)
+    np.testing.assert_array_equal(out[0].id, out[1].id)
+
+
+def test_auto_substeps_follow_the_stability_criterion():
+    col = Colony(x=[[0, 0], [0.3, 0.6]], u=[[1, 0], [1, 0]], length=[3, 3])
+    sim = _sim(col, run={"substeps": "auto"})
+    assert sim._substeps() >= 2  # an overlap of 0.4 d is too stiff for one step of 1e-3
+    sim.run(steps=200, progress=False)
+    assert sim._substeps() == 1  # separated: back to one step
