@@ -151,3 +151,9 @@ def test_viz_bad_input():
         consensus_matrix_figure(np.ones((3, 3)), [0, 0, 1])
     with pytest.raises(InputError, match="edges"):
         domain_colors([0, 1], ([0], [7]))
+
+
+def test_large_colonies_are_rasterised_in_vector_output():
+    col = _random_colony(n=50)
+    assert not plot_colony(col).collections[0].get_rasterized()
+    assert plot_colony(col, rasterized=True).collections[0].get_rasterized()

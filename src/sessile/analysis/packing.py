@@ -2,7 +2,8 @@
 
 Each cell is represented by ``points_per_cell`` (default 10) points evenly spaced
 along its axis segment, from one cap centre to the other (x +- (l - d)/2 u). The
-points of all cells are tessellated with ``scipy.spatial.Voronoi`` and
+points of all cells are tessellated (Voronoi cells, obtained from
+``scipy.spatial.Delaunay``) and
 
     eta_i = A_i / sum_k a_k^(i),   A_i = (l_i - d) d + pi d^2 / 4,
 
@@ -24,11 +25,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from itertools import chain
 
 import numba
 import numpy as np
-from scipy.spatial import Voronoi
+from scipy.spatial import Delaunay
 
 from ..colony import Colony
 from ..errors import InputError
@@ -103,37 +103,61 @@ def _edge_disc_area(ax, ay, bx, by, r):
 
 
 @numba.njit(cache=True)
-def _clipped_areas(points, vertices, region_ptr, region_vertices, point_region, radius):
-    """Area of each point's Voronoi polygon intersected with the disc of ``radius`` about it (NaN if unbounded)."""
-    n = points.shape[0]
-    out = np.empty(n)
-    for p in range(n):
-        reg = point_region[p]
-        start = region_ptr[reg]
-        stop = region_ptr[reg + 1]
-        if stop - start < 3:
-            out[p] = 0.0
+def _clipped_areas(points, simplices, radius, n_real):
+    """Clipped Voronoi area of the first ``n_real`` points from their Delaunay triangles.
+
+    The Voronoi cell of a point p is the union, over its Delaunay triangles (p, q, r)
+    (counter-clockwise) with circumcentre o, of the quadrilaterals (p, m_pq, o, m_pr),
+    m being edge midpoints; with signed areas this also holds for obtuse triangles.
+    The clipped area is therefore the sum of the signed disc-triangle areas along the
+    chains m_pq -> o -> m_pr (Green's theorem: splitting a boundary edge at any point of
+    its line leaves the signed integral unchanged).
+    """
+    out = np.zeros(n_real)
+    for t in range(simplices.shape[0]):
+        a = simplices[t, 0]
+        b = simplices[t, 1]
+        c = simplices[t, 2]
+        ax, ay = points[a, 0], points[a, 1]
+        bx, by = points[b, 0], points[b, 1]
+        cx, cy = points[c, 0], points[c, 1]
+        cross = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+        if cross == 0.0:
             continue
-        cx = points[p, 0]
-        cy = points[p, 1]
-        total = 0.0
-        bounded = True
-        for k in range(start, stop):
-            va = region_vertices[k]
-            vb = region_vertices[start + (k + 1 - start) % (stop - start)]
-            if va < 0 or vb < 0:
-                bounded = False
-                break
-            total += _edge_disc_area(vertices[va, 0] - cx, vertices[va, 1] - cy,
-                                     vertices[vb, 0] - cx, vertices[vb, 1] - cy, radius)
-        out[p] = abs(total) if bounded else np.nan
+        if cross < 0.0:
+            b, c = c, b
+            bx, by, cx, cy = cx, cy, bx, by
+            cross = -cross
+        # circumcentre, relative to a
+        b2 = (bx - ax) ** 2 + (by - ay) ** 2
+        c2 = (cx - ax) ** 2 + (cy - ay) ** 2
+        ox = ax + ((cy - ay) * b2 - (by - ay) * c2) / (2.0 * cross)
+        oy = ay + ((bx - ax) * c2 - (cx - ax) * b2) / (2.0 * cross)
+        for k in range(3):
+            if k == 0:
+                p, q, r = a, b, c
+            elif k == 1:
+                p, q, r = b, c, a
+            else:
+                p, q, r = c, a, b
+            if p >= n_real:
+                continue
+            px, py = points[p, 0], points[p, 1]
+            mqx = 0.5 * (points[q, 0] - px)
+            mqy = 0.5 * (points[q, 1] - py)
+            mrx = 0.5 * (points[r, 0] - px)
+            mry = 0.5 * (points[r, 1] - py)
+            out[p] += _edge_disc_area(mqx, mqy, ox - px, oy - py, radius)
+            out[p] += _edge_disc_area(ox - px, oy - py, mrx, mry, radius)
     return out
 
 
 def _clipped_voronoi_areas(points: np.ndarray, radius: float) -> np.ndarray:
     """(P,) area of each point's Voronoi cell clipped to the disc of ``radius`` about it.
 
-    Coincident points (e.g. two identical cells) share their cell's area equally.
+    Computed from a Delaunay triangulation (``scipy.spatial.Delaunay``, about twice as
+    fast as building the Voronoi regions). Coincident points (e.g. two identical cells)
+    share their cell's area equally.
     """
     uniq, inverse, counts = np.unique(points, axis=0, return_inverse=True, return_counts=True)
     if len(uniq) < len(points):
@@ -143,13 +167,8 @@ def _clipped_voronoi_areas(points: np.ndarray, radius: float) -> np.ndarray:
     n_ghost = max(16, int(np.ceil(2 * np.pi * ring_r / radius)))
     phi = 2 * np.pi * np.arange(n_ghost) / n_ghost
     ghosts = np.column_stack([circle.x + ring_r * np.cos(phi), circle.y + ring_r * np.sin(phi)])
-    vor = Voronoi(np.vstack([points, ghosts]))
-    lens = np.fromiter(map(len, vor.regions), dtype=np.int64, count=len(vor.regions))
-    region_ptr = np.zeros(len(lens) + 1, dtype=np.int64)
-    np.cumsum(lens, out=region_ptr[1:])
-    region_vertices = np.fromiter(chain.from_iterable(vor.regions), dtype=np.int64, count=int(region_ptr[-1]))
-    return _clipped_areas(points, vor.vertices, region_ptr, region_vertices,
-                          vor.point_region[: len(points)].astype(np.int64), float(radius))
+    tri = Delaunay(np.vstack([points, ghosts]))
+    return _clipped_areas(tri.points, tri.simplices.astype(np.int64), float(radius), len(points))
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,8 @@ microdomain, with adjacent domains in distinct colours: the domains are aggregat
 into a graph (two domains are adjacent when a contact edge joins them) and
 coloured with networkx's greedy colouring (thesis §4.5.1, Fig 5.7).
 
-One collection holds all cells, so 1e5 cells draw in about a second. Axes are in
+One collection holds all cells, so 1e5 cells draw in a few seconds (larger
+colonies are rasterised inside PDFs). Axes are in
 units of the cell diameter d with equal aspect. 3D colonies are drawn in their xy
 projection (the projection of a spherocylinder is the capsule of its projected axis).
 """
@@ -24,9 +25,12 @@ from matplotlib.figure import Figure
 from ..colony import Colony
 from ..errors import InputError
 
-__all__ = ["capsule_outlines", "domain_colors", "plot_colony"]
+__all__ = ["RASTERIZE_ABOVE", "capsule_outlines", "domain_colors", "plot_colony"]
 
 log = logging.getLogger(__name__)
+
+#: Colonies with more cells than this are rasterised inside PDF output by default.
+RASTERIZE_ABOVE = 20_000
 
 
 def capsule_outlines(colony: Colony, n_arc: int = 8) -> np.ndarray:
@@ -104,7 +108,7 @@ def domain_colors(labels, edges=None, cmap=None) -> np.ndarray:
 
 def plot_colony(colony: Colony, *, color_by: str = "orientation", labels=None, edges=None,
                 ax: Axes | None = None, cmap=None, edgecolor="none", linewidth: float = 0.3,
-                n_arc: int = 8) -> Axes:
+                n_arc: int = 8, rasterized: bool | None = None) -> Axes:
     """Draw ``colony`` as capsules to scale and return the Axes.
 
     Parameters
@@ -115,6 +119,9 @@ def plot_colony(colony: Colony, *, color_by: str = "orientation", labels=None, e
         adjacent domains differ).
     ax : Axes to draw into; default a new Figure (not registered with pyplot).
     edgecolor, linewidth : outline of the capsules ("none" for no outline).
+    rasterized : draw the cells as an image inside vector output (PDF); default: when
+        the colony has more than ``RASTERIZE_ABOVE`` cells, which keeps PDFs of large
+        colonies small and fast to write.
     """
     if not isinstance(colony, Colony):
         raise InputError(f"colony: expected a Colony, got {type(colony).__name__}")
@@ -124,6 +131,7 @@ def plot_colony(colony: Colony, *, color_by: str = "orientation", labels=None, e
         ax = Figure(figsize=(6, 6)).add_subplot()
     verts = capsule_outlines(colony, n_arc)
     coll = PolyCollection(verts, edgecolors=edgecolor, linewidths=linewidth)
+    coll.set_rasterized(colony.n > RASTERIZE_ABOVE if rasterized is None else bool(rasterized))
     if color_by == "orientation":
         theta = np.mod(np.arctan2(colony.u[:, 1], colony.u[:, 0]), np.pi)
         coll.set_array(theta)

@@ -1,0 +1,79 @@
+"""Benchmark: order, structure, packing and domain measures, and colony drawing, at 1e4 and 1e5 cells.
+
+    python benchmarks/bench_measures.py            # 1e4 and 1e5 cells
+    python benchmarks/bench_measures.py --smoke    # tiny size, for the test suite
+
+The colony is :func:`sessile.analysis.synthetic.planted_domains` (dense aligned patches
+of about 50 cells, rod lengths 2-3 d) and the partition is the planted one; the
+silhouette is also timed on a coarse partition (16 patches per domain). Times exclude
+the first (JIT) call and are the best of ``--repeat`` runs.
+"""
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sessile.analysis.contacts import contact_network
+from sessile.analysis.domains import enclosing_radius, silhouette
+from sessile.analysis.order import domain_nematic_order, radial_nematic_order
+from sessile.analysis.packing import packing_fraction
+from sessile.analysis.structure import polar_pair_correlation, radial_distribution
+from sessile.analysis.synthetic import patches_for_cells, planted_domains
+from sessile.viz.figures import colony_figure, save_figure
+
+
+def _best(func, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        result = func()
+        times.append(time.perf_counter() - t0)
+    return min(times), result
+
+
+def run(sizes, repeat):
+    rows = []
+    for target in sizes:
+        colony, labels = planted_domains(n_side=patches_for_cells(target), patch_size=8.0, angle_noise=0.1, seed=0)
+        net = contact_network(colony)
+        coarse = labels // 16
+        cases = {
+            "S_sigma": lambda: domain_nematic_order(colony.u, labels),
+            "S_r": lambda: radial_nematic_order(colony),
+            "r_sigma": lambda: enclosing_radius(colony, labels),
+            "silhouette": lambda: silhouette(colony.u, labels, net.i, net.j),
+            "silhouette_coarse": lambda: silhouette(colony.u, coarse, net.i, net.j),
+            "g(r)": lambda: radial_distribution(colony),
+            "C2(r)": lambda: polar_pair_correlation(colony),
+            "packing": lambda: packing_fraction(colony),
+        }
+        timings = {}
+        for name, func in cases.items():
+            func()  # compile / load the numba cache
+            timings[name], _ = _best(func, repeat)
+        with tempfile.TemporaryDirectory() as tmp:
+            def draw():
+                return save_figure(colony_figure(colony), Path(tmp) / "colony")
+            timings["draw png+pdf"], _ = _best(draw, 1)
+        rows.append((colony.n, timings))
+        print(f"N = {colony.n:7d}  " + "  ".join(f"{k} = {v * 1e3:7.1f} ms" for k, v in timings.items()))
+    return rows
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--smoke", action="store_true", help="tiny size, one repeat")
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args(argv)
+    if args.smoke:
+        return run([300], 1)
+    return run([10_000, 100_000], args.repeat)
+
+
+if __name__ == "__main__":
+    np.seterr(all="ignore")
+    main()
