@@ -1,0 +1,197 @@
+"""The analysis pipeline: analyze_colony's tables against direct references, and write_outputs."""
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from reference.naive_measures import naive_enclosing_circle, naive_nematic_order, naive_silhouette
+from sessile.analysis import pipeline
+from sessile.analysis.communities import detect_communities
+from sessile.analysis.contacts import contact_network
+from sessile.analysis.pipeline import analyze_colony, representative_ct, write_outputs
+from sessile.analysis.report import consensus_image
+from sessile.analysis.similarity import consensus_matrix, consensus_order, nmi
+from sessile.analysis.summary import mean_pairwise_nmi
+from sessile.analysis.synthetic import planted_domains
+from sessile.colony import Colony
+from sessile.config import AnalysisConfig, load_config
+from sessile.errors import InputError
+
+
+@pytest.fixture(scope="module")
+def small():
+    """~90 cells in 3 x 3 small planted patches with orientation noise, analysed once."""
+    colony, labels = planted_domains(n_side=3, patch_size=5.0, angle_noise=0.12, seed=3)
+    config = AnalysisConfig(mappings=["heaviside", "signum", "linear"], ct=[0.9, 0.96], repeats=3, seed=5,
+                            bulk_margin=2.0)
+    return colony, labels, config, analyze_colony(colony, config)
+
+
+def test_planted_domains_are_recovered_by_every_mapping():
+    colony, labels = planted_domains(n_side=3, patch_size=8.0, angle_noise=0.02, seed=0)
+    res = analyze_colony(colony, AnalysisConfig(mappings=["heaviside", "signum", "linear"], ct=[0.9], repeats=3))
+    assert set(res.summary["mapping"]) == {"heaviside", "signum", "linear"}
+    assert (res.summary["n_domains_mean"] == 9).all()
+    assert (res.summary["S_sigma_mean"] > 0.99).all()
+    assert (res.summary["nmi_mean"] == 1.0).all()
+    for (_, _), parts in res.partitions.items():
+        for p in parts:
+            assert nmi(p.membership, labels) == pytest.approx(1.0)
+
+
+def test_domains_table_is_long_form_with_every_cell_mapping_ct_and_repeat(small):
+    colony, _, config, res = small
+    d = res.domains
+    assert list(d.columns[:6]) == ["mapping", "ct", "repeat", "seed", "id", "domain"]
+    assert len(d) == colony.n * 3 * 2 * 3
+    for (mapping, ct), parts in res.partitions.items():
+        for p in parts:
+            rows = d[(d["mapping"] == mapping) & (d["ct"] == ct) & (d["repeat"] == p.repeat)]
+            np.testing.assert_array_equal(rows["id"].to_numpy(), colony.id)
+            np.testing.assert_array_equal(rows["domain"].to_numpy(), p.membership)
+            assert (rows["seed"] == config.seed + p.repeat).all()
+
+
+def test_partitions_are_those_of_detect_communities_on_one_network(small):
+    colony, _, config, res = small
+    net = contact_network(colony, config.contact_distance)
+    for (mapping, ct), parts in res.partitions.items():
+        direct = detect_communities(net, mapping, ct, repeats=config.repeats, seed=config.seed)
+        for a, b in zip(parts, direct):
+            np.testing.assert_array_equal(a.membership, b.membership)
+            assert a.quality == pytest.approx(b.quality)
+
+
+def test_repeat_measures_match_naive_references(small):
+    colony, _, _, res = small
+    net = res.network
+    assert len(res.repeats) == 3 * 2 * 3
+    for row in res.repeats.itertuples():
+        m = res.partitions[(row.mapping, row.ct)][row.repeat].membership
+        doms = np.unique(m)
+        sizes = np.array([np.sum(m == k) for k in doms])
+        assert row.n_domains == len(doms)
+        assert row.domain_size == pytest.approx(colony.n / len(doms))
+        s_each = np.array([naive_nematic_order(colony.u[m == k]) for k in doms])
+        assert row.S_sigma == pytest.approx(np.sum(sizes * s_each) / sizes.sum(), abs=1e-9)
+        assert max(sizes) <= 40
+        radii = np.array([naive_enclosing_circle(colony.x[m == k])[2] for k in doms])
+        assert row.r_sigma == pytest.approx(np.sum(sizes * radii) / sizes.sum(), rel=1e-7)
+        c, _ = naive_silhouette(colony.u, m, net.i, net.j)
+        assert row.silhouette == pytest.approx(c, abs=1e-9)
+
+
+def test_summary_aggregates_repeats_and_adds_colony_columns(small):
+    colony, _, _, res = small
+    s = res.summary
+    assert len(s) == 6
+    for row in s.itertuples():
+        reps = res.repeats[(res.repeats["mapping"] == row.mapping) & (res.repeats["ct"] == row.ct)]
+        for col in ("n_domains", "domain_size", "r_sigma", "S_sigma", "silhouette", "quality"):
+            assert getattr(row, f"{col}_mean") == pytest.approx(reps[col].mean())
+            assert getattr(row, f"{col}_std") == pytest.approx(reps[col].std(ddof=0), abs=1e-12)
+        parts = res.partitions[(row.mapping, row.ct)]
+        pairs = [nmi(a.membership, b.membership) for a, b in itertools.combinations(parts, 2)]
+        assert row.nmi_mean == pytest.approx(np.mean(pairs))
+    assert (s["N"] == colony.n).all()
+    assert s["contact_number_mean"].iloc[0] == pytest.approx(2 * res.network.n_edges / colony.n)
+    assert s["S"].iloc[0] == pytest.approx(naive_nematic_order(colony.u))
+    assert (s["bulk_margin"] == 2.0).all() and s["n_bulk"].iloc[0] == res.measures.contacts.bulk.sum() > 0
+    assert np.isfinite(s["C2_zero_crossing"].iloc[0])
+    assert s["C2_zero_crossing"].iloc[0] == res.measures.pair_correlation.zero_crossing
+    heav = s[s["mapping"] == "heaviside"]
+    assert (heav["algorithm"] == "components").all() and (heav["n_domains_std"] == 0).all()
+
+
+def test_mean_pairwise_nmi_equals_mean_of_similarity_nmi():
+    rng = np.random.default_rng(0)
+    n = 500
+    parts = [rng.integers(0, 6, n), rng.integers(0, 300, n), np.zeros(n, int), np.zeros(n, int) + 7]
+    base = rng.integers(0, 40, n)
+    parts += [base, base.copy(), (base + 3) % 40, np.where(rng.random(n) < 0.1, 0, base)]
+    expected = np.mean([nmi(a, b) for a, b in itertools.combinations(parts, 2)])
+    assert mean_pairwise_nmi(parts) == pytest.approx(expected, rel=1e-12)
+    assert mean_pairwise_nmi(parts[:1]) != mean_pairwise_nmi(parts[:1])  # NaN for one partition
+    assert mean_pairwise_nmi([np.zeros(4, int), np.zeros(4, int)]) == 1.0
+
+
+def test_network_is_built_once_per_colony(small, monkeypatch):
+    colony, _, config, _ = small
+    calls = []
+    real = pipeline.contact_network
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "contact_network", counting)
+    analyze_colony(colony, config)
+    assert len(calls) == 1
+
+
+def test_consensus_image_is_the_ordered_matrix_or_its_block_means():
+    rng = np.random.default_rng(1)
+    parts = [rng.integers(0, 5, 37) for _ in range(4)]
+    matrix = consensus_matrix(parts)
+    order = consensus_order(matrix)
+    dense = matrix.toarray()[np.ix_(order, order)]
+    np.testing.assert_allclose(consensus_image(matrix, order, max_size=100), dense)
+    image = consensus_image(matrix, order, max_size=5)
+    block = np.arange(37) * 5 // 37
+    expected = np.array([[dense[np.ix_(block == a, block == b)].mean() for b in range(5)] for a in range(5)])
+    np.testing.assert_allclose(image, expected)
+
+
+def test_representative_ct_prefers_096():
+    assert representative_ct([0.5, 0.96, 0.99]) == 0.96
+    assert representative_ct([0.7, 0.8]) == 0.7
+
+
+def test_bad_input_raises_input_error():
+    colony, _ = planted_domains(n_side=2, patch_size=4.0, seed=0)
+    with pytest.raises(InputError, match="mapping: unknown mapping 'nope'"):
+        analyze_colony(colony, AnalysisConfig(mappings=["nope"]))
+    x = colony.x.copy()
+    x[2, 1] = np.nan
+    with pytest.raises(InputError, match=r"Colony.x: non-finite value at cell index 2"):
+        analyze_colony(Colony(x=x, u=colony.u, length=colony.length))
+    with pytest.raises(InputError, match="no cells"):
+        analyze_colony(colony.subset(np.zeros(colony.n, bool)))
+    with pytest.raises(InputError, match="config"):
+        analyze_colony(colony, {"ct": [0.9]})
+
+
+def test_isolated_cells_and_no_contacts_are_analysed():
+    colony = Colony(x=[[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]], u=[[1, 0], [0, 1], [1, 1]], length=[3.0, 3.0, 2.0])
+    res = analyze_colony(colony, AnalysisConfig(mappings=["linear", "heaviside"], ct=[0.9], repeats=2))
+    assert res.network.n_edges == 0
+    assert (res.summary["n_domains_mean"] == 3).all()
+    assert (res.summary["silhouette_mean"] == -1).all()  # singleton domains (MODEL-NOTES)
+
+
+def test_write_outputs_writes_tables_config_and_figures(small, tmp_path):
+    colony, _, config, res = small
+    paths = write_outputs(res, tmp_path / "out")
+    out = tmp_path / "out"
+    domains = pd.read_csv(out / "domains.csv")
+    assert len(domains) == len(res.domains) and {"mapping", "ct", "repeat", "id", "domain"} <= set(domains)
+    summary = pd.read_csv(out / "summary.csv")
+    pd.testing.assert_frame_equal(summary, res.summary.reset_index(drop=True), check_dtype=False,
+                                  check_categorical=False)
+    reread = load_config(out / "config.toml").analysis
+    assert reread.mappings == ["heaviside", "signum", "linear"] and reread.ct == [0.9, 0.96]
+    assert reread.repeats == 3 and reread.seed == 5 and reread.bulk_margin == 2.0
+    figures = {p.name for p in paths if p.parent.name == "figures"}
+    stems = ["colony_orientation", "g_r", "c2_r", "s_r", "eta_r", "contact_angle", "summary_S_sigma",
+             "summary_silhouette", "summary_domain_size"]
+    stems += [f"{kind}_{m}_ct0.96" for kind in ("colony_domains", "consensus")
+              for m in ("heaviside", "signum", "linear")]
+    for stem in stems:
+        assert {f"{stem}.png", f"{stem}.pdf"} <= figures, stem
+        assert (out / "figures" / f"{stem}.png").stat().st_size > 1000
+    run = json.loads((out / "run.json").read_text())
+    assert run["representative_ct"] == 0.96 and "detection" in run["timings_s"]
