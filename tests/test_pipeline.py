@@ -27,7 +27,7 @@ def small():
     """~90 cells in 3 x 3 small planted patches with orientation noise, analysed once."""
     colony, labels = planted_domains(n_side=3, patch_size=5.0, angle_noise=0.12, seed=3)
     config = AnalysisConfig(mappings=["heaviside", "signum", "linear"], ct=[0.9, 0.96], repeats=3, seed=5,
-                            bulk_margin=2.0)
+                            bulk_margin=4.0)
     return colony, labels, config, analyze_colony(colony, config)
 
 
@@ -100,7 +100,7 @@ def test_summary_aggregates_repeats_and_adds_colony_columns(small):
     assert (s["N"] == colony.n).all()
     assert s["contact_number_mean"].iloc[0] == pytest.approx(2 * res.network.n_edges / colony.n)
     assert s["S"].iloc[0] == pytest.approx(naive_nematic_order(colony.u))
-    assert (s["bulk_margin"] == 2.0).all() and s["n_bulk"].iloc[0] == res.measures.contacts.bulk.sum() > 0
+    assert (s["bulk_margin"] == 4.0).all() and s["n_bulk"].iloc[0] == res.measures.contacts.bulk.sum() > 0
     assert np.isfinite(s["C2_zero_crossing"].iloc[0])
     assert s["C2_zero_crossing"].iloc[0] == res.measures.pair_correlation.zero_crossing
     heav = s[s["mapping"] == "heaviside"]
@@ -184,7 +184,7 @@ def test_write_outputs_writes_tables_config_and_figures(small, tmp_path):
                                   check_categorical=False)
     reread = load_config(out / "config.toml").analysis
     assert reread.mappings == ["heaviside", "signum", "linear"] and reread.ct == [0.9, 0.96]
-    assert reread.repeats == 3 and reread.seed == 5 and reread.bulk_margin == 2.0
+    assert reread.repeats == 3 and reread.seed == 5 and reread.bulk_margin == 4.0
     figures = {p.name for p in paths if p.parent.name == "figures"}
     stems = ["colony_orientation", "g_r", "c2_r", "s_r", "eta_r", "contact_angle", "summary_S_sigma",
              "summary_silhouette", "summary_domain_size"]
