@@ -31,7 +31,7 @@ class CPUBackend:
                     float(physics.damping_tangential), float(physics.friction_cell))
         self.drag = float(physics.drag)
         self._buffer = np.zeros((self.nchunks, 0, 3))
-        self._dilation = (0.0, 0.0, 1.0)  # centre and scale of the affine skin test
+        self._centre = (0.0, 0.0)  # centre of the dilation in the skin test (centroid at the last build)
         self.rebuilds = 0
 
     # ------------------------------------------------------------------ list
@@ -50,7 +50,7 @@ class CPUBackend:
                 break
             state.grow_neighbour_rows(int(largest * 1.25) + 1)
         centre = state.pos[:n].mean(axis=0)
-        self._dilation = (float(centre[0]), float(centre[1]), 1.0)
+        self._centre = (float(centre[0]), float(centre[1]))
         self.rebuilds += 1
 
     # ------------------------------------------------------------------ step
@@ -62,10 +62,9 @@ class CPUBackend:
     def step(self, state: EngineState, dt: float, growth: float) -> StepReport:
         s = state
         n = s.n
-        max_move, scale, finite = kernels.drift(n, dt, growth, s.pos, s.theta, s.axis, s.vel, s.omega, s.force,
-                                                s.torque, s.mass, s.inertia, s.length, s.half, s.ref_ends,
-                                                self.body, self._dilation)
-        self._dilation = (self._dilation[0], self._dilation[1], scale)
+        max_move, finite = kernels.drift(n, self.nchunks, dt, growth, s.pos, s.theta, s.axis, s.vel, s.omega,
+                                         s.force, s.torque, s.mass, s.inertia, s.length, s.half, s.ref_ends,
+                                         self.body, self._centre)
         rebuilt = False
         if finite and max_move > 0.5 * self.skin:
             self.rebuild(s, sort=False)

@@ -44,84 +44,87 @@ def _point_segment_distance(px, py, ax, ay, bx, by):
 
 
 @njit(parallel=True, cache=True)
-def drift(n, dt, growth, pos, theta, axis, vel, omega, force, torque, mass_, inertia, length, half,
-          ref_ends, body, dilation):
+def drift(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, mass_, inertia, length, half,
+          ref_ends, body, centre):
     """First half of a velocity-Verlet step, then growth (eq 3.11).
 
     v += dt/2 F/m, omega += dt/2 T/I, x += dt v, theta += dt omega, l *= growth,
     and mass, inertia and half-length follow l. ``body = (diameter, density)``.
 
-    Returns ``(max_move, scale, finite)``. ``max_move`` is the largest distance of
-    a rod's axis end from its reference segment (the segment at the last list
-    build, dilated by ``dilation = (cx, cy, lam)`` about (cx, cy)); it is exact,
-    because the distance to a segment is convex along a segment, and it is taken
-    as the smaller of the values for lam and for 1. Any common lam >= 1 is valid
-    for the Verlet criterion, since dilation only moves rods apart; a growing
-    colony expands almost affinely, so this spares most rebuilds. ``scale`` is the
-    measured expansion since the build (rms distance of centres from (cx, cy) now
-    over then), the caller's next lam. ``finite`` says whether all positions are
-    finite.
+    Returns ``(max_move, finite)``. ``max_move`` is the largest distance of a
+    rod's axis end from its reference segment, the segment at the last list
+    build dilated by lam about ``centre``; it is exact, because the distance to
+    a segment is convex along a segment. lam >= 1 is the measured expansion since
+    the build (rms distance of the centres from ``centre``, now over then, and 1
+    if the colony shrank). Any common lam >= 1 is valid for the Verlet criterion,
+    since a dilation only moves rods apart; a growing colony expands almost
+    affinely, so measuring motion against the dilated reference spares most
+    rebuilds.
+    ``finite`` says whether all positions are finite.
     """
     diameter, density = body
-    cx, cy, lam = dilation
-    moves = np.zeros(n)
-    moves_affine = np.zeros(n)
-    r2_now = np.zeros(n)
-    r2_ref = np.zeros(n)
-    bad = np.zeros(n, dtype=np.bool_)
-    for i in prange(n):
-        vx = vel[i, 0] + 0.5 * dt * force[i, 0] / mass_[i]
-        vy = vel[i, 1] + 0.5 * dt * force[i, 1] / mass_[i]
-        w = omega[i] + 0.5 * dt * torque[i] / inertia[i]
-        vel[i, 0] = vx
-        vel[i, 1] = vy
-        omega[i] = w
-        x = pos[i, 0] + dt * vx
-        y = pos[i, 1] + dt * vy
-        th = theta[i] + dt * w
-        pos[i, 0] = x
-        pos[i, 1] = y
-        theta[i] = th
-        ux = math.cos(th)
-        uy = math.sin(th)
-        axis[i, 0] = ux
-        axis[i, 1] = uy
-        ll = length[i] * growth
-        length[i] = ll
-        h = 0.5 * (ll - diameter)
-        half[i] = h
-        mass_[i] = mass(ll, diameter, density)
-        inertia[i] = inertia_perp(ll, diameter, density)
-        a = ref_ends[i]
-        m1 = _point_segment_distance(x - h * ux, y - h * uy, a[0], a[1], a[2], a[3])
-        m2 = _point_segment_distance(x + h * ux, y + h * uy, a[0], a[1], a[2], a[3])
-        moves[i] = max(m1, m2)
-        ax = cx + lam * (a[0] - cx)
-        ay = cy + lam * (a[1] - cy)
-        bx = cx + lam * (a[2] - cx)
-        by = cy + lam * (a[3] - cy)
-        m1 = _point_segment_distance(x - h * ux, y - h * uy, ax, ay, bx, by)
-        m2 = _point_segment_distance(x + h * ux, y + h * uy, ax, ay, bx, by)
-        moves_affine[i] = max(m1, m2)
-        r2_now[i] = (x - cx) ** 2 + (y - cy) ** 2
-        r2_ref[i] = (0.5 * (a[0] + a[2]) - cx) ** 2 + (0.5 * (a[1] + a[3]) - cy) ** 2
-        bad[i] = not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th))
-    max_move = 0.0
-    max_affine = 0.0
+    cx, cy = centre
+    sums = np.zeros((nchunks, 3))
+    for c in prange(nchunks):
+        r2_now = 0.0
+        r2_ref = 0.0
+        bad = 0.0
+        for i in range(c * n // nchunks, (c + 1) * n // nchunks):
+            vx = vel[i, 0] + 0.5 * dt * force[i, 0] / mass_[i]
+            vy = vel[i, 1] + 0.5 * dt * force[i, 1] / mass_[i]
+            w = omega[i] + 0.5 * dt * torque[i] / inertia[i]
+            vel[i, 0] = vx
+            vel[i, 1] = vy
+            omega[i] = w
+            x = pos[i, 0] + dt * vx
+            y = pos[i, 1] + dt * vy
+            th = theta[i] + dt * w
+            pos[i, 0] = x
+            pos[i, 1] = y
+            theta[i] = th
+            axis[i, 0] = math.cos(th)
+            axis[i, 1] = math.sin(th)
+            ll = length[i] * growth
+            length[i] = ll
+            half[i] = 0.5 * (ll - diameter)
+            mass_[i] = mass(ll, diameter, density)
+            inertia[i] = inertia_perp(ll, diameter, density)
+            r2_now += (x - cx) ** 2 + (y - cy) ** 2
+            r2_ref += (0.5 * (ref_ends[i, 0] + ref_ends[i, 2]) - cx) ** 2 + \
+                (0.5 * (ref_ends[i, 1] + ref_ends[i, 3]) - cy) ** 2
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+                bad = 1.0
+        sums[c, 0] = r2_now
+        sums[c, 1] = r2_ref
+        sums[c, 2] = bad
     sum_now = 0.0
     sum_ref = 0.0
     finite = True
-    for i in range(n):
-        max_move = max(max_move, moves[i])
-        max_affine = max(max_affine, moves_affine[i])
-        sum_now += r2_now[i]
-        sum_ref += r2_ref[i]
-        if bad[i]:
+    for c in range(nchunks):
+        sum_now += sums[c, 0]
+        sum_ref += sums[c, 1]
+        if sums[c, 2] > 0.0:
             finite = False
-    scale = 1.0
+    lam = 1.0
     if sum_ref > 0.0 and sum_now > sum_ref:
-        scale = math.sqrt(sum_now / sum_ref)
-    return min(max_move, max_affine), scale, finite
+        lam = math.sqrt(sum_now / sum_ref)
+    moves = np.zeros(nchunks)
+    for c in prange(nchunks):
+        largest = 0.0
+        for i in range(c * n // nchunks, (c + 1) * n // nchunks):
+            h = half[i]
+            e1x = pos[i, 0] - h * axis[i, 0]
+            e1y = pos[i, 1] - h * axis[i, 1]
+            e2x = pos[i, 0] + h * axis[i, 0]
+            e2y = pos[i, 1] + h * axis[i, 1]
+            a0 = cx + lam * (ref_ends[i, 0] - cx)
+            a1 = cy + lam * (ref_ends[i, 1] - cy)
+            a2 = cx + lam * (ref_ends[i, 2] - cx)
+            a3 = cy + lam * (ref_ends[i, 3] - cy)
+            largest = max(largest, _point_segment_distance(e1x, e1y, a0, a1, a2, a3),
+                          _point_segment_distance(e2x, e2y, a0, a1, a2, a3))
+        moves[c] = largest
+    return moves.max(), finite
 
 
 @njit(parallel=True, cache=True)
@@ -263,8 +266,8 @@ def build_neighbours(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_end
     """Fill the Verlet list from a cell list; record the reference axis segments.
 
     A pair enters the list when the closest-approach distance of the two axis
-    segments is below d + skin. Bins have side 2 max(h) + d + skin, so every such
-    pair lies in adjacent bins. Rows that would exceed the capacity of ``nbr``
+    segments is below d + skin. Bins have side (2 max(h) + d + skin)/2, so every
+    such pair lies within two bins of each other. Rows that would exceed the capacity of ``nbr``
     are truncated, but ``nbr_count`` holds the true count; the function returns
     the largest count, and the caller must grow ``nbr`` and rebuild when it
     exceeds ``nbr.shape[1]``.
@@ -273,7 +276,7 @@ def build_neighbours(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_end
     for i in range(n):
         hmax = max(hmax, half[i])
     cutoff = diameter + skin
-    width = 2.0 * hmax + cutoff
+    width = 0.5 * (2.0 * hmax + cutoff)  # half-width bins, 5 x 5 stencil: ~30 % fewer candidates than 3 x 3
     cell, start, order, nx, ny, xmin, ymin = _grid(n, pos, width)
     capacity = nbr.shape[1]
     for i in prange(n):
@@ -282,8 +285,8 @@ def build_neighbours(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_end
         count = 0
         xi = pos[i, 0]
         yi = pos[i, 1]
-        for gx in range(max(ci - 1, 0), min(ci + 2, nx)):
-            for gy in range(max(cj - 1, 0), min(cj + 2, ny)):
+        for gx in range(max(ci - 2, 0), min(ci + 3, nx)):
+            for gy in range(max(cj - 2, 0), min(cj + 3, ny)):
                 g = gx * ny + gy
                 for q in range(start[g], start[g + 1]):
                     j = order[q]

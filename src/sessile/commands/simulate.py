@@ -1,0 +1,71 @@
+"""``sessile simulate``: grow a colony and write its trajectory."""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from ..config import load_config
+from ..errors import InputError
+
+log = logging.getLogger(__name__)
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("simulate")
+    def simulate(
+        config: Optional[Path] = typer.Argument(None, help="TOML configuration; defaults of thesis §2.3 if left out"),
+        out: Path = typer.Option(Path("run.h5"), "--out", "-o", help="trajectory file to write"),
+        until_cells: Optional[int] = typer.Option(None, "--until-cells", help="stop at this many cells"),
+        until_time: Optional[float] = typer.Option(None, "--until-time", help="stop at this simulated time"),
+        steps: Optional[int] = typer.Option(None, "--steps", help="stop after this many steps"),
+        seed: Optional[int] = typer.Option(None, "--seed", help="random seed (run.seed)"),
+        frame_interval: Optional[float] = typer.Option(None, "--frame-interval",
+                                                       help="simulated time between frames"),
+        threads: Optional[int] = typer.Option(None, "--threads", help="numba threads"),
+        resume: Optional[Path] = typer.Option(None, "--resume", help="continue this trajectory from its last frame"),
+        analyze: Optional[Path] = typer.Option(None, "--analyze",
+                                               help="also analyse the last frame's microdomains into this folder"),
+        quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
+    ) -> None:
+        """Grow a 2D colony with the Volfson model and write an HDF5 trajectory."""
+        from ..simulation import Simulation, TrajectoryOutput
+
+        if resume is not None:
+            if config is not None or seed is not None or frame_interval is not None:
+                raise InputError("--resume continues with the run's stored config; "
+                                 "do not pass a config file, --seed or --frame-interval")
+            sim = Simulation.resume(resume, threads=threads)
+            path = resume
+            run = sim.config.run
+            sim.attach(TrajectoryOutput(path, interval=run.frame_interval, resume=True))
+        else:
+            overrides: dict = {"run": {}}
+            if seed is not None:
+                overrides["run"]["seed"] = seed
+            if frame_interval is not None:
+                overrides["run"]["frame_interval"] = frame_interval
+            if threads is not None:
+                overrides["run"]["threads"] = threads
+            if until_cells is not None or until_time is not None or steps is not None:
+                overrides["run"].update(until_cells=until_cells, until_time=until_time, max_steps=steps)
+            cfg = load_config(config, overrides)
+            sim = Simulation(cfg)
+            path = out
+            run = cfg.run
+            sim.attach(TrajectoryOutput(path, interval=run.frame_interval))
+        target = dict(until_cells=until_cells, until_time=until_time, steps=steps)
+        if all(v is None for v in target.values()):
+            target = dict(until_cells=run.until_cells, until_time=run.until_time, steps=run.max_steps)
+        if all(v is None for v in target.values()):
+            raise InputError("no stopping condition: give --until-cells, --until-time or --steps "
+                             "(or run.until_cells / run.until_time / run.max_steps in the config)")
+        sim.run(**target, progress=False if quiet else None)
+        typer.echo(f"{path}: N = {sim.n} cells at t = {sim.t:.4g} (step {sim.step}); "
+                   f"{sim.particle_steps / max(sim.wall_time, 1e-9):.3g} particle-steps/s")
+        if analyze is not None:
+            from .analyze import analyze_file
+
+            analyze_file(path, analyze, frame=-1, config=sim.config.analysis, quiet=quiet)
