@@ -1,0 +1,436 @@
+"""HDF5 trajectory: an append-only, crash-safe record of a colony run.
+
+Layout (see ``docs/file-format.md``): per-cell arrays of all frames are concatenated
+row-wise in ``/cells/<field>`` (and ``/extra/<name>``); frame ``k`` owns rows
+``cell_offset[k] : cell_offset[k] + n[k]``. ``/frames/<field>`` is the per-frame index and
+``/frames/committed[0]`` the number of complete frames. Only data below the committed
+counts is valid; anything beyond is a partial write and is ignored.
+
+Crash safety comes from HDF5 SWMR (single writer, multiple readers): every dataset is
+created before SWMR mode is switched on, after which the writer only resizes and writes
+existing datasets, and the HDF5 library orders its metadata flushes so that the file on
+disk is always consistent. A frame is written, flushed, and only then committed by writing
+the counter (and flushing again). A file being created or rewritten lives at
+``<path>.partial`` until SWMR mode is on, so a kill never leaves a half-made file at
+``<path>``.
+"""
+from __future__ import annotations
+
+import datetime
+import json
+import logging
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .. import __version__
+from ..colony import Colony
+from ..errors import InputError
+
+__all__ = ["TrajectoryWriter", "Trajectory", "write_colony", "read_colony", "FORMAT_NAME", "FORMAT_VERSION"]
+
+log = logging.getLogger(__name__)
+
+FORMAT_NAME = "sessile-trajectory"
+FORMAT_VERSION = 1
+
+# (name, dtype, trailing shape as a function of dim)
+_CELL_FIELDS = (
+    ("id", "i8", lambda d: ()), ("parent", "i8", lambda d: ()), ("x", "f8", lambda d: (d,)),
+    ("u", "f8", lambda d: (d,)), ("length", "f8", lambda d: ()), ("l_split", "f8", lambda d: ()),
+    ("v", "f8", lambda d: (d,)), ("omega", "f8", lambda d: (1 if d == 2 else 3,)),
+    ("birth_time", "f8", lambda d: ()),
+)
+_FRAME_FIELDS = (("t", "f8"), ("step", "i8"), ("cell_offset", "i8"), ("n", "i8"), ("lineage_rows", "i8"),
+                 ("division_rows", "i8"), ("state_offset", "i8"), ("state_size", "i8"))
+_TABLES = {"lineage": (("id", "i8"), ("parent", "i8"), ("birth_time", "f8")),
+           "divisions": (("id", "i8"), ("division_time", "f8"))}
+_COPY_BLOCK = 1 << 20  # rows per slice when copying a file on resume
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"state: {type(obj).__name__} is not JSON-serialisable")
+
+
+def _chunk_rows(dtype, trailing: tuple) -> int:
+    row_bytes = np.dtype(dtype).itemsize * int(np.prod(trailing, dtype=np.int64))
+    return max(256, (64 * 1024) // max(row_bytes, 1))
+
+
+def _append(ds: h5py.Dataset, start: int, data: np.ndarray) -> int:
+    """Write ``data`` at rows ``start:``, growing (never shrinking) the dataset; returns the new end."""
+    end = start + len(data)
+    if ds.shape[0] < end:
+        ds.resize(end, axis=0)
+    if len(data):
+        ds[start:end] = data
+    return end
+
+
+class TrajectoryWriter:
+    """Append frames of a colony run to an HDF5 trajectory, committing each one crash-safely.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file.
+    config_json : str
+        The resolved configuration, stored as the ``config_json`` file attribute.
+    dim : int
+        Spatial dimension, 2 or 3.
+    resume : bool
+        False: create the file (an existing one is replaced). True: continue an existing
+        sessile trajectory; everything after its last complete frame is discarded. The file is
+        rewritten to ``<path>.partial`` and atomically renamed, so a kill during the resume
+        leaves the original intact.
+    attrs : dict, optional
+        Extra file attributes (e.g. ``source`` for imported colonies).
+
+    The set of ``extra`` arrays is fixed by the first frame written to the file (HDF5 SWMR
+    cannot create datasets later); each later frame must give the same names.
+    """
+
+    def __init__(self, path, *, config_json: str, dim: int, resume: bool = False, attrs: dict | None = None):
+        if dim not in (2, 3):
+            raise InputError(f"dim: must be 2 or 3, got {dim!r}")
+        self.path = Path(path)
+        self.dim = int(dim)
+        self._tmp = self.path.with_name(self.path.name + ".partial")
+        self._pending = {name: [] for name in _TABLES}
+        self._cursor = {"cells": 0, "lineage": 0, "divisions": 0, "state": 0}
+        self._extra_spec: dict[str, tuple] | None = None
+        self._renamed = False
+        self.last_frame = -1
+        root_attrs = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "sessile_version": __version__,
+                      "dim": self.dim, "config_json": str(config_json),
+                      "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+        root_attrs.update(attrs or {})
+        if resume:
+            self._resume(root_attrs)
+        else:
+            self.path.unlink(missing_ok=True)
+            self._file = h5py.File(self._tmp, "w", libver="latest")
+            self._file.attrs.update(root_attrs)
+
+    # ------------------------------------------------------------------ setup
+    def _create_datasets(self, extra_spec: dict[str, tuple], diameter: float) -> None:
+        f = self._file
+        f.attrs["diameter"] = float(diameter)
+        for name, dtype, trailing in _CELL_FIELDS:
+            shp = trailing(self.dim)
+            f.create_dataset(f"cells/{name}", shape=(0, *shp), maxshape=(None, *shp), dtype=dtype,
+                             chunks=(_chunk_rows(dtype, shp), *shp))
+        for name, (dtype, shp) in extra_spec.items():
+            f.create_dataset(f"extra/{name}", shape=(0, *shp), maxshape=(None, *shp), dtype=dtype,
+                             chunks=(_chunk_rows(dtype, shp), *shp))
+        f.require_group("extra")
+        for name, dtype in _FRAME_FIELDS:
+            f.create_dataset(f"frames/{name}", shape=(0,), maxshape=(None,), dtype=dtype, chunks=(1024,))
+        f.create_dataset("frames/committed", data=np.zeros(1, dtype=np.int64))
+        for table, cols in _TABLES.items():
+            for name, dtype in cols:
+                f.create_dataset(f"{table}/{name}", shape=(0,), maxshape=(None,), dtype=dtype, chunks=(4096,))
+        f.create_dataset("state/json", shape=(0,), maxshape=(None,), dtype="u1", chunks=(65536,))
+        self._extra_spec = dict(extra_spec)
+        f.flush()
+        f.swmr_mode = True  # from here on: no new objects or attributes, only resize/write
+
+    def _resume(self, root_attrs: dict) -> None:
+        with Trajectory(self.path) as old:
+            if old.dim != self.dim:
+                raise InputError(f"{self.path}: cannot resume a {old.dim}D trajectory with dim={self.dim}")
+            keep = {k: v for k, v in old.attrs.items() if k in ("created", "source")}
+            n_frames = len(old)
+            self._file = h5py.File(self._tmp, "w", libver="latest")
+            self._file.attrs.update({**root_attrs, **keep})
+            self._create_datasets(old.extra_spec, old.diameter)
+            if n_frames:
+                self._copy_committed(old)
+        self._commit(n_frames)
+        self.last_frame = n_frames - 1
+        os.replace(self._tmp, self.path)
+        self._renamed = True
+        log.info("resuming %s after frame %d", self.path, self.last_frame)
+
+    def _copy_committed(self, old: "Trajectory") -> None:
+        f, g = self._file, old._file
+        last = {name: old._index[name][-1] for name, _ in _FRAME_FIELDS}
+        limits = {"cells": last["cell_offset"] + last["n"], "lineage": last["lineage_rows"],
+                  "divisions": last["division_rows"], "state": last["state_offset"] + last["state_size"]}
+        groups = {"cells": [n for n, *_ in _CELL_FIELDS], "extra": list(old.extra_spec),
+                  "lineage": [n for n, _ in _TABLES["lineage"]], "divisions": [n for n, _ in _TABLES["divisions"]],
+                  "state": ["json"]}
+        for group, names in groups.items():
+            stop = int(limits["cells" if group == "extra" else group])
+            for name in names:
+                src, dst = g[f"{group}/{name}"], f[f"{group}/{name}"]
+                for start in range(0, stop, _COPY_BLOCK):
+                    _append(dst, start, src[start:min(stop, start + _COPY_BLOCK)])
+        for name, _ in _FRAME_FIELDS:
+            _append(f[f"frames/{name}"], 0, old._index[name])
+        self._cursor = {k: int(v) for k, v in limits.items()}
+        f.flush()
+
+    def _commit(self, n_frames: int) -> None:
+        self._file.flush()
+        self._file["frames/committed"][0] = n_frames
+        self._file.flush()
+
+    # ------------------------------------------------------------------ public API
+    def add_lineage(self, id, parent, birth_time) -> None:
+        """Queue lineage rows for cells born (seeds included): ids, parent ids (-1 for seeds),
+        birth times [sqrt(d/g)]. Written with the next frame."""
+        self._queue("lineage", id, parent, birth_time)
+
+    def add_divisions(self, id, division_time) -> None:
+        """Queue division rows: ids of cells that divided and the time [sqrt(d/g)] they did."""
+        self._queue("divisions", id, division_time)
+
+    def _queue(self, table: str, *columns) -> None:
+        cols = _TABLES[table]
+        arrays = [np.atleast_1d(np.asarray(c, dtype=dt)) for c, (_, dt) in zip(columns, cols)]
+        if any(a.ndim != 1 or a.shape != arrays[0].shape for a in arrays):
+            shapes = ", ".join(f"{n}={a.shape}" for a, (n, _) in zip(arrays, cols))
+            raise ValueError(f"{table}: columns must be 1-D of equal length, got {shapes}")
+        self._pending[table].append(arrays)
+
+    def append_frame(self, colony: Colony, *, extra: dict[str, np.ndarray] | None = None,
+                     state: dict | None = None) -> int:
+        """Write pending lineage/division rows and one frame, then commit; returns the frame index.
+
+        ``extra`` holds per-cell arrays with N rows (e.g. ``force`` (N, dim)); ``state`` is a
+        JSON-able dict (RNG state, next id, ...) returned unchanged by :meth:`Trajectory.state`.
+        """
+        if colony.dim != self.dim:
+            raise ValueError(f"colony: dim {colony.dim} does not match the trajectory's dim {self.dim}")
+        extra = {k: np.asarray(v) for k, v in (extra or {}).items()}
+        for name, arr in extra.items():
+            if arr.ndim == 0 or arr.shape[0] != colony.n:
+                raise ValueError(f"extra[{name!r}]: expected {colony.n} rows, got shape {arr.shape}")
+        spec = {k: (v.dtype.str, v.shape[1:]) for k, v in extra.items()}
+        if self._extra_spec is None:
+            self._create_datasets(spec, colony.diameter)
+        elif set(spec) != set(self._extra_spec):
+            raise ValueError(f"extra: this file stores {sorted(self._extra_spec)}, got {sorted(spec)} "
+                             "(the set of extra arrays is fixed by the first frame)")
+        if not self._renamed:
+            os.replace(self._tmp, self.path)
+            self._renamed = True
+        f, cur = self._file, dict(self._cursor)
+        for table, cols in _TABLES.items():
+            if self._pending[table]:
+                start = cur[table]
+                for i, (name, _) in enumerate(cols):
+                    data = np.concatenate([row[i] for row in self._pending[table]])
+                    cur[table] = _append(f[f"{table}/{name}"], start, data)
+        state_bytes = np.frombuffer(json.dumps(state or {}, default=_json_default).encode(), dtype=np.uint8)
+        state_offset = cur["state"]
+        cur["state"] = _append(f["state/json"], state_offset, state_bytes)
+        start = cur["cells"]
+        for name, _, _ in _CELL_FIELDS:
+            _append(f[f"cells/{name}"], start, getattr(colony, name))
+        for name, arr in extra.items():
+            _append(f[f"extra/{name}"], start, arr.astype(self._extra_spec[name][0], copy=False)
+                    .reshape((colony.n, *self._extra_spec[name][1])))
+        cur["cells"] = start + colony.n
+        k = self.last_frame + 1
+        row = {"t": colony.t, "step": colony.step, "cell_offset": start, "n": colony.n,
+               "lineage_rows": cur["lineage"], "division_rows": cur["divisions"],
+               "state_offset": state_offset, "state_size": len(state_bytes)}
+        for name, dtype in _FRAME_FIELDS:
+            _append(f[f"frames/{name}"], k, np.array([row[name]], dtype=dtype))
+        self._commit(k + 1)
+        self._cursor = cur
+        self._pending = {name: [] for name in _TABLES}
+        self.last_frame = k
+        return k
+
+    def close(self) -> None:
+        """Flush and close. A file with no frame yet is still left as a valid, empty trajectory."""
+        f = getattr(self, "_file", None)
+        if f is None or not f.id.valid:
+            return
+        if self._extra_spec is None:
+            self._create_datasets({}, 1.0)
+        if not self._renamed:
+            os.replace(self._tmp, self.path)
+            self._renamed = True
+        f.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class Trajectory:
+    """Read a sessile trajectory (also while a writer is still appending to it).
+
+    ``len(traj)`` is the number of complete frames; partially written data is never returned.
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise InputError(f"{self.path}: file not found")
+        if self.path.is_dir() or not h5py.is_hdf5(self.path):
+            raise InputError(f"{self.path}: not an HDF5 file")
+        # Open normally first: that checks the file against its recorded size, whereas SWMR
+        # reading skips the check and retries a truncated file's metadata reads practically
+        # forever. Only a file marked as open by a writer (live, or killed) is read in SWMR mode.
+        try:
+            self._file = h5py.File(self.path, "r")
+        except OSError as exc:
+            if "already open for" not in str(exc):
+                raise InputError(f"{self.path}: cannot open HDF5 file ({exc})") from None
+            try:
+                self._file = h5py.File(self.path, "r", libver="latest", swmr=True)
+            except OSError as exc2:
+                raise InputError(f"{self.path}: cannot open HDF5 file ({exc2})") from None
+        try:
+            self._load_header()
+        except InputError:
+            self._file.close()
+            raise
+        except (KeyError, OSError, ValueError, TypeError) as exc:
+            self._file.close()
+            raise InputError(f"{self.path}: corrupt sessile trajectory ({exc})") from None
+
+    def _load_header(self) -> None:
+        f = self._file
+        self.attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items()}
+        if self.attrs.get("format") != FORMAT_NAME:
+            raise InputError(f"{self.path}: not a sessile trajectory (no format={FORMAT_NAME!r} attribute)")
+        if int(self.attrs.get("format_version", -1)) > FORMAT_VERSION:
+            raise InputError(f"{self.path}: format version {self.attrs['format_version']} is newer than "
+                             f"this sessile reads ({FORMAT_VERSION}); upgrade sessile")
+        self.dim = int(self.attrs["dim"])
+        self.version = str(self.attrs["sessile_version"])
+        self.config_json = str(self.attrs["config_json"])
+        self.diameter = float(self.attrs.get("diameter", 1.0))
+        if "frames" not in f:
+            raise InputError(f"{self.path}: trajectory has no frame datasets (writer killed before its first frame?)")
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Re-read the frame index (to see frames committed since opening, while a run goes on)."""
+        f = self._file
+        if f.swmr_mode:
+            for ds in (f["frames/committed"], *(f[f"frames/{n}"] for n, _ in _FRAME_FIELDS)):
+                ds.refresh()
+        n = int(f["frames/committed"][0])
+        self._index = {name: f[f"frames/{name}"][:n] for name, _ in _FRAME_FIELDS}
+        if any(len(v) != n for v in self._index.values()):
+            raise InputError(f"{self.path}: corrupt frame index ({n} frames committed, fewer indexed)")
+        self.extra_spec = {k: (ds.dtype.str, ds.shape[1:]) for k, ds in f["extra"].items()}
+        if n:
+            end = int(self._index["cell_offset"][-1] + self._index["n"][-1])
+            if end > f["cells/id"].shape[0]:
+                raise InputError(f"{self.path}: corrupt trajectory (frame {n - 1} points past the cell data)")
+
+    # ------------------------------------------------------------------ frames
+    @property
+    def n_frames(self) -> int:
+        return len(self._index["t"])
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    @property
+    def config(self) -> dict:
+        """The resolved configuration as a dict (parsed ``config_json``)."""
+        return json.loads(self.config_json)
+
+    @property
+    def extra_names(self) -> list[str]:
+        return sorted(self.extra_spec)
+
+    def _check_index(self, k: int) -> int:
+        n = self.n_frames
+        k = int(k)
+        if not -n <= k < n:
+            have = f"{n} frames: 0..{n - 1}" if n else "no frames"
+            raise InputError(f"frame {k} does not exist (file has {have})")
+        return k % n
+
+    def _rows(self, k: int) -> slice:
+        start = int(self._index["cell_offset"][k])
+        return slice(start, start + int(self._index["n"][k]))
+
+    def frame(self, k: int = -1) -> Colony:
+        """The colony at frame ``k`` (negative counts from the end), all arrays bit-exact."""
+        k = self._check_index(k)
+        rows = self._rows(k)
+        f = self._file
+        data = {name: f[f"cells/{name}"][rows] for name, _, _ in _CELL_FIELDS}
+        colony = Colony(**data, t=float(self._index["t"][k]), step=int(self._index["step"][k]),
+                        diameter=self.diameter)
+        # Colony renormalises u, which can change the last bit of an already-unit vector;
+        # resume needs the stored bits, so put them back (they came from a Colony, so are unit).
+        object.__setattr__(colony, "u", data["u"])
+        return colony
+
+    def frames_info(self) -> list[dict]:
+        """One ``{index, step, t, n}`` dict per complete frame."""
+        idx = self._index
+        return [{"index": k, "step": int(idx["step"][k]), "t": float(idx["t"][k]), "n": int(idx["n"][k])}
+                for k in range(self.n_frames)]
+
+    def extra(self, k: int, name: str) -> np.ndarray:
+        """Per-cell extra array ``name`` (e.g. ``force`` (N, dim)) of frame ``k``."""
+        k = self._check_index(k)
+        if name not in self.extra_spec:
+            raise InputError(f"extra array {name!r} not in {self.path} (has: {', '.join(self.extra_names) or 'none'})")
+        return self._file[f"extra/{name}"][self._rows(k)]
+
+    def state(self, k: int = -1) -> dict:
+        """The ``state`` dict stored with frame ``k`` ({} if none was given)."""
+        k = self._check_index(k)
+        start, size = int(self._index["state_offset"][k]), int(self._index["state_size"][k])
+        raw = self._file["state/json"][start:start + size]
+        return json.loads(raw.tobytes().decode()) if size else {}
+
+    def lineage(self):
+        """pandas DataFrame of all cells born up to the last frame: id, parent, birth_time,
+        division_time (NaN for cells that have not divided)."""
+        import pandas as pd
+
+        f = self._file
+        n_lin = int(self._index["lineage_rows"][-1]) if self.n_frames else 0
+        n_div = int(self._index["division_rows"][-1]) if self.n_frames else 0
+        table = pd.DataFrame({name: f[f"lineage/{name}"][:n_lin] for name, _ in _TABLES["lineage"]})
+        div = pd.Series(f["divisions/division_time"][:n_div], index=f["divisions/id"][:n_div])
+        div = div[~div.index.duplicated(keep="last")]
+        table["division_time"] = table["id"].map(div).astype(np.float64)
+        return table
+
+    def close(self) -> None:
+        if self._file.id.valid:
+            self._file.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def write_colony(path, colony: Colony, *, config_json: str | None = None, source: str | None = None) -> None:
+    """Write one colony as a one-frame trajectory (used by importers); lineage from id/parent."""
+    attrs = {"source": source} if source is not None else None
+    with TrajectoryWriter(path, config_json=config_json or "{}", dim=colony.dim, attrs=attrs) as writer:
+        writer.add_lineage(colony.id, colony.parent, colony.birth_time)
+        writer.append_frame(colony)
+
+
+def read_colony(path, frame: int = -1) -> Colony:
+    """The colony at ``frame`` of a sessile trajectory file."""
+    with Trajectory(path) as traj:
+        return traj.frame(frame)
