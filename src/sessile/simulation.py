@@ -110,6 +110,9 @@ class Simulation:
         self.writers: list = []
         self._rate2 = 0.0
         self._stop_requested = False
+        self.interrupted = False  # set when a run was stopped by Ctrl-C (SIGINT)
+        self.wall_time = 0.0
+        self.particle_steps = 0
         self.state = EngineState.allocate(64)
         if _restore is not None:
             self._load(_restore["colony"])
@@ -388,6 +391,7 @@ class Simulation:
                     bar.refresh()
                 if self._stop_requested:
                     log.warning("interrupted at step %d (t = %.4g); writing the last frame", self.step, self.t)
+                    self.interrupted = True
                     break
             if self.writers and last_written != self.step:
                 self._write(self.writers)

@@ -65,6 +65,9 @@ def register(app: typer.Typer) -> None:
         sim.run(**target, progress=False if quiet else None)
         typer.echo(f"{path}: N = {sim.n} cells at t = {sim.t:.4g} (step {sim.step}); "
                    f"{sim.particle_steps / max(sim.wall_time, 1e-9):.3g} particle-steps/s")
+        if sim.interrupted:
+            typer.echo(f"interrupted; the file is intact. Continue with: sessile simulate --resume {path}", err=True)
+            raise typer.Exit(130)
         if analyze is not None:
             from .analyze import analyze_file
 

@@ -8,7 +8,17 @@ from ..backend import StepReport
 from ..state import EngineState
 from . import kernels
 
-__all__ = ["CPUBackend"]
+__all__ = ["CPUBackend", "PARALLEL_MIN_CELLS"]
+
+#: Below this many cells the serial twins of the kernels run (same results, no
+#: thread-pool overhead, which dominates a step of a few hundred cells).
+PARALLEL_MIN_CELLS = 2048
+
+
+def _kernels(n: int):
+    if n >= PARALLEL_MIN_CELLS:
+        return kernels.drift, kernels.forces, kernels.kick, kernels.build_neighbours
+    return kernels.drift_serial, kernels.forces_serial, kernels.kick_serial, kernels.build_neighbours_serial
 
 
 class CPUBackend:
@@ -43,8 +53,9 @@ class CPUBackend:
             width = 2.0 * float(state.half[:n].max()) + self.body[0] + self.skin
             order = kernels.locality_order(n, state.pos, width)
             state.permute(order)
+        build = _kernels(n)[3]
         while True:
-            largest = kernels.build_neighbours(n, state.pos, state.axis, state.half, self.body[0], self.skin,
+            largest = build(n, state.pos, state.axis, state.half, self.body[0], self.skin,
                                                state.nbr, state.nbr_count, state.ref_ends)
             if largest <= state.nbr.shape[1]:
                 break
@@ -62,23 +73,24 @@ class CPUBackend:
     def step(self, state: EngineState, dt: float, growth: float) -> StepReport:
         s = state
         n = s.n
-        max_move, finite = kernels.drift(n, self.nchunks, dt, growth, s.pos, s.theta, s.axis, s.vel, s.omega,
+        drift, forces, kick, _ = _kernels(n)
+        max_move, finite = drift(n, self.nchunks, dt, growth, s.pos, s.theta, s.axis, s.vel, s.omega,
                                          s.force, s.torque, s.mass, s.inertia, s.length, s.half, s.ref_ends,
                                          self.body, self._centre)
         rebuilt = False
         if finite and max_move > 0.5 * self.skin:
             self.rebuild(s, sort=False)
             rebuilt = True
-        max_overlap, max_rate2 = kernels.forces(n, self.nchunks, s.pos, s.axis, s.half, s.vel, s.omega, s.mass,
+        max_overlap, max_rate2 = forces(n, self.nchunks, s.pos, s.axis, s.half, s.vel, s.omega, s.mass,
                                                 s.inertia, s.nbr, s.nbr_count, self.law, self.drag,
                                                 self._scratch(s), s.force, s.torque)
-        kernels.kick(n, dt, s.vel, s.omega, s.force, s.torque, s.mass, s.inertia)
+        kick(n, dt, s.vel, s.omega, s.force, s.torque, s.mass, s.inertia)
         return StepReport(max_overlap=max_overlap, max_rate2=max_rate2, finite=finite, rebuilt=rebuilt)
 
     def compute_forces(self, state: EngineState) -> tuple[float, float]:
         """Evaluate forces and torques for the current state (no integration)."""
         s = state
-        return kernels.forces(s.n, self.nchunks, s.pos, s.axis, s.half, s.vel, s.omega, s.mass, s.inertia,
+        return _kernels(s.n)[1](s.n, self.nchunks, s.pos, s.axis, s.half, s.vel, s.omega, s.mass, s.inertia,
                               s.nbr, s.nbr_count, self.law, self.drag, self._scratch(s), s.force, s.torque)
 
     # ------------------------------------------------------------------ division

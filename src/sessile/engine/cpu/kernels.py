@@ -421,3 +421,12 @@ def divide(n, mothers, fraction, new_split, new_ids, t, body,
         if nbr_count[m] > nbr.shape[1]:
             list_ok = False
     return n + k, list_ok
+
+
+# Serial twins of the parallel kernels, for small colonies where waking the thread
+# pool costs more than the work. They run the same loops (prange becomes range) with
+# the same chunking, so their results are bit-for-bit those of the parallel kernels.
+drift_serial = njit(cache=True)(drift.py_func)
+forces_serial = njit(cache=True)(forces.py_func)
+kick_serial = njit(cache=True)(kick.py_func)
+build_neighbours_serial = njit(cache=True)(build_neighbours.py_func)
