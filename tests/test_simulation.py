@@ -1,0 +1,172 @@
+"""Driver end to end: trajectory, resume bit for bit, SIGKILL, Ctrl-C, CLI."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from sessile import load_config
+from sessile.io.trajectory import Trajectory
+from sessile.simulation import Simulation, TrajectoryOutput
+
+THREADS = min(2, os.cpu_count() or 1)
+CONFIG = {"run": {"seed": 3, "threads": THREADS, "frame_interval": 0.05}}
+
+
+def _fresh(path, steps):
+    sim = Simulation(load_config(overrides=CONFIG))
+    sim.attach(TrajectoryOutput(path, interval=0.05))
+    sim.run(steps=steps, progress=False)
+    return sim
+
+
+def _assert_same_colony(a, b):
+    for name in ("id", "parent", "x", "u", "length", "l_split", "v", "omega", "birth_time"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.t == b.t and a.step == b.step
+
+
+def test_resume_equals_an_uninterrupted_run_bit_for_bit(tmp_path):
+    full = _fresh(tmp_path / "full.h5", 2500)
+    # stop off the frame schedule (the last frame is written at step 1333), then resume
+    _fresh(tmp_path / "part.h5", 1333)
+    resumed = Simulation.resume(tmp_path / "part.h5")
+    resumed.attach(TrajectoryOutput(tmp_path / "part.h5", interval=0.05, resume=True))
+    resumed.run(steps=2500 - 1333, progress=False)
+    assert full.n > 30
+    _assert_same_colony(full.colony(), resumed.colony())
+    with Trajectory(tmp_path / "full.h5") as a, Trajectory(tmp_path / "part.h5") as b:
+        _assert_same_colony(a.frame(-1), b.frame(-1))
+        steps_a = [f["step"] for f in a.frames_info()]
+        steps_b = [f["step"] for f in b.frames_info()]
+        assert set(steps_a) <= set(steps_b)  # b has the extra off-schedule frame at 1333
+        assert 1333 in steps_b
+        la, lb = a.lineage(), b.lineage()
+        assert la["id"].tolist() == lb["id"].tolist()
+        np.testing.assert_array_equal(la["division_time"].to_numpy(), lb["division_time"].to_numpy())
+
+
+def test_the_last_frame_is_the_final_state(tmp_path):
+    sim = _fresh(tmp_path / "run.h5", 137)
+    with Trajectory(tmp_path / "run.h5") as traj:
+        assert traj.frames_info()[-1]["step"] == 137
+        _assert_same_colony(traj.frame(-1), sim.colony())
+        assert traj.frames_info()[0]["step"] == 0
+        assert [f["step"] for f in traj.frames_info()] == [0, 50, 100, 137]
+
+
+def _simulate_cmd(out, *extra):
+    return [sys.executable, "-m", "sessile", "simulate", "--out", str(out), "--quiet", "--frame-interval", "0.02",
+            "--seed", "3", "--threads", str(THREADS), *extra]
+
+
+def test_a_killed_run_leaves_every_finished_frame_readable_and_resumes(tmp_path):
+    out = tmp_path / "killed.h5"
+    proc = subprocess.Popen(_simulate_cmd(out, "--steps", "100000"), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    deadline = time.time() + 60
+    frames = 0
+    while time.time() < deadline and frames < 8:
+        time.sleep(0.3)
+        if out.exists():
+            try:
+                with Trajectory(out) as t:
+                    frames = len(t)
+            except Exception:
+                frames = 0
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert frames >= 8, proc.stderr.read().decode()
+    with Trajectory(out) as traj:
+        n = len(traj)
+        assert n >= frames
+        for k in range(n):
+            c = traj.frame(k)
+            assert np.all(np.isfinite(c.x))
+        last_step = traj.frames_info()[-1]["step"]
+    # resuming the killed run reproduces an uninterrupted one
+    resumed = Simulation.resume(out)
+    resumed.run(steps=200, progress=False)
+    ref = Simulation(load_config(overrides={"run": {"seed": 3, "threads": THREADS, "frame_interval": 0.02}}))
+    ref.run(steps=last_step + 200, progress=False)
+    _assert_same_colony(ref.colony(), resumed.colony())
+
+
+def test_ctrl_c_stops_cleanly_with_the_file_intact(tmp_path):
+    out = tmp_path / "int.h5"
+    proc = subprocess.Popen(_simulate_cmd(out, "--steps", "100000"), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        time.sleep(0.3)
+        try:
+            with Trajectory(out) as t:
+                if len(t) >= 3:
+                    break
+        except Exception:
+            pass
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err.decode()
+    assert b"--resume" in err and b"Traceback" not in err
+    with Trajectory(out) as traj:
+        assert len(traj) >= 3
+        info = traj.frames_info()
+        assert info[-1]["step"] > info[-2]["step"]
+
+
+def test_cli_simulate_writes_a_trajectory(tmp_path):
+    out = tmp_path / "cli.h5"
+    r = subprocess.run(_simulate_cmd(out, "--until-cells", "20"), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    with Trajectory(out) as traj:
+        assert traj.frame(-1).n >= 20
+        assert traj.config["run"]["seed"] == 3
+
+
+@pytest.mark.parametrize("toml, field", [
+    ("[physics]\nstiffness = -1\n", "physics.stiffness"),
+    ("[run]\ndt = 0\n", "run.dt"),
+    ("[physics]\nstiffnes = 3\n", "physics.stiffnes"),
+    ("[growth]\nrate = 'fast'\n", "growth.rate"),
+])
+def test_bad_configs_are_rejected_with_the_field_named(tmp_path, toml, field):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(toml)
+    r = subprocess.run([sys.executable, "-m", "sessile", "simulate", str(cfg), "--out", str(tmp_path / "x.h5")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert field in r.stderr
+    assert "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_missing_and_corrupt_files_exit_2(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "sessile", "simulate", str(tmp_path / "nope.toml")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "nope.toml" in r.stderr and "Traceback" not in r.stderr
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(b"not hdf5 at all")
+    r = subprocess.run([sys.executable, "-m", "sessile", "simulate", "--resume", str(bad)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "bad.h5" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_blow_up_keeps_the_earlier_frames_and_writes_no_garbage(tmp_path):
+    grown = Simulation(load_config(overrides={"run": {"seed": 4}}))
+    grown.run(until_cells=40, progress=False)
+    cfg = load_config(overrides={"run": {"seed": 4, "dt": 0.004}})
+    sim = Simulation(cfg, colony=grown.colony())
+    sim.attach(TrajectoryOutput(tmp_path / "blow.h5", interval=0.004))
+    from sessile import BlowUpError
+    with pytest.raises(BlowUpError):
+        sim.run(steps=5000, progress=False)
+    with Trajectory(tmp_path / "blow.h5") as traj:
+        assert len(traj) >= 1
+        for k in range(len(traj)):
+            c = traj.frame(k)
+            assert np.all(np.isfinite(c.x))
+        assert traj.frames_info()[-1]["step"] == sim.step  # the last completed step, not the blown-up state
