@@ -122,7 +122,8 @@ def _figures(result: "AnalysisResult", folder: Path) -> list[Path]:
     save(packing_figure(meas.radial_packing.r, meas.radial_packing.value), "eta_r")
     bulk_angles = meas.contacts.angle
     angles, which = (bulk_angles, "bulk contacts") if bulk_angles.size else (net.angle, "all contacts")
-    save(contact_angle_figure(angles, label=f"{which} ({angles.size})"), "contact_angle")
+    with np.errstate(invalid="ignore", divide="ignore"):  # no contacts: an empty histogram, not a warning
+        save(contact_angle_figure(angles, label=f"{which} ({angles.size})"), "contact_angle")
     if result.summary["ct"].nunique() > 1:
         for column, ylabel in SUMMARY_PLOTS:
             save(summary_figure(result.summary, column, ylabel), f"summary_{column}")
