@@ -1,0 +1,27 @@
+"""``sessile export run.h5 --format extxyz|vtp|csv [--frame K] --out PATH``."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from ..io.export import FORMATS, export_trajectory
+
+__all__ = ["register"]
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("export")
+    def export(
+        path: Path = typer.Argument(..., help="sessile trajectory (.h5)"),
+        fmt: str = typer.Option(..., "--format", "-f", help=f"one of {', '.join(FORMATS)}"),
+        frame: Optional[int] = typer.Option(None, "--frame", help="only this frame (negative: from the end); default all"),
+        out: Optional[Path] = typer.Option(None, "--out", "-o", help="output file (default: input name, format suffix)"),
+    ) -> None:
+        """Export frames for OVITO (extxyz), ParaView (vtp, one file per frame) or as CSV.
+
+        CSV columns: frame, t, id, parent_id, x, y, [z], ux, uy, [uz], length.
+        """
+        for written in export_trajectory(path, fmt, out, frame):
+            typer.echo(str(written))

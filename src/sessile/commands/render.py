@@ -1,0 +1,100 @@
+"""``sessile render run.h5 [--frame -1] --out colony.png [--movie out.gif --every K]``.
+
+Cells are drawn as capsules to scale, coloured by orientation theta mod pi (thesis Fig 5.1),
+by :func:`sessile.viz.colony.plot_colony`.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from ..errors import InputError
+from ..io.trajectory import Trajectory
+
+__all__ = ["render_frame", "render_movie", "register"]
+
+log = logging.getLogger(__name__)
+
+
+def _figure(size: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(size, size), layout="constrained")
+    FigureCanvasAgg(fig)  # no screen: draw with Agg
+    return fig, fig.add_subplot()
+
+
+def _draw(ax, colony, limits=None):
+    from ..viz.colony import plot_colony
+
+    ax.clear()
+    plot_colony(colony, color_by="orientation", ax=ax)
+    if limits is not None:
+        ax.set_xlim(*limits[0])
+        ax.set_ylim(*limits[1])
+    ax.set_title(f"t = {colony.t:.4g}   N = {colony.n}")
+
+
+def render_frame(path, out, frame: int = -1, *, size: float = 6.0, dpi: int = 150) -> Path:
+    """Draw frame ``frame`` of trajectory ``path`` to the image ``out`` (format from suffix)."""
+    with Trajectory(path) as traj:
+        colony = traj.frame(frame)
+    fig, ax = _figure(size)
+    _draw(ax, colony)
+    coll = ax.collections[-1] if ax.collections else None
+    if coll is not None and colony.n:
+        cbar = fig.colorbar(coll, ax=ax, shrink=0.8)
+        cbar.set_label("orientation theta mod pi [rad]")
+    fig.savefig(out, dpi=dpi)
+    return Path(out)
+
+
+def render_movie(path, out, *, every: int = 1, fps: int = 10, size: float = 6.0, dpi: int = 100) -> Path:
+    """An animated GIF of every ``every``-th frame (and the last) of trajectory ``path``.
+
+    All frames share the view of the last frame, so growth is seen at a fixed scale.
+    """
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    if every < 1:
+        raise InputError(f"--every: must be at least 1, got {every}")
+    with Trajectory(path) as traj:
+        if len(traj) == 0:
+            raise InputError(f"{path}: has no frames to render")
+        indices = list(range(0, len(traj), every))
+        if indices[-1] != len(traj) - 1:
+            indices.append(len(traj) - 1)
+        colonies = [traj.frame(k) for k in indices]
+    fig, ax = _figure(size)
+    _draw(ax, colonies[-1])
+    limits = (ax.get_xlim(), ax.get_ylim())
+    anim = FuncAnimation(fig, lambda i: _draw(ax, colonies[i], limits), frames=len(colonies), blit=False)
+    anim.save(out, writer=PillowWriter(fps=fps), dpi=dpi)
+    log.info("wrote %d frames to %s", len(colonies), out)
+    return Path(out)
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("render")
+    def render(
+        path: Path = typer.Argument(..., help="sessile trajectory (.h5)"),
+        frame: int = typer.Option(-1, "--frame", help="frame to draw (negative: from the end)"),
+        out: Optional[Path] = typer.Option(None, "--out", "-o", help="image file (default: <input>.png)"),
+        movie: Optional[Path] = typer.Option(None, "--movie", help="also write an animated GIF of the frames"),
+        every: int = typer.Option(1, "--every", help="movie: use every K-th frame"),
+        fps: int = typer.Option(10, "--fps", help="movie: frames per second"),
+        dpi: int = typer.Option(150, "--dpi", help="image resolution"),
+    ) -> None:
+        """Draw the colony as capsules to scale, coloured by orientation."""
+        if movie is not None and movie.suffix.lower() != ".gif":
+            raise InputError(f"--movie: {movie} must be a .gif file (Pillow GIF writer)")
+        if out is None and movie is None:
+            out = path.with_suffix(".png")
+        if out is not None:
+            typer.echo(str(render_frame(path, out, frame, dpi=dpi)))
+        if movie is not None:
+            typer.echo(str(render_movie(path, movie, every=every, fps=fps)))
