@@ -7,6 +7,7 @@ corrupt files) are printed as one line on stderr and exit with status 2.
 from __future__ import annotations
 
 import importlib
+import logging
 import sys
 
 import typer
@@ -34,8 +35,19 @@ def _fail(message: str) -> None:
     sys.exit(2)
 
 
+def _setup_logging() -> None:
+    """Library warnings reach the terminal as one line each, prefixed like errors."""
+    root = logging.getLogger("sessile")
+    if not root.handlers:
+        handler = logging.StreamHandler()
+        handler.setFormatter(logging.Formatter("sessile: %(levelname)s: %(message)s"))
+        root.addHandler(handler)
+        root.setLevel(logging.WARNING)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the console script; exit status 2 on user errors."""
+    _setup_logging()
     try:
         app(args=argv, standalone_mode=True)
     except (SessileError, ConfigError) as exc:
