@@ -146,20 +146,35 @@ def forces(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_cou
     stiffness = law[1]
     radius = 0.5 * diameter
     stats = np.zeros((nchunks, 2))
+    tops = np.empty(nchunks, dtype=np.int64)
     for c in prange(nchunks):
         lo = c * n // nchunks
         hi = (c + 1) * n // nchunks
+        # this chunk writes rows lo..top-1 only (rows are ascending, so the last
+        # entry of a row is its largest neighbour): zero just those
+        top = hi
+        for i in range(lo, hi):
+            if nbr_count[i] > 0:
+                top = max(top, nbr[i, nbr_count[i] - 1] + 1)
+        tops[c] = top
         buf = buffer[c]
-        for k in range(n):
+        for k in range(lo, top):
             buf[k, 0] = 0.0
             buf[k, 1] = 0.0
             buf[k, 2] = 0.0
         max_overlap = 0.0
         max_rate2 = 0.0
         for i in range(lo, hi):
+            xi = pos[i, 0]
+            yi = pos[i, 1]
             for q in range(nbr_count[i]):
                 j = nbr[i, q]
                 if j <= i:
+                    continue
+                rx = xi - pos[j, 0]
+                ry = yi - pos[j, 1]
+                reach = half[i] + half[j] + diameter
+                if rx * rx + ry * ry >= reach * reach:  # bounding circles apart: no contact
                     continue
                 fx, fy, ti, tj, overlap = pair_force_2d(i, j, pos, axis, half, vel, omega, mass_, law)
                 if overlap <= 0.0:
@@ -186,9 +201,10 @@ def forces(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_cou
         fy = 0.0
         tz = 0.0
         for c in range(nchunks):
-            fx += buffer[c, i, 0]
-            fy += buffer[c, i, 1]
-            tz += buffer[c, i, 2]
+            if c * n // nchunks <= i < tops[c]:
+                fx += buffer[c, i, 0]
+                fy += buffer[c, i, 1]
+                tz += buffer[c, i, 2]
         force[i, 0] = fx - drag * mass_[i] * vel[i, 0]
         force[i, 1] = fy - drag * mass_[i] * vel[i, 1]
         torque[i] = tz - drag * inertia[i] * omega[i]
@@ -267,10 +283,12 @@ def build_neighbours(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_end
 
     A pair enters the list when the closest-approach distance of the two axis
     segments is below d + skin. Bins have side (2 max(h) + d + skin)/2, so every
-    such pair lies within two bins of each other. Rows that would exceed the capacity of ``nbr``
-    are truncated, but ``nbr_count`` holds the true count; the function returns
-    the largest count, and the caller must grow ``nbr`` and rebuild when it
-    exceeds ``nbr.shape[1]``.
+    such pair lies within two bins of each other. Each pair is tested once
+    (j > i, in parallel over i), then a serial pass copies it into row j, and
+    every row is sorted. Rows that would exceed the capacity of ``nbr`` are
+    truncated, but ``nbr_count`` holds the true count; the function returns the
+    largest count, and the caller must grow ``nbr`` and rebuild when it exceeds
+    ``nbr.shape[1]``.
     """
     hmax = 0.0
     for i in range(n):
@@ -279,6 +297,7 @@ def build_neighbours(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_end
     width = 0.5 * (2.0 * hmax + cutoff)  # half-width bins, 5 x 5 stencil: ~30 % fewer candidates than 3 x 3
     cell, start, order, nx, ny, xmin, ymin = _grid(n, pos, width)
     capacity = nbr.shape[1]
+    upper = np.empty(n, dtype=np.int64)
     for i in prange(n):
         ci = cell[i] // ny
         cj = cell[i] % ny
@@ -290,7 +309,7 @@ def build_neighbours(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_end
                 g = gx * ny + gy
                 for q in range(start[g], start[g + 1]):
                     j = order[q]
-                    if j == i:
+                    if j <= i:
                         continue
                     rx = xi - pos[j, 0]
                     ry = yi - pos[j, 1]
@@ -306,14 +325,26 @@ def build_neighbours(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_end
                         if count < capacity:
                             nbr[i, count] = j
                         count += 1
-        nbr_count[i] = count
-        _sort_row(nbr, i, min(count, capacity))
+        upper[i] = count
         h = half[i]
         ref_ends[i, 0] = xi - h * axis[i, 0]
         ref_ends[i, 1] = yi - h * axis[i, 1]
         ref_ends[i, 2] = xi + h * axis[i, 0]
         ref_ends[i, 3] = yi + h * axis[i, 1]
+    # mirror: i joins row j for every j in the upper part of row i (reads only
+    # positions < upper[i], which the appends never touch)
+    for i in range(n):
+        nbr_count[i] = upper[i]
+    for i in range(n):
+        for q in range(min(upper[i], capacity)):
+            j = nbr[i, q]
+            k = nbr_count[j]
+            if k < capacity:
+                nbr[j, k] = i
+            nbr_count[j] = k + 1
     largest = 0
+    for i in prange(n):
+        _sort_row(nbr, i, min(nbr_count[i], capacity))
     for i in range(n):
         largest = max(largest, nbr_count[i])
     return largest
