@@ -184,3 +184,17 @@ def test_reader_sees_frames_while_writer_is_open(tmp_path):
             w.append_frame(synthetic_colony(5, seed=2, t=1.0))
             traj.refresh()
             assert len(traj) == 2 and traj.frame(1).n == 5
+
+
+def test_corrupt_file_of_a_live_writer_fails_fast_with_input_error(tmp_path):
+    path = tmp_path / "live.h5"
+    with TrajectoryWriter(path, config_json="{}", dim=2) as w:
+        w.append_frame(synthetic_colony(50, seed=1))
+        snapshot = bytearray(path.read_bytes())  # still marked "open for writing"
+    (tmp_path / "copy.h5").write_bytes(snapshot)
+    with Trajectory(tmp_path / "copy.h5") as traj:  # SWMR read of a flagged file
+        assert len(traj) == 1
+    snapshot[600:4600] = b"\x5a" * 4000
+    (tmp_path / "bad.h5").write_bytes(snapshot)
+    with pytest.raises(InputError, match="bad.h5"):  # HDF5's default would retry for hours
+        Trajectory(tmp_path / "bad.h5")

@@ -16,7 +16,9 @@ the counter (and flushing again). A file being created or rewritten lives at
 """
 from __future__ import annotations
 
+import ctypes
 import datetime
+import functools
 import json
 import logging
 import os
@@ -71,6 +73,44 @@ def _append(ds: h5py.Dataset, start: int, data: np.ndarray) -> int:
     if len(data):
         ds[start:end] = data
     return end
+
+
+#: Metadata read attempts of SWMR readers. A reader retries a metadata block whose checksum
+#: fails (the writer may be flushing it), sleeping 1, 2, 4, ... ns in between; HDF5's default of
+#: 100 attempts makes a genuinely corrupt file hang "forever", 28 gives up after ~0.3 s.
+SWMR_READ_ATTEMPTS = 28
+
+
+@functools.cache
+def _set_read_attempts():
+    """``H5Pset_metadata_read_attempts`` of the libhdf5 h5py uses, or None if not found.
+
+    h5py does not wrap this HDF5 call, so it is reached through ctypes in the library
+    h5py already loaded (found in /proc/self/maps, Linux only).
+    """
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = {line.split()[-1] for line in fh if "libhdf5" in line}
+        for lib_path in sorted(paths):
+            if "_hl" not in Path(lib_path).name:
+                func = ctypes.CDLL(lib_path).H5Pset_metadata_read_attempts
+                func.argtypes, func.restype = [ctypes.c_int64, ctypes.c_uint], ctypes.c_int
+                return func
+    except (OSError, AttributeError):
+        pass
+    return None
+
+
+def _open_swmr_read(path: Path) -> h5py.File:
+    """Open ``path`` read-only in SWMR mode, failing fast on a corrupt file where possible."""
+    set_attempts = _set_read_attempts()
+    if set_attempts is None:
+        return h5py.File(path, "r", libver="latest", swmr=True)
+    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    fapl.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
+    if set_attempts(fapl.id, SWMR_READ_ATTEMPTS) < 0:
+        return h5py.File(path, "r", libver="latest", swmr=True)
+    return h5py.File(h5py.h5f.open(os.fsencode(path), h5py.h5f.ACC_RDONLY | h5py.h5f.ACC_SWMR_READ, fapl=fapl))
 
 
 class TrajectoryWriter:
@@ -291,8 +331,8 @@ class Trajectory:
             if "already open for" not in str(exc):
                 raise InputError(f"{self.path}: cannot open HDF5 file ({exc})") from None
             try:
-                self._file = h5py.File(self.path, "r", libver="latest", swmr=True)
-            except OSError as exc2:
+                self._file = _open_swmr_read(self.path)
+            except (OSError, KeyError) as exc2:
                 raise InputError(f"{self.path}: cannot open HDF5 file ({exc2})") from None
         try:
             self._load_header()
