@@ -78,7 +78,13 @@ class Colony:
         norm = np.linalg.norm(u, axis=1)
         if n and (not np.all(np.isfinite(norm)) or np.any(norm == 0)):
             raise ValueError("Colony.u: axis vectors must be finite and non-zero")
-        set_("u", u / norm[:, None] if n else u)
+        # normalise only what is not already a unit vector: dividing a unit vector by
+        # its computed norm can change its last bit, and snapshots must be bit-exact
+        off = np.abs(norm - 1.0) > 1e-12
+        if off.any():
+            u = u.copy()
+            u[off] /= norm[off, None]
+        set_("u", u)
         set_("length", _as_float("length", self.length, (n,)))
         ids = np.arange(n, dtype=np.int64) if self.id is None else np.asarray(self.id, dtype=np.int64)
         if ids.shape != (n,):

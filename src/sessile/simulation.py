@@ -48,8 +48,9 @@ SORT_EVERY = 200
 class TrajectoryOutput:
     """Write frames to an HDF5 trajectory every ``interval`` of simulated time.
 
-    The frame holds the whole dynamic state (the forces of the last evaluation and
-    the RNG state included), so a run can be resumed from its last frame exactly.
+    The frame holds the whole dynamic state (the forces of the last evaluation, the
+    unwrapped axis angle theta and the RNG state included), so a run can be resumed
+    from its last frame exactly.
     """
 
     def __init__(self, path, interval: float = 0.25, *, resume: bool = False):
@@ -75,7 +76,8 @@ class TrajectoryOutput:
         n = sim.state.n
         self._writer.append_frame(
             sim.colony(),
-            extra={"force": sim.state.force[:n].copy(), "torque": sim.state.torque[:n, None].copy()},
+            extra={"force": sim.state.force[:n].copy(), "torque": sim.state.torque[:n, None].copy(),
+                   "theta": sim.state.theta[:n].copy()},
             state=sim.resume_state(),
         )
 
@@ -124,6 +126,10 @@ class Simulation:
             n = self.state.n
             self.state.force[:n] = _restore["force"]
             self.state.torque[:n] = _restore["torque"].reshape(n)
+            # the integrated angle itself, not atan2(u): theta is unwrapped, and
+            # cos/sin of a wrapped angle differ in the last bit
+            self.state.theta[:n] = _restore["theta"]
+            self.state.axis[:n] = _restore["colony"].u  # bit-exact as integrated
             self.backend.rebuild(self.state, sort=False)  # keep the slot order of the frame
         else:
             if colony is None:
@@ -241,6 +247,7 @@ class Simulation:
                 "colony": traj.frame(-1),
                 "force": traj.extra(-1, "force"),
                 "torque": traj.extra(-1, "torque"),
+                "theta": traj.extra(-1, "theta"),
                 "state": traj.state(-1),
             }
         sim = cls(config, backend=backend, _restore=restore)
