@@ -148,3 +148,21 @@ def test_console_script_prints_no_traceback(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"sessile: error: {src}: missing column 'length'"
+
+
+def test_sessile_export_csv_imports_back_unchanged(tmp_path, capsys):
+    pytest.importorskip("sessile.io.export")
+    from sessile.io.trajectory import write_colony
+
+    original = read_cellprofiler(example_k12_path())
+    first = tmp_path / "k12.h5"
+    write_colony(first, original)
+    exported = tmp_path / "k12.csv"
+    code, _, err = run_cli(capsys, "export", first, "--format", "csv", "--out", exported)
+    assert code == 0, err
+    again = tmp_path / "again.h5"
+    code, _, err = run_cli(capsys, "import", "csv", exported, "--out", again)
+    assert code == 0, err
+    back = read_colony(again)
+    _same_cells(back, original)
+    assert (back.t, back.dim) == (original.t, original.dim)

@@ -330,7 +330,7 @@ def test_csv_export_layout_imports_back_unchanged(tmp_path, dim):
         back = read_csv_colony(path, frame=frame)
         for name in ("id", "parent", "x", "length"):
             np.testing.assert_array_equal(getattr(back, name), getattr(original, name), err_msg=name)
-        np.testing.assert_allclose(back.u, original.u, rtol=0, atol=4e-16)
+        np.testing.assert_array_equal(back.u, original.u)
         assert (back.t, back.dim, back.n) == (original.t, dim, original.n)
     assert read_csv_colony(path).n == 30  # default: last frame
     assert read_csv_colony(path, frame=-2).n == 12
