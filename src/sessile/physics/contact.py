@@ -63,8 +63,9 @@ def pair_force_2d(i, j, pos, axis, half, vel, omega, mass, law):
     if overlap <= 0.0:
         return 0.0, 0.0, 0.0, 0.0, overlap
     if dist > 1e-12 * diameter:
-        nx = dx / dist
-        ny = dy / dist
+        inv_dist = 1.0 / dist
+        nx = dx * inv_dist
+        ny = dy * inv_dist
     else:  # axes cross: any normal is as good; take the normal of rod i
         nx = -uyi
         ny = uxi
@@ -84,10 +85,11 @@ def pair_force_2d(i, j, pos, axis, half, vel, omega, mass, law):
     vtx = vrx - vn * nx
     vty = vry - vn * ny
     reduced_mass = mass[i] * mass[j] / (mass[i] + mass[j])
-    fn = stiffness * overlap * math.sqrt(overlap) - damping_normal * reduced_mass * overlap * vn
+    root = math.sqrt(overlap)
+    fn = stiffness * overlap * root - damping_normal * reduced_mass * overlap * vn
     if fn < 0.0:
         fn = 0.0
-    coef = damping_tangential * reduced_mass * math.sqrt(overlap)
+    coef = damping_tangential * reduced_mass * root
     ftx = -coef * vtx
     fty = -coef * vty
     ft = math.sqrt(ftx * ftx + fty * fty)
