@@ -18,6 +18,7 @@ is bit-for-bit reproducible for a given number of chunks (threads).
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 from numba import njit, prange
@@ -457,7 +458,17 @@ def divide(n, mothers, fraction, new_split, new_ids, t, body,
 # Serial twins of the parallel kernels, for small colonies where waking the thread
 # pool costs more than the work. They run the same loops (prange becomes range) with
 # the same chunking, so their results are bit-for-bit those of the parallel kernels.
-drift_serial = njit(cache=True)(drift.py_func)
-forces_serial = njit(cache=True)(forces.py_func)
-kick_serial = njit(cache=True)(kick.py_func)
-build_neighbours_serial = njit(cache=True)(build_neighbours.py_func)
+# Each twin gets its own name: numba's on-disk cache is keyed by the function's
+# qualified name, and a twin sharing it would overwrite the parallel build.
+def _serial_twin(kernel, name):
+    func = kernel.py_func
+    twin = types.FunctionType(func.__code__, func.__globals__, name, func.__defaults__, func.__closure__)
+    twin.__qualname__ = name
+    twin.__doc__ = f"Serial twin of :func:`{func.__name__}`."
+    return njit(cache=True)(twin)
+
+
+drift_serial = _serial_twin(drift, "drift_serial")
+forces_serial = _serial_twin(forces, "forces_serial")
+kick_serial = _serial_twin(kick, "kick_serial")
+build_neighbours_serial = _serial_twin(build_neighbours, "build_neighbours_serial")
