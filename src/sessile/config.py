@@ -97,7 +97,7 @@ class RunConfig(_Section):
     until_cells: int | None = Field(4096, gt=0, description="stop when the colony has at least this many cells")
     max_steps: int | None = Field(None, gt=0, description="stop after this many steps")
     frame_interval: float = Field(0.25, gt=0, description="simulated time between trajectory frames")
-    skin: float = Field(0.5, gt=0, description="Verlet-list skin [d]")
+    skin: float = Field(0.8, gt=0, description="Verlet-list skin [d]")
     max_overlap: float = Field(0.5, gt=0, description="overlap (in d) above which the run is stopped as a blow-up")
     threads: int | None = Field(None, ge=1, description="numba threads; default: all cores")
     backend: Literal["cpu", "cuda", "auto"] = Field("cpu", description="compute backend")

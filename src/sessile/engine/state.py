@@ -29,7 +29,7 @@ _SLOT_ARRAYS = {
     "ids": ((), np.int64),
     "parent": ((), np.int64),
     "birth_time": ((), np.float64),
-    "ref_ends": ((4,), np.float64),
+    "ref_ends": ((5,), np.float64),
     "nbr_count": ((), np.int32),
 }
 

@@ -6,8 +6,8 @@ Arrays are indexed by slot; only the first ``n`` slots are live. Shapes use
 pos (cap, 2) centres [d]; theta (cap,) axis angle [rad]; axis (cap, 2) unit axes;
 length (cap,) end-to-end length [d]; half (cap,) axis half-length (l - d)/2;
 vel (cap, 2); omega (cap,); force (cap, 2); torque (cap,); mass (cap,);
-inertia (cap,) I_perp; ref_ends (cap, 4) axis end points at the last neighbour
-list build; nbr (cap, max_neighbours) int32 neighbour rows; nbr_count (cap,) int32.
+inertia (cap,) I_perp; ref_ends (cap, 5) axis end points at the last neighbour
+list build and 1/|b - a|^2 of that segment; nbr (cap, max_neighbours) int32 neighbour rows; nbr_count (cap,) int32.
 
 The neighbour list is a full (symmetric) Verlet list: each row holds every rod
 whose axis came within d + skin of the row's rod when the list was built. The
@@ -31,14 +31,10 @@ __all__ = [
 
 
 @njit(inline="always", cache=True)
-def _point_segment_distance(px, py, ax, ay, bx, by):
-    ex = bx - ax
-    ey = by - ay
-    ll = ex * ex + ey * ey
-    s = 0.0
-    if ll > 0.0:
-        s = ((px - ax) * ex + (py - ay) * ey) / ll
-        s = min(1.0, max(0.0, s))
+def _distance_to_segment(px, py, ax, ay, ex, ey, inv_len2):
+    """Distance of point p from the segment a + s e, s in [0, 1]; inv_len2 = 1/|e|^2 (0 if e = 0)."""
+    s = ((px - ax) * ex + (py - ay) * ey) * inv_len2
+    s = min(1.0, max(0.0, s))
     dx = px - (ax + s * ex)
     dy = py - (ay + s * ey)
     return math.sqrt(dx * dx + dy * dy)
@@ -109,6 +105,7 @@ def drift(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, m
     lam = 1.0
     if sum_ref > 0.0 and sum_now > sum_ref:
         lam = math.sqrt(sum_now / sum_ref)
+    inv_lam2 = 1.0 / (lam * lam)
     moves = np.zeros(nchunks)
     for c in prange(nchunks):
         largest = 0.0
@@ -120,10 +117,11 @@ def drift(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, m
             e2y = pos[i, 1] + h * axis[i, 1]
             a0 = cx + lam * (ref_ends[i, 0] - cx)
             a1 = cy + lam * (ref_ends[i, 1] - cy)
-            a2 = cx + lam * (ref_ends[i, 2] - cx)
-            a3 = cy + lam * (ref_ends[i, 3] - cy)
-            largest = max(largest, _point_segment_distance(e1x, e1y, a0, a1, a2, a3),
-                          _point_segment_distance(e2x, e2y, a0, a1, a2, a3))
+            inv_len2 = ref_ends[i, 4] * inv_lam2
+            ex = lam * (ref_ends[i, 2] - ref_ends[i, 0])
+            ey = lam * (ref_ends[i, 3] - ref_ends[i, 1])
+            largest = max(largest, _distance_to_segment(e1x, e1y, a0, a1, ex, ey, inv_len2),
+                          _distance_to_segment(e2x, e2y, a0, a1, ex, ey, inv_len2))
         moves[c] = largest
     return moves.max(), finite
 
@@ -332,6 +330,7 @@ def build_neighbours(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_end
         ref_ends[i, 1] = yi - h * axis[i, 1]
         ref_ends[i, 2] = xi + h * axis[i, 0]
         ref_ends[i, 3] = yi + h * axis[i, 1]
+        ref_ends[i, 4] = 1.0 / (4.0 * h * h) if h > 0.0 else 0.0
     # mirror: i joins row j for every j in the upper part of row i (reads only
     # positions < upper[i], which the appends never touch)
     for i in range(n):
@@ -418,7 +417,7 @@ def divide(n, mothers, fraction, new_split, new_ids, t, body,
         ids[d2] = new_ids[2 * q + 1]
         parent[d2] = mother_id
         birth_time[d2] = t
-        for c in range(4):
+        for c in range(5):
             ref_ends[d2, c] = ref_ends[m, c]
         # daughter 1 replaces the mother in slot m
         off1 = -(1.0 - p) * 0.5 * ll
