@@ -195,3 +195,29 @@ def test_auto_substeps_follow_the_stability_criterion():
     assert sim._substeps() >= 2  # an overlap of 0.4 d is too stiff for one step of 1e-3
     sim.run(steps=200, progress=False)
     assert sim._substeps() == 1  # separated: back to one step
+
+
+def test_free_rotation_keeps_the_axis_on_theta():
+    # the axis is rotated incrementally (Taylor series for small turns); it must stay
+    # a unit vector at angle theta, for slow and for fast spins
+    col = Colony(x=[[0, 0], [50, 0]], u=[[1, 0], [0, 1]], length=[3, 2], omega=[[5.0], [80.0]])
+    sim = _sim(col, physics={"drag": 0.0})
+    for _ in range(3000):
+        sim._advance()
+    s = sim.state
+    th = s.theta[:2]
+    np.testing.assert_allclose(th, [5.0 * 3.0, np.pi / 2 + 80.0 * 3.0], rtol=1e-12)
+    np.testing.assert_allclose(s.axis[:2], np.column_stack([np.cos(th), np.sin(th)]), atol=1e-11)
+    np.testing.assert_allclose(np.linalg.norm(s.axis[:2], axis=1), 1.0, atol=1e-15)
+
+
+def test_serial_twins_do_not_share_a_cache_key_with_the_parallel_kernels():
+    # numba's disk cache is keyed by qualified name: a shared one made the parallel
+    # kernels load the serial build (a silent 2x slowdown on two cores)
+    from sessile.engine.cpu import kernels
+
+    for name in ("drift", "forces", "kick", "build_neighbours"):
+        parallel, serial = getattr(kernels, name), getattr(kernels, name + "_serial")
+        assert parallel.targetoptions.get("parallel") is True
+        assert not serial.targetoptions.get("parallel")
+        assert parallel.py_func.__qualname__ != serial.py_func.__qualname__

@@ -45,8 +45,9 @@ def drift(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, m
           ref_ends, body, centre):
     """First half of a velocity-Verlet step, then growth (eq 3.11).
 
-    v += dt/2 F/m, omega += dt/2 T/I, x += dt v, theta += dt omega, l *= growth,
-    and mass, inertia and half-length follow l. ``body = (diameter, density)``.
+    v += dt/2 F/m, omega += dt/2 T/I, x += dt v, theta += dt omega (the axis u is
+    rotated by dt omega), l *= growth, and mass, inertia and half-length follow l.
+    ``body = (diameter, density)``.
 
     Returns ``(max_move, finite)``. ``max_move`` is the largest distance of a
     rod's axis end from its reference segment, the segment at the last list
@@ -75,12 +76,26 @@ def drift(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, m
             omega[i] = w
             x = pos[i, 0] + dt * vx
             y = pos[i, 1] + dt * vy
-            th = theta[i] + dt * w
+            turn = dt * w
+            th = theta[i] + turn
             pos[i, 0] = x
             pos[i, 1] = y
             theta[i] = th
-            axis[i, 0] = math.cos(th)
-            axis[i, 1] = math.sin(th)
+            # rotate the axis by the small angle `turn` instead of evaluating cos and
+            # sin of theta (half the cost of this kernel): Taylor series to 1e-18 for
+            # |turn| <= 0.02, exact beyond; one Newton step keeps |u| = 1
+            t2 = turn * turn
+            if t2 <= 4e-4:
+                cos_t = 1.0 - 0.5 * t2 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0))
+                sin_t = turn * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0)))
+            else:
+                cos_t = math.cos(turn)
+                sin_t = math.sin(turn)
+            ux = axis[i, 0] * cos_t - axis[i, 1] * sin_t
+            uy = axis[i, 0] * sin_t + axis[i, 1] * cos_t
+            fix = 1.5 - 0.5 * (ux * ux + uy * uy)
+            axis[i, 0] = ux * fix
+            axis[i, 1] = uy * fix
             ll = length[i] * growth
             length[i] = ll
             half[i] = 0.5 * (ll - diameter)
