@@ -33,9 +33,9 @@ def dense_colony(n_cells: int, seed: int = 0, rate: float = 2 * np.log(2)):
     return Colony(x=c.x, u=c.u, length=c.length, v=v)  # l_split drawn by the simulation
 
 
-def bench_steps(n_cells: int, threads: int, steps: int) -> dict:
+def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto") -> dict:
     numba.set_num_threads(threads)
-    cfg = load_config(overrides={"run": {"threads": threads}})
+    cfg = load_config(overrides={"run": {"threads": threads, "substeps": substeps}})
     sim = Simulation(cfg, colony=dense_colony(n_cells))
     sim.run(steps=20, progress=False)  # relax and warm up
     n0 = sim.n
@@ -60,7 +60,7 @@ def bench_steps(n_cells: int, threads: int, steps: int) -> dict:
     return {
         "cells": int(n0), "threads": threads, "steps": steps, "wall_s": round(wall, 4),
         "particle_steps_per_s": sim.particle_steps / wall,
-        "rebuilds_per_step": b.rebuilds / max(sim.step, 1),
+        "rebuilds_per_step": b.rebuilds / max(sim.step, 1), "mean_substeps": round(sim.mean_substeps, 3),
         "list_build_ms": 1e3 * t_list, "force_eval_ms": 1e3 * t_force, "kick_ms": 1e3 * t_kick,
         "mean_neighbours": float(s.nbr_count[: s.n].mean()),
     }
@@ -76,7 +76,7 @@ def bench_grow(n_cells: int, threads: int | None = None) -> dict:
     wall = time.perf_counter() - t0
     return {"target": n_cells, "cells": sim.n, "t": round(sim.t, 4), "steps": sim.step, "wall_s": round(wall, 3),
             "particle_steps": sim.particle_steps, "particle_steps_per_s": sim.particle_steps / wall,
-            "threads": numba.get_num_threads()}
+            "mean_substeps": round(sim.mean_substeps, 3), "threads": numba.get_num_threads()}
 
 
 def main(argv=None) -> list[dict]:
@@ -86,6 +86,8 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--threads", type=int, nargs="*", default=[1, 2])
     ap.add_argument("--grow", type=int, nargs="*", default=None, help="targets for the growth benchmark")
     ap.add_argument("--steps", type=int, default=None)
+    ap.add_argument("--substeps", default="1",
+                    help="sub-steps for the step benchmark: 1 (default, cost of one step of dt) or 'auto'")
     args = ap.parse_args(argv)
     if args.smoke:
         sizes, threads, grow = [200], [1], [200]
@@ -97,8 +99,8 @@ def main(argv=None) -> list[dict]:
     results = []
     for n in sizes:
         for th in threads:
-            steps = args.steps or (20 if args.smoke else max(50, int(3e7 / n) // 10))
-            r = bench_steps(n, th, steps)
+            steps = args.steps or (20 if args.smoke else 200)  # the colony grows ~30 % in 200 steps
+            r = bench_steps(n, th, steps, args.substeps if args.substeps == "auto" else int(args.substeps))
             results.append({"bench": "steps", **r})
             print(json.dumps(results[-1]))
     for n in grow:

@@ -91,7 +91,8 @@ class RunConfig(_Section):
 
     dt: float = Field(1e-3, gt=0, description="time step tau [(d/g)^(1/2)]")
     substeps: int | Literal["auto"] = Field(
-        1, description="integration sub-steps per step: an integer >= 1, or 'auto' from the stability criterion")
+        "auto", description="integration sub-steps per step: an integer >= 1 (1 = the thesis's literal scheme), "
+                            "or 'auto': split a step when dt * omega_max exceeds 1.5 (docs/model.md)")
     seed: int = Field(0, ge=0, description="seed of the random number generator")
     until_time: float | None = Field(None, gt=0, description="stop at this simulated time")
     until_cells: int | None = Field(4096, gt=0, description="stop when the colony has at least this many cells")

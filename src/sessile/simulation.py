@@ -34,11 +34,13 @@ __all__ = ["Simulation", "TrajectoryOutput", "STABILITY_TARGET"]
 
 log = logging.getLogger(__name__)
 
-#: With ``run.substeps = "auto"`` each step of length dt is split into
-#: n = ceil(dt * omega_max / STABILITY_TARGET) sub-steps, where omega_max bounds the
-#: fastest contact frequency (see :func:`sessile.engine.cpu.kernels.forces`).
-#: Velocity Verlet is stable for dt * omega < 2; the target keeps a margin of 2.
-STABILITY_TARGET = 1.0
+#: With ``run.substeps = "auto"`` (the default) each step of length dt is split into
+#: n = ceil(dt * omega_max / STABILITY_TARGET) sub-steps, where omega_max is an
+#: upper bound on the fastest contact frequency (see
+#: :func:`sessile.engine.cpu.kernels.forces`). Velocity Verlet is stable for
+#: dt * omega < 2; at dt = 1e-3 the bound reaches 2.0-2.3 in dense parts of a
+#: colony, and the default colony blows up near N = 37,000 with one sub-step.
+STABILITY_TARGET = 1.5
 
 #: Slots are re-sorted by cell-list bin (for memory locality) at the end of every
 #: step that is a multiple of this; a fixed schedule keeps resumed runs exact.
@@ -113,6 +115,9 @@ class Simulation:
         self._rate2 = 0.0
         self._stop_requested = False
         self.interrupted = False  # set when a run was stopped by Ctrl-C (SIGINT)
+        self._substeps_taken = 0
+        self._steps_taken = 0
+        self._last_substeps = 1
         self.wall_time = 0.0
         self.particle_steps = 0
         self.state = EngineState.allocate(64)
@@ -280,10 +285,20 @@ class Simulation:
             return max(1, math.ceil(self.dt * math.sqrt(self._rate2) / STABILITY_TARGET))
         return sub
 
+    @property
+    def mean_substeps(self) -> float:
+        """Mean number of sub-steps per step since the simulation was built."""
+        return self._substeps_taken / max(self._steps_taken, 1)
+
     def _advance(self) -> list:
         """One step of length dt; returns the division events (new ids, parents, mother ids)."""
         run = self.config.run
         nsub = self._substeps()
+        if nsub != self._last_substeps:
+            log.info("step %d (N = %d): %d sub-step(s) per step", self.step, self.n, nsub)
+            self._last_substeps = nsub
+        self._substeps_taken += nsub
+        self._steps_taken += 1
         h = self.dt / nsub
         growth = 1.0 + self.config.growth.rate * h  # eq 3.11
         for _ in range(nsub):
@@ -393,8 +408,8 @@ class Simulation:
                 if not bar.disable and self.step % 50 == 0:
                     elapsed = _time.perf_counter() - start_wall
                     bar.n = self.n if until_cells else 0
-                    bar.set_postfix_str(f"N={self.n} t={self.t:.3f} {particle_steps / max(elapsed, 1e-9):.3g} p-steps/s",
-                                        refresh=False)
+                    bar.set_postfix_str(f"N={self.n} t={self.t:.3f} sub={self._last_substeps} "
+                                        f"{particle_steps / max(elapsed, 1e-9):.3g} p-steps/s", refresh=False)
                     bar.refresh()
                 if self._stop_requested:
                     log.warning("interrupted at step %d (t = %.4g); writing the last frame", self.step, self.t)

@@ -13,6 +13,13 @@ from ..errors import InputError
 log = logging.getLogger(__name__)
 
 
+def _int_option(name: str, value: str) -> int:
+    try:
+        return int(value)
+    except ValueError:
+        raise InputError(f"{name}: expected an integer or 'auto', got {value!r}") from None
+
+
 def register(app: typer.Typer) -> None:
     @app.command("simulate")
     def simulate(
@@ -25,6 +32,8 @@ def register(app: typer.Typer) -> None:
         frame_interval: Optional[float] = typer.Option(None, "--frame-interval",
                                                        help="simulated time between frames"),
         threads: Optional[int] = typer.Option(None, "--threads", help="numba threads"),
+        substeps: Optional[str] = typer.Option(None, "--substeps",
+                                               help="sub-steps per step: an integer, or 'auto' (run.substeps)"),
         resume: Optional[Path] = typer.Option(None, "--resume", help="continue this trajectory from its last frame"),
         analyze: Optional[Path] = typer.Option(None, "--analyze",
                                                help="also analyse the last frame's microdomains into this folder"),
@@ -34,9 +43,9 @@ def register(app: typer.Typer) -> None:
         from ..simulation import Simulation, TrajectoryOutput
 
         if resume is not None:
-            if config is not None or seed is not None or frame_interval is not None:
+            if config is not None or seed is not None or frame_interval is not None or substeps is not None:
                 raise InputError("--resume continues with the run's stored config; "
-                                 "do not pass a config file, --seed or --frame-interval")
+                                 "do not pass a config file, --seed, --frame-interval or --substeps")
             sim = Simulation.resume(resume, threads=threads)
             path = resume
             run = sim.config.run
@@ -49,6 +58,8 @@ def register(app: typer.Typer) -> None:
                 overrides["run"]["frame_interval"] = frame_interval
             if threads is not None:
                 overrides["run"]["threads"] = threads
+            if substeps is not None:
+                overrides["run"]["substeps"] = substeps if substeps == "auto" else _int_option("--substeps", substeps)
             if until_cells is not None or until_time is not None or steps is not None:
                 overrides["run"].update(until_cells=until_cells, until_time=until_time, max_steps=steps)
             cfg = load_config(config, overrides)
@@ -63,7 +74,8 @@ def register(app: typer.Typer) -> None:
             raise InputError("no stopping condition: give --until-cells, --until-time or --steps "
                              "(or run.until_cells / run.until_time / run.max_steps in the config)")
         sim.run(**target, progress=False if quiet else None)
-        typer.echo(f"{path}: N = {sim.n} cells at t = {sim.t:.4g} (step {sim.step}); "
+        typer.echo(f"{path}: N = {sim.n} cells at t = {sim.t:.4g} (step {sim.step}, "
+                   f"{sim.mean_substeps:.2f} sub-steps per step); "
                    f"{sim.particle_steps / max(sim.wall_time, 1e-9):.3g} particle-steps/s")
         if sim.interrupted:
             typer.echo(f"interrupted; the file is intact. Continue with: sessile simulate --resume {path}", err=True)
