@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import logging
 import math
-import types
 from dataclasses import dataclass, replace
 
 import numba
@@ -23,6 +22,7 @@ from scipy.spatial import cKDTree
 
 from .. import colony as _colony_module
 from ..errors import InputError
+from ..jit import compile_functions
 from ..physics import geometry
 
 __all__ = ["ContactNetwork", "contact_network", "DEFAULT_CONTACT_DISTANCE"]
@@ -34,25 +34,12 @@ DEFAULT_CONTACT_DISTANCE = 1.2
 
 
 # --------------------------------------------------------------------------- numba
-def _jit_geometry():
-    """numba versions of the scalar routines in :mod:`sessile.physics.geometry`.
-
-    The plain-Python functions there call each other through module globals, which numba
-    cannot resolve to compiled code. So each function is re-bound to a private globals
-    dict in which its callees are the compiled versions, and compiled with
-    ``inline="always"``. The source stays the one in ``physics/`` (no second copy).
-    """
-    namespace = dict(vars(geometry))
-    compiled = {}
-    for name in ("clamp", "segment_parameters", "segment_parameters_3d", "segment_distance_2d"):
-        func = getattr(geometry, name)
-        rebound = types.FunctionType(func.__code__, namespace, name, func.__defaults__, func.__closure__)
-        compiled[name] = numba.njit(inline="always")(rebound)
-        namespace[name] = compiled[name]
-    return compiled
-
-
-_GEOMETRY = _jit_geometry()
+# The scalar routines of sessile.physics.geometry compiled for numba (one source, see
+# sessile.jit).
+_GEOMETRY = compile_functions(
+    [geometry.clamp, geometry.segment_parameters, geometry.segment_parameters_3d, geometry.segment_distance_2d],
+    numba.njit(inline="always"),
+)
 _segment_distance_2d = _GEOMETRY["segment_distance_2d"]
 _segment_parameters_3d = _GEOMETRY["segment_parameters_3d"]
 

@@ -1,35 +1,23 @@
 """The physics functions of :mod:`sessile.physics`, compiled for the CPU.
 
-``physics/`` holds the model once, as plain scalar Python. Here each function is
-re-bound so that the functions it calls resolve to their compiled versions, and
-compiled with ``numba.njit(inline="always", cache=True)``. A CUDA backend would do
-the same with ``cuda.jit(device=True)``: there is one copy of the model.
+``physics/`` holds the model once, as plain scalar Python; :func:`sessile.jit.compile_functions`
+compiles it here with ``numba.njit(inline="always", cache=True)``. A CUDA backend would
+compile the same functions with ``cuda.jit(device=True)``: there is one copy of the model.
 """
 from __future__ import annotations
 
-import types
-
 import numba
 
+from ...jit import compile_functions
 from ...physics import bodies, contact, geometry
 
-_compiled: dict[str, object] = {}
+_compiled = compile_functions(
+    [geometry.clamp, geometry.segment_parameters, contact.pair_force_2d, bodies.mass, bodies.inertia_perp],
+    numba.njit(inline="always", cache=True),
+)
 
-
-def compile_physics(func):
-    """``func`` compiled for the CPU, calling the already compiled physics functions."""
-    namespace = dict(func.__globals__)
-    namespace.update(_compiled)
-    rebound = types.FunctionType(func.__code__, namespace, func.__name__, func.__defaults__, func.__closure__)
-    rebound.__qualname__ = func.__qualname__
-    rebound.__module__ = func.__module__
-    jitted = numba.njit(inline="always", cache=True)(rebound)
-    _compiled[func.__name__] = jitted
-    return jitted
-
-
-clamp = compile_physics(geometry.clamp)
-segment_parameters = compile_physics(geometry.segment_parameters)
-pair_force_2d = compile_physics(contact.pair_force_2d)
-mass = compile_physics(bodies.mass)
-inertia_perp = compile_physics(bodies.inertia_perp)
+clamp = _compiled["clamp"]
+segment_parameters = _compiled["segment_parameters"]
+pair_force_2d = _compiled["pair_force_2d"]
+mass = _compiled["mass"]
+inertia_perp = _compiled["inertia_perp"]
