@@ -21,7 +21,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Export frames for OVITO (extxyz), ParaView (vtp, one file per frame) or as CSV.
 
-        CSV columns: frame, t, id, parent_id, x, y, [z], ux, uy, [uz], length.
+        CSV columns: frame, t, id, parent_id, x, y, ux, uy, length (3D: z after y, uz after uy).
         """
         for written in export_trajectory(path, fmt, out, frame):
             typer.echo(str(written))
