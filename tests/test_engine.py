@@ -214,10 +214,11 @@ def test_free_rotation_keeps_the_axis_on_theta():
 def test_serial_twins_do_not_share_a_cache_key_with_the_parallel_kernels():
     # numba's disk cache is keyed by qualified name: a shared one made the parallel
     # kernels load the serial build (a silent 2x slowdown on two cores)
-    from sessile.engine.cpu import kernels
+    from sessile.engine.cpu import kernels, neighbours
 
-    for name in ("drift", "forces", "kick", "build_neighbours"):
-        parallel, serial = getattr(kernels, name), getattr(kernels, name + "_serial")
+    for module, name in ((kernels, "drift"), (kernels, "forces"), (kernels, "kick"),
+                         (neighbours, "build_neighbours")):
+        parallel, serial = getattr(module, name), getattr(module, name + "_serial")
         assert parallel.targetoptions.get("parallel") is True
         assert not serial.targetoptions.get("parallel")
         assert parallel.py_func.__qualname__ != serial.py_func.__qualname__

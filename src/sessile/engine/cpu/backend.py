@@ -6,7 +6,7 @@ import numpy as np
 
 from ..backend import StepReport
 from ..state import EngineState
-from . import kernels
+from . import kernels, neighbours
 
 __all__ = ["CPUBackend", "PARALLEL_MIN_CELLS"]
 
@@ -17,8 +17,8 @@ PARALLEL_MIN_CELLS = 2048
 
 def _kernels(n: int):
     if n >= PARALLEL_MIN_CELLS:
-        return kernels.drift, kernels.forces, kernels.kick, kernels.build_neighbours
-    return kernels.drift_serial, kernels.forces_serial, kernels.kick_serial, kernels.build_neighbours_serial
+        return kernels.drift, kernels.forces, kernels.kick, neighbours.build_neighbours
+    return kernels.drift_serial, kernels.forces_serial, kernels.kick_serial, neighbours.build_neighbours_serial
 
 
 class CPUBackend:
@@ -51,7 +51,7 @@ class CPUBackend:
             return
         if sort and n > 1:
             width = 2.0 * float(state.half[:n].max()) + self.body[0] + self.skin
-            order = kernels.locality_order(n, state.pos, width)
+            order = neighbours.locality_order(n, state.pos, width)
             state.permute(order)
         build = _kernels(n)[3]
         while True:
@@ -96,7 +96,7 @@ class CPUBackend:
     # ------------------------------------------------------------------ division
     def divide(self, state, mothers, fraction, new_split, new_ids, t) -> None:
         s = state
-        n_new, list_ok = kernels.divide(
+        n_new, list_ok = neighbours.divide(
             s.n, mothers, fraction, new_split, new_ids, float(t), self.body,
             s.pos, s.theta, s.axis, s.length, s.half, s.vel, s.omega, s.force, s.torque, s.mass, s.inertia,
             s.l_split, s.ids, s.parent, s.birth_time, s.ref_ends, s.nbr, s.nbr_count)

@@ -1,0 +1,250 @@
+"""numba CPU kernels of the neighbour list and of division: cell list, Verlet list, locality order.
+
+Arrays as in :mod:`sessile.engine.cpu.kernels`. The Verlet list is a full
+(symmetric) list: row i of ``nbr`` holds every rod whose axis came within
+d + skin of rod i's axis when the list was built, in ascending order (sorted at
+build; division only appends the largest slot or inserts in order), so the
+order in which forces are summed does not depend on when the list was built.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from .device import inertia_perp, mass, segment_parameters
+from .twins import serial_twin
+
+__all__ = ["build_neighbours", "build_neighbours_serial", "locality_order", "divide"]
+
+
+@njit(cache=True)
+def _grid(n, pos, width):
+    """Cell-list binning of the centres: (cell of each rod, first index per cell, order, nx, ny, origin)."""
+    xmin = pos[0, 0]
+    ymin = pos[0, 1]
+    xmax = xmin
+    ymax = ymin
+    for i in range(n):
+        xmin = min(xmin, pos[i, 0])
+        xmax = max(xmax, pos[i, 0])
+        ymin = min(ymin, pos[i, 1])
+        ymax = max(ymax, pos[i, 1])
+    nx = int((xmax - xmin) / width) + 1
+    ny = int((ymax - ymin) / width) + 1
+    cell = np.empty(n, dtype=np.int64)
+    counts = np.zeros(nx * ny + 1, dtype=np.int64)
+    for i in range(n):
+        cx = min(int((pos[i, 0] - xmin) / width), nx - 1)
+        cy = min(int((pos[i, 1] - ymin) / width), ny - 1)
+        cell[i] = cx * ny + cy
+        counts[cell[i] + 1] += 1
+    for c in range(nx * ny):
+        counts[c + 1] += counts[c]
+    start = counts.copy()
+    order = np.empty(n, dtype=np.int64)
+    fill = counts[:-1].copy()
+    for i in range(n):
+        order[fill[cell[i]]] = i
+        fill[cell[i]] += 1
+    return cell, start, order, nx, ny, xmin, ymin
+
+
+@njit(cache=True)
+def locality_order(n, pos, width):
+    """A permutation of the rods that sorts them by cell-list bin (for memory locality)."""
+    cell, start, order, nx, ny, xmin, ymin = _grid(n, pos, width)
+    return order
+
+
+@njit(inline="always", cache=True)
+def _sort_row(nbr, i, count):
+    """Insertion sort of row i (rows are short): rows are kept ascending, so the
+    order in which forces are summed does not depend on when the list was built."""
+    for a in range(1, count):
+        v = nbr[i, a]
+        b = a - 1
+        while b >= 0 and nbr[i, b] > v:
+            nbr[i, b + 1] = nbr[i, b]
+            b -= 1
+        nbr[i, b + 1] = v
+
+
+@njit(parallel=True, cache=True)
+def build_neighbours(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_ends):
+    """Fill the Verlet list from a cell list; record the reference axis segments.
+
+    A pair enters the list when the closest-approach distance of the two axis
+    segments is below d + skin. Bins have side (2 max(h) + d + skin)/2, so every
+    such pair lies within two bins of each other. Each pair is tested once
+    (j > i, in parallel over i), then a serial pass copies it into row j, and
+    every row is sorted. Rows that would exceed the capacity of ``nbr`` are
+    truncated, but ``nbr_count`` holds the true count; the function returns the
+    largest count, and the caller must grow ``nbr`` and rebuild when it exceeds
+    ``nbr.shape[1]``.
+    """
+    hmax = 0.0
+    for i in range(n):
+        hmax = max(hmax, half[i])
+    cutoff = diameter + skin
+    width = 0.5 * (2.0 * hmax + cutoff)  # half-width bins, 5 x 5 stencil: ~30 % fewer candidates than 3 x 3
+    cell, start, order, nx, ny, xmin, ymin = _grid(n, pos, width)
+    capacity = nbr.shape[1]
+    upper = np.empty(n, dtype=np.int64)
+    for i in prange(n):
+        ci = cell[i] // ny
+        cj = cell[i] % ny
+        count = 0
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        for gx in range(max(ci - 2, 0), min(ci + 3, nx)):
+            for gy in range(max(cj - 2, 0), min(cj + 3, ny)):
+                g = gx * ny + gy
+                for q in range(start[g], start[g + 1]):
+                    j = order[q]
+                    if j <= i:
+                        continue
+                    rx = xi - pos[j, 0]
+                    ry = yi - pos[j, 1]
+                    reach = half[i] + half[j] + cutoff
+                    if rx * rx + ry * ry >= reach * reach:
+                        continue
+                    b = axis[i, 0] * axis[j, 0] + axis[i, 1] * axis[j, 1]
+                    s, t = segment_parameters(b, axis[i, 0] * rx + axis[i, 1] * ry,
+                                              axis[j, 0] * rx + axis[j, 1] * ry, half[i], half[j])
+                    dx = rx + s * axis[i, 0] - t * axis[j, 0]
+                    dy = ry + s * axis[i, 1] - t * axis[j, 1]
+                    if dx * dx + dy * dy < cutoff * cutoff:
+                        if count < capacity:
+                            nbr[i, count] = j
+                        count += 1
+        upper[i] = count
+        h = half[i]
+        ref_ends[i, 0] = xi - h * axis[i, 0]
+        ref_ends[i, 1] = yi - h * axis[i, 1]
+        ref_ends[i, 2] = xi + h * axis[i, 0]
+        ref_ends[i, 3] = yi + h * axis[i, 1]
+        ref_ends[i, 4] = 1.0 / (4.0 * h * h) if h > 0.0 else 0.0
+    # mirror: i joins row j for every j in the upper part of row i (reads only
+    # positions < upper[i], which the appends never touch)
+    for i in range(n):
+        nbr_count[i] = upper[i]
+    for i in range(n):
+        for q in range(min(upper[i], capacity)):
+            j = nbr[i, q]
+            k = nbr_count[j]
+            if k < capacity:
+                nbr[j, k] = i
+            nbr_count[j] = k + 1
+    largest = 0
+    for i in prange(n):
+        _sort_row(nbr, i, min(nbr_count[i], capacity))
+    for i in range(n):
+        largest = max(largest, nbr_count[i])
+    return largest
+
+
+@njit(cache=True)
+def _append(nbr, nbr_count, row, value):
+    k = nbr_count[row]
+    if k >= nbr.shape[1]:
+        return False
+    nbr[row, k] = value
+    nbr_count[row] = k + 1
+    return True
+
+
+@njit(cache=True)
+def divide(n, mothers, fraction, new_split, new_ids, t, body,
+           pos, theta, axis, length, half, vel, omega, force, torque, mass_, inertia,
+           l_split, ids, parent, birth_time, ref_ends, nbr, nbr_count):
+    """Divide the rods in ``mothers`` (slot indices, ascending); returns ``(n_new, list_ok)``.
+
+    Mother m of length l, axis u, centre x splits at fraction p into daughters of
+    lengths p l (kept in slot m, centre x - (1 - p)(l/2) u) and (1 - p) l (new slot,
+    centre x + p (l/2) u) that tile the mother exactly, caps touching. Each takes
+    the rigid-body velocity of its new centre, v + omega x (x_d - x), and the
+    mother's omega; the first half-kick of the next step uses the mother's linear
+    and angular acceleration (force scaled by m_d/m, torque by I_d/I).
+    ``new_split`` (2k,) holds the daughters' division lengths, ``new_ids`` (2k,)
+    their ids. The Verlet list is updated in place: both daughters inherit the
+    mother's row and each other (their axes lie on the mother's reference
+    segment, so the skin criterion stays valid); the new slot is the largest
+    index, so appending it keeps every row ascending. ``list_ok`` is False when a row
+    overflowed; the caller must then rebuild the list.
+    """
+    diameter, density = body
+    list_ok = True
+    k = mothers.shape[0]
+    for q in range(k):
+        m = mothers[q]
+        d2 = n + q
+        p = fraction[q]
+        ll = length[m]
+        ux = axis[m, 0]
+        uy = axis[m, 1]
+        x = pos[m, 0]
+        y = pos[m, 1]
+        w = omega[m]
+        m_mother = mass_[m]
+        i_mother = inertia[m]
+        mother_id = ids[m]
+        # daughter 2 (new slot) first, from the mother's state
+        off2 = p * 0.5 * ll
+        l2 = (1.0 - p) * ll
+        pos[d2, 0] = x + off2 * ux
+        pos[d2, 1] = y + off2 * uy
+        theta[d2] = theta[m]
+        axis[d2, 0] = ux
+        axis[d2, 1] = uy
+        length[d2] = l2
+        half[d2] = 0.5 * (l2 - diameter)
+        vel[d2, 0] = vel[m, 0] - w * off2 * uy
+        vel[d2, 1] = vel[m, 1] + w * off2 * ux
+        omega[d2] = w
+        mass_[d2] = mass(l2, diameter, density)
+        inertia[d2] = inertia_perp(l2, diameter, density)
+        force[d2, 0] = force[m, 0] * mass_[d2] / m_mother
+        force[d2, 1] = force[m, 1] * mass_[d2] / m_mother
+        torque[d2] = torque[m] * inertia[d2] / i_mother
+        l_split[d2] = new_split[2 * q + 1]
+        ids[d2] = new_ids[2 * q + 1]
+        parent[d2] = mother_id
+        birth_time[d2] = t
+        for c in range(5):
+            ref_ends[d2, c] = ref_ends[m, c]
+        # daughter 1 replaces the mother in slot m
+        off1 = -(1.0 - p) * 0.5 * ll
+        l1 = p * ll
+        pos[m, 0] = x + off1 * ux
+        pos[m, 1] = y + off1 * uy
+        length[m] = l1
+        half[m] = 0.5 * (l1 - diameter)
+        vel[m, 0] = vel[m, 0] - w * off1 * uy
+        vel[m, 1] = vel[m, 1] + w * off1 * ux
+        mass_[m] = mass(l1, diameter, density)
+        inertia[m] = inertia_perp(l1, diameter, density)
+        force[m, 0] = force[m, 0] * mass_[m] / m_mother
+        force[m, 1] = force[m, 1] * mass_[m] / m_mother
+        torque[m] = torque[m] * inertia[m] / i_mother
+        l_split[m] = new_split[2 * q]
+        ids[m] = new_ids[2 * q]
+        parent[m] = mother_id
+        birth_time[m] = t
+        # neighbour rows
+        count = min(nbr_count[m], nbr.shape[1])
+        nbr_count[d2] = 0
+        for r in range(count):
+            other = nbr[m, r]
+            list_ok &= _append(nbr, nbr_count, d2, other)
+            list_ok &= _append(nbr, nbr_count, other, d2)
+        if _append(nbr, nbr_count, d2, m):
+            _sort_row(nbr, d2, nbr_count[d2])
+        else:
+            list_ok = False
+        list_ok &= _append(nbr, nbr_count, m, d2)
+        if nbr_count[m] > nbr.shape[1]:
+            list_ok = False
+    return n + k, list_ok
+
+
+build_neighbours_serial = serial_twin(build_neighbours, "build_neighbours_serial")
