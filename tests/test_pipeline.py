@@ -148,7 +148,8 @@ def test_consensus_image_is_the_ordered_matrix_or_its_block_means():
 
 def test_representative_ct_prefers_096():
     assert representative_ct([0.5, 0.96, 0.99]) == 0.96
-    assert representative_ct([0.7, 0.8]) == 0.7
+    assert representative_ct([0.7, 0.8]) == 0.8
+    assert representative_ct([0.5, 0.55, 0.95]) == 0.95  # a sweep 0.5:0.99:0.05
 
 
 def test_bad_input_raises_input_error():

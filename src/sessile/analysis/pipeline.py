@@ -142,12 +142,8 @@ def build_mappings(config: AnalysisConfig) -> dict[str, Mapping]:
 
 
 def representative_ct(cts) -> float:
-    """The c_t of the per-mapping figures: 0.96 when analysed (thesis §5.5), else the first."""
-    cts = list(cts)
-    for c in cts:
-        if math.isclose(c, PREFERRED_CT, abs_tol=1e-9):
-            return c
-    return cts[0]
+    """The c_t of the per-mapping figures: the analysed value closest to 0.96 (thesis §5.5)."""
+    return min(cts, key=lambda c: abs(c - PREFERRED_CT))
 
 
 def colony_measures(colony: Colony, network: ContactNetwork, margin: float | None = None) -> ColonyMeasures:
