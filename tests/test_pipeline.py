@@ -196,3 +196,23 @@ def test_write_outputs_writes_tables_config_and_figures(small, tmp_path):
         assert (out / "figures" / f"{stem}.png").stat().st_size > 1000
     run = json.loads((out / "run.json").read_text())
     assert run["representative_ct"] == 0.96 and "detection" in run["timings_s"]
+
+
+def test_resampled_network_test_is_reported_per_mapping_and_ct():
+    from sessile.analysis.contacts import contact_network
+    from sessile.analysis.resampling import resampled_network_test
+    from sessile.analysis.synthetic import planted_domains
+    from sessile.config import AnalysisConfig
+
+    colony, _ = planted_domains(n_side=2, seed=3)
+    cfg = AnalysisConfig(mappings=["linear"], ct=[0.9, 0.96], repeats=2, resamples=3, seed=5)
+    result = analyze_colony(colony, cfg)
+    summary = result.summary.set_index(["mapping", "ct"])
+    direct = resampled_network_test(contact_network(colony), "linear", 0.96, n_resamples=3, repeats=1, seed=5)
+    row = summary.loc[("linear", 0.96)]
+    assert row["resamples"] == 3
+    assert row["resample_observed_size_mean"] == pytest.approx(direct.observed_mean)
+    assert row["resample_permuted_size_mean"] == pytest.approx(direct.resampled_mean)
+    assert row["resample_p"] == pytest.approx(direct.pvalue, nan_ok=True)
+    # planted patches are orientationally ordered: permuting the angles breaks the domains up
+    assert row["resample_observed_size_mean"] > row["resample_permuted_size_mean"]

@@ -123,6 +123,9 @@ class AnalysisConfig(_Section):
     bulk_margin: float | None = Field(
         None, ge=0, description="bulk particles lie this far inside the colony edge [d]; default 2 <l_split>")
     seed: int = Field(0, ge=0, description="base seed; repeat r uses seed + r")
+    resamples: int = Field(
+        0, ge=0, description="resampled-network test (thesis §5.6): number of angle permutations per mapping "
+                             "and c_t, compared with a one-way ANOVA on domain sizes; 0 = off")
 
     @model_validator(mode="after")
     def _ct(self):

@@ -37,6 +37,7 @@ from .contacts import ContactNetwork, contact_network
 from .mappings import Mapping, check_ct, get_mapping
 from .order import nematic_order, radial_nematic_order
 from .packing import PackingFraction, packing_fraction, radial_packing_fraction
+from .resampling import resampled_network_test
 from .similarity import consensus_matrix, consensus_order
 from .structure import (
     ContactStatistics, PairCorrelation, RadialDistribution, RadialProfile, bulk_contact_statistics,
@@ -200,7 +201,9 @@ def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, prog
     config : AnalysisConfig
         contact_distance delta_t [d], mappings, ct values, repeats, algorithm (leiden or
         louvain), linear_exponent, sigmoid_steepness, bulk_margin [d] (default
-        2 <l_split>), seed (repeat r uses seed + r). Default: ``AnalysisConfig()``.
+        2 <l_split>), seed (repeat r uses seed + r), resamples (number of angle
+        permutations for the resampled-network test of §5.6; 0 = off). Default:
+        ``AnalysisConfig()``.
     progress : bool
         Show a tqdm progress bar over (mapping, c_t) (only on a terminal).
 
@@ -227,8 +230,8 @@ def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, prog
     measures = colony_measures(colony, network, config.bulk_margin)
     timings["colony_measures"] = time.perf_counter() - t0
 
-    partitions, rows, nmi_by_group = {}, [], {}
-    detect_time = measure_time = 0.0
+    partitions, rows, nmi_by_group, resampling_rows = {}, [], {}, []
+    detect_time = measure_time = resample_time = 0.0
     cache: dict = {}
     bar = tqdm(total=len(mappings) * len(cts), desc="microdomains", unit="c_t", disable=None if progress else True)
     try:
@@ -243,6 +246,16 @@ def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, prog
                 measure_time += time.perf_counter() - t2
                 detect_time += t2 - t1
                 partitions[(name, ct)] = parts
+                if config.resamples:
+                    t3 = time.perf_counter()
+                    test = resampled_network_test(network, mapping, ct, n_resamples=config.resamples, repeats=1,
+                                                  seed=config.seed, algorithm=config.algorithm)
+                    resampling_rows.append({
+                        "mapping": name, "ct": ct, "resamples": config.resamples,
+                        "resample_observed_size_mean": test.observed_mean,
+                        "resample_permuted_size_mean": test.resampled_mean,
+                        "resample_F": test.statistic, "resample_p": test.pvalue})
+                    resample_time += time.perf_counter() - t3
                 for p, v in zip(parts, values):
                     rows.append({"mapping": name, "ct": ct, "repeat": p.repeat, "seed": p.seed,
                                  "algorithm": p.algorithm, "quality": p.quality, **v})
@@ -251,11 +264,15 @@ def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, prog
         bar.close()
     timings["detection"] = detect_time
     timings["partition_measures"] = measure_time
+    if config.resamples:
+        timings["resampling"] = resample_time
 
     t0 = time.perf_counter()
     repeats = pd.DataFrame(rows, columns=["mapping", "ct", "repeat", "seed", "algorithm", "quality",
                                           *PARTITION_COLUMNS])
     summary = summarise_repeats(repeats, nmi_by_group)
+    if resampling_rows:
+        summary = summary.merge(pd.DataFrame(resampling_rows), on=["mapping", "ct"], how="left")
     for key, value in measures.row(colony, network).items():
         summary[key] = value
     domains = _domains_table(colony, partitions)

@@ -164,6 +164,9 @@ def register(app: typer.Typer) -> None:
         contact_distance: Optional[float] = typer.Option(
             None, "--contact-distance", help="contact threshold on the axis distance, in d (default: 1.2)"),
         seed: Optional[int] = typer.Option(None, "--seed", help="base seed (default: 0)"),
+        resamples: Optional[int] = typer.Option(
+            None, "--resamples", help="resampled-network test (§5.6): angle permutations per mapping and c_t "
+                                      "(default: 0, off)"),
         config: Optional[Path] = typer.Option(None, "--config", help="TOML file whose 'analysis' table gives the settings (flags override it)"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no summary line"),
     ) -> None:
@@ -178,5 +181,6 @@ def register(app: typer.Typer) -> None:
             algorithm=algorithm.strip().lower() if algorithm is not None else None,
             contact_distance=contact_distance,
             seed=seed,
+            resamples=resamples,
         )
         analyze_file(input, out, frame=frame, config=cfg, quiet=quiet)
