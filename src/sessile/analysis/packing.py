@@ -33,7 +33,7 @@ from scipy.spatial import Delaunay
 from ..colony import Colony
 from ..errors import InputError
 from .domains import smallest_enclosing_circle
-from .structure import RadialProfile, _colony, cell_area, centre_of_mass, radial_profile
+from .structure import RadialProfile, cell_area, centre_of_mass, checked_colony, radial_profile
 
 __all__ = ["PackingFraction", "axis_points", "packing_fraction", "radial_packing_fraction"]
 
@@ -190,7 +190,7 @@ def packing_fraction(colony: Colony, *, points_per_cell: int = 10, clip_radius: 
     ``clip_radius`` [d] defaults to the cell diameter (outline grown by d/2).
     Cost: one Voronoi tessellation of N * points_per_cell points.
     """
-    colony = _colony(colony)
+    colony = checked_colony(colony)
     if int(points_per_cell) != points_per_cell or points_per_cell < 1:
         raise InputError(f"points_per_cell: must be a positive integer, got {points_per_cell!r}")
     radius = colony.diameter if clip_radius is None else float(clip_radius)
@@ -209,7 +209,7 @@ def radial_packing_fraction(colony: Colony, bins=None, *, eta=None, centre=None,
     ``bins`` int or edges [d] (default width 2 d); ``eta`` (N,) reuses a computed
     :func:`packing_fraction`; other keywords go to :func:`packing_fraction`.
     """
-    colony = _colony(colony)
+    colony = checked_colony(colony)
     if eta is None:
         eta = packing_fraction(colony, **kwargs).eta
     eta = np.asarray(eta, dtype=np.float64)

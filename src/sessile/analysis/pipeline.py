@@ -41,7 +41,7 @@ from .resampling import resampled_network_test
 from .similarity import consensus_matrix, consensus_order
 from .structure import (
     ContactStatistics, PairCorrelation, RadialDistribution, RadialProfile, bulk_contact_statistics,
-    default_margin, polar_pair_correlation, radial_distribution,
+    checked_colony, default_margin, polar_pair_correlation, radial_distribution,
 )
 from .summary import PARTITION_COLUMNS, mean_pairwise_nmi, measure_partitions, summarise_repeats
 
@@ -163,18 +163,6 @@ def colony_measures(colony: Colony, network: ContactNetwork, margin: float | Non
     )
 
 
-def _check_colony(colony) -> Colony:
-    if not isinstance(colony, Colony):
-        raise InputError(f"colony: expected a sessile Colony, got {type(colony).__name__}")
-    if colony.n == 0:
-        raise InputError("colony: no cells to analyse")
-    try:
-        colony.validate_finite()
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
-    return colony
-
-
 def _domains_table(colony: Colony, partitions: dict) -> pd.DataFrame:
     blocks = [(name, ct, p) for (name, ct), parts in partitions.items() for p in parts]
     n = colony.n
@@ -216,7 +204,7 @@ def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, prog
     config = AnalysisConfig() if config is None else config
     if not isinstance(config, AnalysisConfig):
         raise InputError(f"config: expected an AnalysisConfig, got {type(config).__name__}")
-    colony = _check_colony(colony)
+    colony = checked_colony(colony)
     mappings = build_mappings(config)
     cts = list(dict.fromkeys(check_ct(c) for c in config.ct))
     if not cts:

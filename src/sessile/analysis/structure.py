@@ -36,11 +36,12 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 
-def _colony(colony) -> Colony:
+def checked_colony(colony) -> Colony:
+    """``colony`` if it is a non-empty Colony with finite x, u and length, else :class:`InputError`."""
     if not isinstance(colony, Colony):
-        raise InputError(f"colony: expected a Colony, got {type(colony).__name__}")
+        raise InputError(f"colony: expected a sessile Colony, got {type(colony).__name__}")
     if colony.n == 0:
-        raise InputError("colony: no cells")
+        raise InputError("colony: no cells to analyse")
     try:
         colony.validate_finite()
     except ValueError as exc:
@@ -57,7 +58,7 @@ def cell_area(length, diameter: float = 1.0) -> np.ndarray:
 def centre_of_mass(colony: Colony) -> np.ndarray:
     """(2,) centre of mass of the colony in the plane [d], cells weighted by their area
     (2D) or volume (3D), i.e. by their mass at uniform density."""
-    colony = _colony(colony)
+    colony = checked_colony(colony)
     d = colony.diameter
     if colony.dim == 2:
         w = cell_area(colony.length, d)
@@ -137,7 +138,7 @@ def _margin(colony: Colony, margin) -> float:
 def bulk_mask(colony: Colony, margin: float | None = None) -> np.ndarray:
     """(N,) bool: cells whose centre lies more than ``margin`` [d] inside the colony edge,
     the smallest circle enclosing all centres (default margin 2 <l_split>)."""
-    colony = _colony(colony)
+    colony = checked_colony(colony)
     m = _margin(colony, margin)
     circle = smallest_enclosing_circle(colony.x[:, :2])
     dist = np.hypot(colony.x[:, 0] - circle.x, colony.x[:, 1] - circle.y)
@@ -177,7 +178,7 @@ def radial_distribution(colony: Colony, bins=None, margin: float | None = None) 
     margin (so every shell about a bulk centre lies inside the colony).
     With no bulk cell, g is NaN (and a warning is logged).
     """
-    colony = _colony(colony)
+    colony = checked_colony(colony)
     m = _margin(colony, margin)
     edges = _pair_edges(bins, m, 0.05)
     x = colony.x[:, :2]
@@ -222,7 +223,7 @@ def polar_pair_correlation(colony: Colony, bins=None, margin: float | None = Non
     0.25 d out to the margin. Also returns the first zero crossing, linearly
     interpolated between shell mid-points (:func:`first_zero_crossing`).
     """
-    colony = _colony(colony)
+    colony = checked_colony(colony)
     m = _margin(colony, margin)
     edges = _pair_edges(bins, m, 0.25)
     nbins = len(edges) - 1
@@ -303,7 +304,7 @@ def bulk_contact_statistics(colony: Colony, i, j, angle=None, margin: float | No
 
     ``angle`` (E,) defaults to |u_i . u_j| computed here.
     """
-    colony = _colony(colony)
+    colony = checked_colony(colony)
     i = np.asarray(i, dtype=np.int64)
     j = np.asarray(j, dtype=np.int64)
     if i.shape != j.shape or i.ndim != 1:
