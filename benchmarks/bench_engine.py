@@ -20,7 +20,6 @@ import numpy as np
 
 from sessile import Colony, load_config
 from sessile.analysis.synthetic import patches_for_cells, planted_domains
-from sessile.engine.cpu import kernels
 from sessile.simulation import Simulation
 
 
@@ -53,15 +52,11 @@ def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto") -> dict
     for _ in range(reps):
         b.compute_forces(s)
     t_force = (time.perf_counter() - t1) / reps
-    t1 = time.perf_counter()
-    for _ in range(reps):
-        kernels.kick(s.n, 0.0, s.vel, s.omega, s.force, s.torque, s.mass, s.inertia)
-    t_kick = (time.perf_counter() - t1) / reps
     return {
         "cells": int(n0), "threads": threads, "steps": steps, "wall_s": round(wall, 4),
         "particle_steps_per_s": sim.particle_steps / wall,
         "rebuilds_per_step": b.rebuilds / max(sim.step, 1), "mean_substeps": round(sim.mean_substeps, 3),
-        "list_build_ms": 1e3 * t_list, "force_eval_ms": 1e3 * t_force, "kick_ms": 1e3 * t_kick,
+        "list_build_ms": 1e3 * t_list, "force_eval_ms": 1e3 * t_force,
         "mean_neighbours": float(s.nbr_count[: s.n].mean()),
     }
 

@@ -216,8 +216,7 @@ def test_serial_twins_do_not_share_a_cache_key_with_the_parallel_kernels():
     # kernels load the serial build (a silent 2x slowdown on two cores)
     from sessile.engine.cpu import kernels, neighbours
 
-    for module, name in ((kernels, "drift"), (kernels, "forces"), (kernels, "kick"),
-                         (neighbours, "build_neighbours")):
+    for module, name in ((kernels, "drift"), (kernels, "forces"), (neighbours, "build_neighbours")):
         parallel, serial = getattr(module, name), getattr(module, name + "_serial")
         assert parallel.targetoptions.get("parallel") is True
         assert not serial.targetoptions.get("parallel")

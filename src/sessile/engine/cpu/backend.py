@@ -17,8 +17,8 @@ PARALLEL_MIN_CELLS = 2048
 
 def _kernels(n: int):
     if n >= PARALLEL_MIN_CELLS:
-        return kernels.drift, kernels.forces, kernels.kick, neighbours.build_neighbours
-    return kernels.drift_serial, kernels.forces_serial, kernels.kick_serial, neighbours.build_neighbours_serial
+        return kernels.drift, kernels.forces, neighbours.build_neighbours
+    return kernels.drift_serial, kernels.forces_serial, neighbours.build_neighbours_serial
 
 
 class CPUBackend:
@@ -53,7 +53,7 @@ class CPUBackend:
             width = 2.0 * float(state.half[:n].max()) + self.body[0] + self.skin
             order = neighbours.locality_order(n, state.pos, width)
             state.permute(order)
-        build = _kernels(n)[3]
+        build = _kernels(n)[2]
         while True:
             largest = build(n, state.pos, state.axis, state.half, self.body[0], self.skin,
                                                state.nbr, state.nbr_count, state.ref_ends)
@@ -73,7 +73,7 @@ class CPUBackend:
     def step(self, state: EngineState, dt: float, growth: float) -> StepReport:
         s = state
         n = s.n
-        drift, forces, kick, _ = _kernels(n)
+        drift, forces, _ = _kernels(n)
         max_move, finite = drift(n, self.nchunks, dt, growth, s.pos, s.theta, s.axis, s.vel, s.omega,
                                          s.force, s.torque, s.mass, s.inertia, s.length, s.half, s.ref_ends,
                                          self.body, self._centre)
@@ -83,15 +83,14 @@ class CPUBackend:
             rebuilt = True
         max_overlap, max_rate2 = forces(n, self.nchunks, s.pos, s.axis, s.half, s.vel, s.omega, s.mass,
                                                 s.inertia, s.nbr, s.nbr_count, self.law, self.drag,
-                                                self._scratch(s), s.force, s.torque)
-        kick(n, dt, s.vel, s.omega, s.force, s.torque, s.mass, s.inertia)
+                                                self._scratch(s), s.force, s.torque, dt)
         return StepReport(max_overlap=max_overlap, max_rate2=max_rate2, finite=finite, rebuilt=rebuilt)
 
     def compute_forces(self, state: EngineState) -> tuple[float, float]:
         """Evaluate forces and torques for the current state (no integration)."""
         s = state
         return _kernels(s.n)[1](s.n, self.nchunks, s.pos, s.axis, s.half, s.vel, s.omega, s.mass, s.inertia,
-                              s.nbr, s.nbr_count, self.law, self.drag, self._scratch(s), s.force, s.torque)
+                              s.nbr, s.nbr_count, self.law, self.drag, self._scratch(s), s.force, s.torque, 0.0)
 
     # ------------------------------------------------------------------ division
     def divide(self, state, mothers, fraction, new_split, new_ids, t) -> None:

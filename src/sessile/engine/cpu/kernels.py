@@ -27,7 +27,7 @@ from numba import njit, prange
 from .device import inertia_perp, mass, pair_force_2d
 from .twins import serial_twin
 
-__all__ = ["drift", "forces", "kick", "drift_serial", "forces_serial", "kick_serial"]
+__all__ = ["drift", "forces", "drift_serial", "forces_serial"]
 
 
 @njit(inline="always", cache=True)
@@ -143,8 +143,10 @@ def drift(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, m
 
 @njit(parallel=True, cache=True)
 def forces(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_count, law, drag,
-           buffer, force, torque):
-    """Contact forces and torques (eqs 2.5-2.7) plus Stokes drag, into ``force``/``torque``.
+           buffer, force, torque, dt):
+    """Contact forces and torques (eqs 2.5-2.7) plus Stokes drag, into ``force``/``torque``,
+    then the second half kick of velocity Verlet, v += dt/2 F/m and omega += dt/2 T/I
+    (fused here to spare a pass over the rods; ``dt = 0`` only evaluates).
 
     ``law = (diameter, stiffness, damping_normal, damping_tangential, friction)``;
     drag: F = -beta m v and T = -beta I omega (the rotational term is our choice,
@@ -219,9 +221,16 @@ def forces(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_cou
                 fx += buffer[c, i, 0]
                 fy += buffer[c, i, 1]
                 tz += buffer[c, i, 2]
-        force[i, 0] = fx - drag * mass_[i] * vel[i, 0]
-        force[i, 1] = fy - drag * mass_[i] * vel[i, 1]
-        torque[i] = tz - drag * inertia[i] * omega[i]
+        fx -= drag * mass_[i] * vel[i, 0]
+        fy -= drag * mass_[i] * vel[i, 1]
+        tz -= drag * inertia[i] * omega[i]
+        force[i, 0] = fx
+        force[i, 1] = fy
+        torque[i] = tz
+        if dt != 0.0:
+            vel[i, 0] += 0.5 * dt * fx / mass_[i]
+            vel[i, 1] += 0.5 * dt * fy / mass_[i]
+            omega[i] += 0.5 * dt * tz / inertia[i]
     max_overlap = 0.0
     max_rate2 = 0.0
     for c in range(nchunks):
@@ -230,15 +239,5 @@ def forces(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_cou
     return max_overlap, max_rate2
 
 
-@njit(parallel=True, cache=True)
-def kick(n, dt, vel, omega, force, torque, mass_, inertia):
-    """Second half of a velocity-Verlet step: v += dt/2 F/m, omega += dt/2 T/I."""
-    for i in prange(n):
-        vel[i, 0] += 0.5 * dt * force[i, 0] / mass_[i]
-        vel[i, 1] += 0.5 * dt * force[i, 1] / mass_[i]
-        omega[i] += 0.5 * dt * torque[i] / inertia[i]
-
-
 drift_serial = serial_twin(drift, "drift_serial")
 forces_serial = serial_twin(forces, "forces_serial")
-kick_serial = serial_twin(kick, "kick_serial")
