@@ -120,6 +120,22 @@ def test_nearest_axis_distances_random_rods_match_brute_force():
     np.testing.assert_allclose(nearest_axis_distances(centre, axis, half), slow, rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.parametrize("seed", range(20))
+def test_nearest_axis_distances_of_sparse_rods_and_outliers_match_brute_force(seed):
+    # sparse rods of very different lengths: a pair may be found only from one end's search
+    rng = np.random.default_rng(seed)
+    n = 40
+    centre = rng.uniform(0, 200, size=(n, 2))
+    centre[:5] += 1000.0  # a far-away group of outliers
+    angle = rng.uniform(0, np.pi, size=n)
+    axis = np.column_stack([np.cos(angle), np.sin(angle)])
+    half = rng.uniform(0.0, 30.0, size=n) * (rng.uniform(size=n) < 0.3)
+    slow = pair_distance_matrix(centre, axis, half).min(axis=1)
+    fast = nearest_axis_distances(centre, axis, half)
+    assert np.all(np.isfinite(fast))
+    np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-9)
+
+
 def test_diameter_of_a_lattice_of_parallel_rods_is_its_spacing():
     # 6 columns x 8 rows of vertical rods, side by side 7.7 px apart, rows 40 px apart
     spacing = 7.7

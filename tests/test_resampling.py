@@ -67,7 +67,8 @@ def test_domain_count_on_a_tree_does_not_change_under_resampling():
     result = resampled_network_test(net, "heaviside", 0.7, n_resamples=4)
     assert result.resampled_sizes.size == 4 * result.observed_sizes.size
     assert result.resampled_mean == pytest.approx(result.observed_mean)
-    assert result.statistic == pytest.approx(0.0, abs=1e-9)
+    assert result.statistic == 0.0  # equal means: F = 0 and p = 1 exactly, not rounding noise
+    assert result.pvalue == 1.0
 
 
 @pytest.mark.parametrize("mapping,algorithm", [("heaviside", "auto"), ("linear", "leiden"), ("signum", "louvain")])

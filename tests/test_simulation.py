@@ -170,3 +170,44 @@ def test_blow_up_keeps_the_earlier_frames_and_writes_no_garbage(tmp_path):
             c = traj.frame(k)
             assert np.all(np.isfinite(c.x))
         assert traj.frames_info()[-1]["step"] == sim.step  # the last completed step, not the blown-up state
+
+
+def _one_line_exit_2(args, *names):
+    r = subprocess.run([sys.executable, "-m", "sessile", *args], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    for name in names:
+        assert name in r.stderr
+    return r.stderr
+
+
+@pytest.mark.parametrize("toml, field", [
+    ("[run]\ndt = inf\n", "run.dt"),
+    ("[physics]\nstiffness = inf\n", "physics.stiffness"),
+    ("[growth]\nrate = nan\n", "growth.rate"),
+])
+def test_infinite_and_nan_config_values_are_rejected(tmp_path, toml, field):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(toml)
+    _one_line_exit_2(["simulate", str(cfg), "--out", str(tmp_path / "x.h5")], field)
+
+
+def test_option_type_errors_are_one_line():
+    _one_line_exit_2(["simulate", "--until-cells", "abc"], "--until-cells")
+    _one_line_exit_2(["nonexistent-command"], "nonexistent-command")
+
+
+def test_corrupt_axes_and_coordinates_in_a_file_give_one_line(tmp_path):
+    import h5py
+
+    path = tmp_path / "run.h5"
+    _fresh(path, 120)
+    with h5py.File(path, "r+") as f:
+        f["cells/u"][-1] = [0.0, 0.0]  # a zero axis in the last frame
+        f["cells/x"][0] = [np.nan, 0.0]  # a NaN centre in frame 0
+    for args in (["analyze", str(path), "--out", str(tmp_path / "a")],
+                 ["render", str(path), "--out", str(tmp_path / "c.png")],
+                 ["export", str(path), "--format", "csv", "--out", str(tmp_path / "c.csv")]):
+        _one_line_exit_2(args, "Colony.u")
+    _one_line_exit_2(["render", str(path), "--frame", "0", "--out", str(tmp_path / "d.png")], "Colony.x")

@@ -45,11 +45,16 @@ def _setup_logging() -> None:
         root.setLevel(logging.WARNING)
 
 
+def _is_usage_error(exc: BaseException) -> bool:
+    """A command-line usage error (click's, which typer vendors): it has these two attributes."""
+    return hasattr(exc, "format_message") and hasattr(exc, "exit_code")
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Entry point of the console script; exit status 2 on user errors."""
+    """Entry point of the console script; exit status 2 on user errors, each on one line."""
     _setup_logging()
     try:
-        app(args=argv, standalone_mode=True)
+        status = app(args=argv, standalone_mode=False)
     except (SessileError, ConfigError) as exc:
         _fail(str(exc))
     except FileNotFoundError as exc:
@@ -57,3 +62,16 @@ def main(argv: list[str] | None = None) -> None:
     except OSError as exc:  # e.g. h5py on a corrupt file
         name = getattr(exc, "filename", None)
         _fail(f"{name + ': ' if name else ''}{exc.strerror or exc}")
+    except KeyboardInterrupt:
+        print("sessile: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except Exception as exc:
+        if not _is_usage_error(exc):
+            raise
+        if type(exc).__name__ == "NoArgsIsHelpError":  # bare `sessile` or `sessile config`
+            exc.show()
+            sys.exit(0)
+        ctx = getattr(exc, "ctx", None)
+        where = f"{ctx.command_path}: " if ctx is not None else ""
+        _fail(where + " ".join(exc.format_message().split()))
+    sys.exit(status if isinstance(status, int) else 0)

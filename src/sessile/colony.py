@@ -10,13 +10,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["Colony"]
 
 
 def _as_float(name: str, a, shape: tuple) -> np.ndarray:
     arr = np.ascontiguousarray(a, dtype=np.float64)
     if arr.shape != shape:
-        raise ValueError(f"Colony.{name}: expected shape {shape}, got {arr.shape}")
+        raise InputError(f"Colony.{name}: expected shape {shape}, got {arr.shape}")
     return arr
 
 
@@ -69,7 +71,7 @@ class Colony:
     def __post_init__(self):
         x = np.ascontiguousarray(self.x, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] not in (2, 3):
-            raise ValueError(f"Colony.x: expected shape (N, 2) or (N, 3), got {x.shape}")
+            raise InputError(f"Colony.x: expected shape (N, 2) or (N, 3), got {x.shape}")
         n, dim = x.shape
         set_ = lambda k, val: object.__setattr__(self, k, val)  # noqa: E731 (frozen dataclass)
         set_("x", x)
@@ -77,7 +79,7 @@ class Colony:
         u = _as_float("u", self.u, (n, dim))
         norm = np.linalg.norm(u, axis=1)
         if n and (not np.all(np.isfinite(norm)) or np.any(norm == 0)):
-            raise ValueError("Colony.u: axis vectors must be finite and non-zero")
+            raise InputError("Colony.u: axis vectors must be finite and non-zero")
         # normalise only what is not already a unit vector: dividing a unit vector by
         # its computed norm can change its last bit, and snapshots must be bit-exact
         off = np.abs(norm - 1.0) > 1e-12
@@ -88,11 +90,11 @@ class Colony:
         set_("length", _as_float("length", self.length, (n,)))
         ids = np.arange(n, dtype=np.int64) if self.id is None else np.asarray(self.id, dtype=np.int64)
         if ids.shape != (n,):
-            raise ValueError(f"Colony.id: expected shape ({n},), got {ids.shape}")
+            raise InputError(f"Colony.id: expected shape ({n},), got {ids.shape}")
         set_("id", np.ascontiguousarray(ids))
         par = np.full(n, -1, dtype=np.int64) if self.parent is None else np.asarray(self.parent, dtype=np.int64)
         if par.shape != (n,):
-            raise ValueError(f"Colony.parent: expected shape ({n},), got {par.shape}")
+            raise InputError(f"Colony.parent: expected shape ({n},), got {par.shape}")
         set_("parent", np.ascontiguousarray(par))
         nan = np.full(n, np.nan)
         set_("l_split", nan.copy() if self.l_split is None else _as_float("l_split", self.l_split, (n,)))
@@ -137,12 +139,12 @@ class Colony:
         )
 
     def validate_finite(self) -> None:
-        """Raise ValueError naming the field when positions, axes or lengths are not finite."""
+        """Raise InputError (a ValueError) naming the field when positions, axes or lengths are not finite."""
         for name in ("x", "u", "length"):
             a = getattr(self, name)
             if not np.all(np.isfinite(a)):
                 bad = int(np.flatnonzero(~np.isfinite(a).reshape(len(a), -1).all(axis=1))[0])
-                raise ValueError(f"Colony.{name}: non-finite value at cell index {bad} (id {self.id[bad]})")
+                raise InputError(f"Colony.{name}: non-finite value at cell index {bad} (id {self.id[bad]})")
         if np.any(self.length <= 0):
             bad = int(np.flatnonzero(self.length <= 0)[0])
-            raise ValueError(f"Colony.length: must be positive, got {self.length[bad]} at cell index {bad}")
+            raise InputError(f"Colony.length: must be positive, got {self.length[bad]} at cell index {bad}")

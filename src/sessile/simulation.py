@@ -118,6 +118,7 @@ class Simulation:
         self._substeps_taken = 0
         self._steps_taken = 0
         self._last_substeps = 1
+        self._warned_unstable = False
         self.wall_time = 0.0
         self.particle_steps = 0
         self.state = EngineState.allocate(64)
@@ -306,6 +307,12 @@ class Simulation:
             if not rep.finite or rep.max_overlap > run.max_overlap:
                 self._blow_up(rep)
             self._rate2 = rep.max_rate2
+        if h * math.sqrt(self._rate2) > 2.0 and not self._warned_unstable:
+            # beyond the velocity-Verlet limit; "auto" catches up on the next step
+            log.warning("step %d (N = %d): dt * omega_max = %.2g per sub-step exceeds the velocity-Verlet "
+                        "stability limit 2%s", self.step, self.n, h * math.sqrt(self._rate2),
+                        "" if run.substeps == "auto" else "; consider run.substeps = 'auto' or a smaller run.dt")
+            self._warned_unstable = True
         self.step += 1
         events = self._divide()
         if self.step % SORT_EVERY == 0:
@@ -313,11 +320,15 @@ class Simulation:
         return events
 
     def _blow_up(self, rep) -> None:
-        what = "non-finite positions" if not rep.finite else f"overlap {rep.max_overlap:.3g} d > run.max_overlap"
+        what = ("non-finite positions" if not rep.finite
+                else f"overlap {rep.max_overlap:.3g} d > run.max_overlap = {self.config.run.max_overlap:g}")
+        remedy = ("use run.substeps = 'auto' or a smaller run.dt" if self.config.run.substeps != "auto"
+                  else "use a smaller run.dt")
         raise BlowUpError(
-            f"blow-up at step {self.step} (t = {self.t:.4g}, N = {self.n}): {what}. The time step "
-            f"run.dt = {self.dt:g} is too large for physics.stiffness = {self.config.physics.stiffness:g}; "
-            f"use a smaller run.dt or run.substeps = 'auto'. No frame was written for this state.")
+            f"blow-up at step {self.step} (t = {self.t:.4g}, N = {self.n}): {what}. The integration is unstable: "
+            f"the time step run.dt = {self.dt:g} is too large for physics.stiffness = "
+            f"{self.config.physics.stiffness:g} (or a parameter drives the rods too hard); {remedy}. "
+            f"No frame was written for this state.")
 
     def _divide(self):
         s = self.state

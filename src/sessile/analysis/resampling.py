@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 from scipy import stats
 
@@ -104,6 +106,9 @@ def resampled_network_test(network: ContactNetwork, mapping: str | Mapping = "li
     ])
     if np.ptp(observed) == 0 and np.ptp(resampled) == 0:
         statistic, pvalue = np.nan, np.nan  # F is undefined without within-group variance
+    elif math.isclose(observed.mean(), resampled.mean(), rel_tol=1e-12, abs_tol=1e-12):
+        # equal means: F = 0 exactly; scipy returns rounding noise (even negative F, NaN p)
+        statistic, pvalue = 0.0, 1.0
     else:
         result = stats.f_oneway(observed, resampled)
         statistic, pvalue = float(result.statistic), float(result.pvalue)

@@ -39,10 +39,18 @@ def _draw(ax, colony, limits=None):
     ax.set_title(f"t = {colony.t:.4g}   N = {colony.n}")
 
 
+def _check_drawable(colony, path, frame) -> None:
+    try:
+        colony.validate_finite()
+    except InputError as exc:
+        raise InputError(f"{path}: frame {frame}: {exc}") from None
+
+
 def render_frame(path, out, frame: int = -1, *, size: float = 6.0, dpi: int = 150) -> Path:
     """Draw frame ``frame`` of trajectory ``path`` to the image ``out`` (format from suffix)."""
     with Trajectory(path) as traj:
         colony = traj.frame(frame)
+    _check_drawable(colony, path, frame)
     fig, ax = _figure(size)
     _draw(ax, colony)
     coll = ax.collections[-1] if ax.collections else None
@@ -69,6 +77,8 @@ def render_movie(path, out, *, every: int = 1, fps: int = 10, size: float = 6.0,
         if indices[-1] != len(traj) - 1:
             indices.append(len(traj) - 1)
         colonies = [traj.frame(k) for k in indices]
+    for k, colony in zip(indices, colonies):
+        _check_drawable(colony, path, k)
     fig, ax = _figure(size)
     _draw(ax, colonies[-1])
     limits = (ax.get_xlim(), ax.get_ylim())

@@ -104,10 +104,15 @@ def nearest_axis_distances(centre: np.ndarray, axis: np.ndarray, half_length: np
     pair_i = np.repeat(np.arange(n), counts)
     pair_j = np.fromiter((j for c in lists for j in c), dtype=np.int64, count=int(counts.sum()))
     gap = np.linalg.norm(centre[pair_i] - centre[pair_j], axis=1) - half_length[pair_i] - half_length[pair_j]
-    keep = (pair_i < pair_j) & (gap <= np.maximum(r_nearest[pair_i], r_nearest[pair_j]))
+    # a pair is a candidate for the cell whose search found it (gap within that cell's
+    # bound); the same pair may be found from both ends, so deduplicate unordered pairs
+    keep = (pair_i != pair_j) & (gap <= r_nearest[pair_i])
+    lo = np.minimum(pair_i[keep], pair_j[keep])
+    hi = np.maximum(pair_i[keep], pair_j[keep])
+    unique = np.unique(lo * n + hi)
     # A plain loop over the few surviving pairs (~10 per cell): experimental frames hold
     # 10^2..10^4 cells, so this is milliseconds to a fraction of a second.
-    for a, b in zip(pair_i[keep].tolist(), pair_j[keep].tolist()):
+    for a, b in zip((unique // n).tolist(), (unique % n).tolist()):
         dist = segment_distance_2d(
             centre[a, 0], centre[a, 1], axis[a, 0], axis[a, 1], half_length[a],
             centre[b, 0], centre[b, 1], axis[b, 0], axis[b, 1], half_length[b],

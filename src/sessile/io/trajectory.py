@@ -410,11 +410,11 @@ class Trajectory:
         rows = self._rows(k)
         f = self._file
         data = {name: f[f"cells/{name}"][rows] for name, _, _ in _CELL_FIELDS}
-        colony = Colony(**data, t=float(self._index["t"][k]), step=int(self._index["step"][k]),
-                        diameter=self.diameter)
-        # Colony renormalises u, which can change the last bit of an already-unit vector;
-        # resume needs the stored bits, so put them back (they came from a Colony, so are unit).
-        object.__setattr__(colony, "u", data["u"])
+        try:
+            colony = Colony(**data, t=float(self._index["t"][k]), step=int(self._index["step"][k]),
+                            diameter=self.diameter)
+        except InputError as exc:
+            raise InputError(f"{self.path}: frame {k}: {exc}") from None
         return colony
 
     def frames_info(self) -> list[dict]:
