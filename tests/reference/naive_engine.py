@@ -49,18 +49,17 @@ def segment_distance_endpoints_2d(xi, ui, hi, xj, uj, hj):
 
 
 def brute_force_pairs(x, u, half, cutoff):
-    """Set of pairs (i, j), i < j, whose axis segments come closer than ``cutoff``; O(N^2)."""
-    from sessile.physics.geometry import segment_distance_2d
+    """Set of pairs (i, j), i < j, whose axis segments come closer than ``cutoff``; O(N^2).
 
+    Uses the independent end-point case analysis, not the engine's geometry.
+    """
     n = len(x)
     out = set()
     for i in range(n):
         for j in range(i + 1, n):
             if np.linalg.norm(x[i] - x[j]) > half[i] + half[j] + cutoff:
                 continue
-            dist = segment_distance_2d(x[i, 0], x[i, 1], u[i, 0], u[i, 1], half[i],
-                                       x[j, 0], x[j, 1], u[j, 0], u[j, 1], half[j])
-            if dist < cutoff:
+            if segment_distance_endpoints_2d(x[i], u[i], half[i], x[j], u[j], half[j]) < cutoff:
                 out.add((i, j))
     return out
 
