@@ -221,3 +221,27 @@ def test_serial_twins_do_not_share_a_cache_key_with_the_parallel_kernels():
         assert parallel.targetoptions.get("parallel") is True
         assert not serial.targetoptions.get("parallel")
         assert parallel.py_func.__qualname__ != serial.py_func.__qualname__
+
+
+def test_capacity_doubles_and_is_not_reallocated_every_division():
+    from sessile.engine.state import EngineState
+
+    s = EngineState.allocate(64)
+    s.n = 10
+    s.pos[:10] = np.arange(20.0).reshape(10, 2)
+    s.reserve(65)
+    assert s.capacity == 128
+    pos = s.pos
+    s.reserve(128)  # fits: no new allocation
+    assert s.pos is pos and s.capacity == 128
+    s.reserve(300)
+    assert s.capacity == 512
+    np.testing.assert_array_equal(s.pos[:10], np.arange(20.0).reshape(10, 2))  # live slots kept
+    # a growing run reallocates only O(log N) times
+    sim = Simulation(load_config(overrides={"run": {"seed": 2}}))
+    grown = []
+    while sim.n < 300:
+        cap = sim.state.capacity
+        sim.run(steps=20, progress=False)
+        grown.append(sim.state.capacity != cap)
+    assert sum(grown) <= 3
