@@ -245,3 +245,34 @@ def test_capacity_doubles_and_is_not_reallocated_every_division():
         sim.run(steps=20, progress=False)
         grown.append(sim.state.capacity != cap)
     assert sum(grown) <= 3
+
+
+def _assert_rows_symmetric_and_sorted(state):
+    n = state.n
+    rows = [state.nbr[i, : state.nbr_count[i]] for i in range(n)]
+    for i, row in enumerate(rows):
+        assert np.all(np.diff(row) > 0), f"row {i} not strictly ascending"
+        for j in row:
+            assert i in rows[j], f"pair ({i}, {j}) only in row {i}"
+
+
+def test_row_refreshes_never_miss_a_contact(monkeypatch):
+    # a dense packing expanding affinely, plus a few fast rods shot through it: the
+    # skin is crossed by a handful of rods at a time, so rows are refreshed, not rebuilt
+    from sessile.analysis.synthetic import planted_domains
+    from sessile.engine.cpu import backend
+
+    monkeypatch.setattr(backend, "REFRESH_MIN_CELLS", 0)  # refresh even this small colony
+    c, _ = planted_domains(n_side=2, seed=1)
+    v = 0.5 * np.log(4) * (c.x - c.x.mean(axis=0))
+    v[:3] = [[60.0, 5.0], [-40.0, 30.0], [0.0, -50.0]]
+    sim = _sim(Colony(x=c.x, u=c.u, length=c.length, v=v), run={"substeps": 2})
+    rebuilds, refreshes = sim.backend.rebuilds, sim.backend.refreshes
+    for _ in range(195):  # up to the next re-sort (SORT_EVERY), so the dilation grows to ~1.15
+        sim._advance()
+        s = sim.state
+        contacts = brute_force_pairs(s.pos[: s.n], s.axis[: s.n], s.half[: s.n], 1.0)
+        assert contacts <= _list_pairs(s)
+    _assert_rows_symmetric_and_sorted(sim.state)
+    assert sim.backend.refreshes - refreshes > 10
+    assert sim.backend.rebuilds - rebuilds < sim.backend.refreshes - refreshes

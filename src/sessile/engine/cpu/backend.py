@@ -15,6 +15,14 @@ __all__ = ["CPUBackend", "PARALLEL_MIN_CELLS"]
 PARALLEL_MIN_CELLS = 2048
 
 
+#: When at most this many rods have left their skin, only their list rows are
+#: rebuilt (:func:`neighbours.refresh_rows`); more trigger a full rebuild. In a
+#: growing colony a rebuild is nearly always triggered by one or two fast rods.
+MAX_REFRESH = 64
+#: ... and only in colonies of at least this many cells.
+REFRESH_MIN_CELLS = 2048
+
+
 def _kernels(n: int):
     if n >= PARALLEL_MIN_CELLS:
         return kernels.drift, kernels.forces, neighbours.build_neighbours
@@ -42,7 +50,13 @@ class CPUBackend:
         self.drag = float(physics.drag)
         self._buffer = np.zeros((self.nchunks, 0, 3))
         self._centre = (0.0, 0.0)  # centre of the dilation in the skin test (centroid at the last build)
+        self._lam_floor = 1.0      # smallest admissible dilation, raised by row refreshes
+        self._moves = np.zeros(0)  # per-rod distance from the dilated reference segment
+        self._stale = np.zeros(0, dtype=np.bool_)  # slots refreshed since the last full build
+        self._grid = None          # cell list of the reference midpoints at the last full build
+        self._n_build = 0
         self.rebuilds = 0
+        self.refreshes = 0
 
     # ------------------------------------------------------------------ list
     def rebuild(self, state: EngineState, *, sort: bool = True) -> None:
@@ -62,6 +76,16 @@ class CPUBackend:
             state.grow_neighbour_rows(int(largest * 1.25) + 1)
         centre = state.pos[:n].mean(axis=0)
         self._centre = (float(centre[0]), float(centre[1]))
+        self._lam_floor = 1.0
+        # cell list of the reference midpoints (the centres now), for row refreshes
+        width = 0.5 * (2.0 * float(state.half[:n].max()) + self.body[0] + self.skin)
+        _, start, order, nx, ny, xmin, ymin = neighbours._grid(n, state.pos, width)
+        self._grid = ((float(xmin), float(ymin), float(width), float(nx), float(ny)), start, order)
+        self._n_build = n
+        if self._stale.shape[0] < state.capacity:
+            self._stale = np.zeros(state.capacity, dtype=np.bool_)
+        else:
+            self._stale[:] = False
         self.rebuilds += 1
 
     # ------------------------------------------------------------------ step
@@ -74,17 +98,40 @@ class CPUBackend:
         s = state
         n = s.n
         drift, forces, _ = _kernels(n)
-        max_move, finite = drift(n, self.nchunks, dt, growth, s.pos, s.theta, s.axis, s.vel, s.omega,
-                                         s.force, s.torque, s.mass, s.inertia, s.length, s.half, s.ref_ends,
-                                         self.body, self._centre)
+        if self._moves.shape[0] < s.capacity:
+            self._moves = np.zeros(s.capacity)
+        max_move, lam, finite = drift(n, self.nchunks, dt, growth, s.pos, s.theta, s.axis, s.vel, s.omega,
+                                      s.force, s.torque, s.mass, s.inertia, s.length, s.half, s.ref_ends,
+                                      self.body, self._centre, self._lam_floor, self._moves)
         rebuilt = False
         if finite and max_move > 0.5 * self.skin:
-            self.rebuild(s, sort=False)
-            rebuilt = True
+            if not self._refresh(s, lam):
+                self.rebuild(s, sort=False)
+                rebuilt = True
         max_overlap, max_rate2 = forces(n, self.nchunks, s.pos, s.axis, s.half, s.vel, s.omega, s.mass,
                                                 s.inertia, s.nbr, s.nbr_count, self.law, self.drag,
                                                 self._scratch(s), s.force, s.torque, dt)
         return StepReport(max_overlap=max_overlap, max_rate2=max_rate2, finite=finite, rebuilt=rebuilt)
+
+    def _refresh(self, s: EngineState, lam: float) -> bool:
+        """Refresh only the rows of the rods that left their skin, when they are few."""
+        if s.n < REFRESH_MIN_CELLS:  # a full rebuild of a small colony is cheaper
+            return False
+        flagged = np.flatnonzero(self._moves[: s.n] > 0.5 * self.skin)
+        if flagged.size > MAX_REFRESH:
+            return False
+        if self._stale.shape[0] < s.capacity:
+            grown = np.zeros(s.capacity, dtype=np.bool_)
+            grown[: self._stale.shape[0]] = self._stale
+            self._stale = grown
+        geometry, start, order = self._grid
+        ok = neighbours.refresh_rows(s.n, flagged, lam, self._centre, geometry, start, order, self._n_build,
+                                     self._stale, s.pos, s.axis, s.half, self.body[0], self.skin,
+                                     s.nbr, s.nbr_count, s.ref_ends)
+        if ok:
+            self._lam_floor = lam
+            self.refreshes += 1
+        return ok
 
     def compute_forces(self, state: EngineState) -> tuple[float, float]:
         """Evaluate forces and torques for the current state (no integration)."""

@@ -42,23 +42,24 @@ def _distance_to_segment(px, py, ax, ay, ex, ey, inv_len2):
 
 @njit(parallel=True, cache=True)
 def drift(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, mass_, inertia, length, half,
-          ref_ends, body, centre):
+          ref_ends, body, centre, lam_floor, moves):
     """First half of a velocity-Verlet step, then growth (eq 3.11).
 
     v += dt/2 F/m, omega += dt/2 T/I, x += dt v, theta += dt omega (the axis u is
     rotated by dt omega), l *= growth, and mass, inertia and half-length follow l.
     ``body = (diameter, density)``.
 
-    Returns ``(max_move, finite)``. ``max_move`` is the largest distance of a
-    rod's axis end from its reference segment, the segment at the last list
-    build dilated by lam about ``centre``; it is exact, because the distance to
-    a segment is convex along a segment. lam >= 1 is the measured expansion since
-    the build (rms distance of the centres from ``centre``, now over then, and 1
-    if the colony shrank). Any common lam >= 1 is valid for the Verlet criterion,
-    since a dilation only moves rods apart; a growing colony expands almost
-    affinely, so measuring motion against the dilated reference spares most
-    rebuilds.
-    ``finite`` says whether all positions are finite.
+    Returns ``(max_move, lam, finite)`` and fills ``moves`` (cap,): ``moves[i]`` is
+    the largest distance of rod i's axis end from its reference segment dilated
+    by lam about ``centre``; it is exact, because the distance to a segment is
+    convex along a segment. lam is the measured expansion since the last full
+    build (rms distance of the centres from ``centre``, now over then), but at
+    least ``lam_floor`` >= 1 (raised by row refreshes, see
+    :func:`sessile.engine.cpu.neighbours.refresh_rows`). Any common lam >= the
+    floor is valid for the Verlet criterion, since a dilation only moves rods
+    apart; a growing colony expands almost affinely, so measuring motion against
+    the dilated reference spares most rebuilds. ``finite`` says whether all
+    positions are finite.
     """
     diameter, density = body
     cx, cy = centre
@@ -117,11 +118,11 @@ def drift(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, m
         sum_ref += sums[c, 1]
         if sums[c, 2] > 0.0:
             finite = False
-    lam = 1.0
-    if sum_ref > 0.0 and sum_now > sum_ref:
+    lam = lam_floor
+    if sum_ref > 0.0 and sum_now > sum_ref * lam_floor * lam_floor:
         lam = math.sqrt(sum_now / sum_ref)
     inv_lam2 = 1.0 / (lam * lam)
-    moves = np.zeros(nchunks)
+    largest_move = np.zeros(nchunks)
     for c in prange(nchunks):
         largest = 0.0
         for i in range(c * n // nchunks, (c + 1) * n // nchunks):
@@ -135,10 +136,12 @@ def drift(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, m
             inv_len2 = ref_ends[i, 4] * inv_lam2
             ex = lam * (ref_ends[i, 2] - ref_ends[i, 0])
             ey = lam * (ref_ends[i, 3] - ref_ends[i, 1])
-            largest = max(largest, _distance_to_segment(e1x, e1y, a0, a1, ex, ey, inv_len2),
-                          _distance_to_segment(e2x, e2y, a0, a1, ex, ey, inv_len2))
-        moves[c] = largest
-    return moves.max(), finite
+            move = max(_distance_to_segment(e1x, e1y, a0, a1, ex, ey, inv_len2),
+                       _distance_to_segment(e2x, e2y, a0, a1, ex, ey, inv_len2))
+            moves[i] = move
+            largest = max(largest, move)
+        largest_move[c] = largest
+    return largest_move.max(), lam, finite
 
 
 @njit(parallel=True, cache=True)

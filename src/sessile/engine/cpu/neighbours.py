@@ -8,13 +8,15 @@ order in which forces are summed does not depend on when the list was built.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
 from .device import inertia_perp, mass, segment_parameters
 from .twins import serial_twin
 
-__all__ = ["build_neighbours", "build_neighbours_serial", "locality_order", "divide"]
+__all__ = ["build_neighbours", "build_neighbours_serial", "refresh_rows", "locality_order", "divide"]
 
 
 @njit(cache=True)
@@ -141,6 +143,182 @@ def build_neighbours(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_end
     for i in range(n):
         largest = max(largest, nbr_count[i])
     return largest
+
+
+@njit(inline="always", cache=True)
+def _insert_sorted(nbr, nbr_count, row, value):
+    """Insert ``value`` into the ascending ``row``; False when the row is full."""
+    k = nbr_count[row]
+    if k >= nbr.shape[1]:
+        return False
+    b = k - 1
+    while b >= 0 and nbr[row, b] > value:
+        nbr[row, b + 1] = nbr[row, b]
+        b -= 1
+    nbr[row, b + 1] = value
+    nbr_count[row] = k + 1
+    return True
+
+
+@njit(inline="always", cache=True)
+def _remove(nbr, nbr_count, row, value):
+    """Remove ``value`` from the ascending ``row`` (if present), keeping the order."""
+    k = nbr_count[row]
+    found = False
+    for a in range(k):
+        if found:
+            nbr[row, a - 1] = nbr[row, a]
+        elif nbr[row, a] == value:
+            found = True
+    if found:
+        nbr_count[row] = k - 1
+
+
+@njit(inline="always", cache=True)
+def _near_dilated_reference(i, j, lam, cx, cy, pos, axis, half, ref_ends, cutoff):
+    """Whether rod i's current axis comes within ``cutoff`` of rod j's reference dilated by lam."""
+    ax = cx + lam * (ref_ends[j, 0] - cx)
+    ay = cy + lam * (ref_ends[j, 1] - cy)
+    bx = cx + lam * (ref_ends[j, 2] - cx)
+    by = cy + lam * (ref_ends[j, 3] - cy)
+    ex = bx - ax
+    ey = by - ay
+    length = math.sqrt(ex * ex + ey * ey)
+    hj = 0.5 * length
+    rx = pos[i, 0] - 0.5 * (ax + bx)
+    ry = pos[i, 1] - 0.5 * (ay + by)
+    reach = half[i] + hj + cutoff
+    if rx * rx + ry * ry >= reach * reach:
+        return False
+    uxj = 1.0
+    uyj = 0.0
+    if length > 0.0:
+        uxj = ex / length
+        uyj = ey / length
+    uxi = axis[i, 0]
+    uyi = axis[i, 1]
+    b = uxi * uxj + uyi * uyj
+    s, t = segment_parameters(b, uxi * rx + uyi * ry, uxj * rx + uyj * ry, half[i], hj)
+    dx = rx + s * uxi - t * uxj
+    dy = ry + s * uyi - t * uyj
+    return dx * dx + dy * dy < cutoff * cutoff
+
+
+@njit(inline="always", cache=True)
+def _bin(v, lo, width, count):
+    """Bin index of coordinate v, clamped to [0, count); clamping never separates near points."""
+    b = int(math.floor((v - lo) / width))
+    return min(max(b, 0), count - 1)
+
+
+@njit(cache=True)
+def _link(i, j, nbr, nbr_count):
+    return _insert_sorted(nbr, nbr_count, i, j) and _insert_sorted(nbr, nbr_count, j, i)
+
+
+@njit(cache=True)
+def refresh_rows(n, flagged, lam, centre, grid, grid_start, grid_order, n_build, stale,
+                 pos, axis, half, diameter, skin, nbr, nbr_count, ref_ends):
+    """Rebuild the list rows of the few rods in ``flagged`` only; False if a row overflowed.
+
+    The skin test measures motion against reference segments dilated by a common
+    lam >= lam_floor (see :func:`sessile.engine.cpu.kernels.drift`). A refreshed
+    rod i gets the reference c + (axis_i - c)/lam, its current axis in the
+    undilated frame, and a row with every rod whose dilated reference comes within
+    d + skin of its current axis. Every pair out of the list then stays at least
+    d + skin apart under any dilation >= lam, so the caller raises lam_floor to
+    lam and the test stays exact.
+
+    Candidates: ``grid`` = (xmin, ymin, width, nx, ny) with ``grid_start`` and
+    ``grid_order`` is the cell list of the reference midpoints at the last full
+    build, valid for slots < ``n_build`` whose reference has not changed since.
+    The other slots (``stale``, refreshed since, and those born since) are binned
+    here into a second cell list on the same bins. ``stale`` (cap,) is updated.
+    """
+    cx, cy = centre
+    xmin, ymin, width, gnx, gny = grid
+    nx = int(gnx)
+    ny = int(gny)
+    cutoff = diameter + skin
+    hmax = 0.0
+    min_inv = np.inf
+    for j in range(n):
+        hmax = max(hmax, half[j])
+        if ref_ends[j, 4] > 0.0:
+            min_inv = min(min_inv, ref_ends[j, 4])
+    ref_hmax = 0.5 / math.sqrt(min_inv) if min_inv < np.inf else 0.0  # longest reference, undilated
+    span = int((hmax + ref_hmax + cutoff) / width) + 2
+    # cell list of the slots whose reference is not the binned one
+    dirty_cell = np.empty(n, dtype=np.int64)
+    dirty_start = np.zeros(nx * ny + 1, dtype=np.int64)
+    n_dirty = 0
+    for j in range(n):
+        if j >= n_build or stale[j]:
+            mx = 0.5 * (ref_ends[j, 0] + ref_ends[j, 2])
+            my = 0.5 * (ref_ends[j, 1] + ref_ends[j, 3])
+            g = _bin(mx, xmin, width, nx) * ny + _bin(my, ymin, width, ny)
+            dirty_cell[j] = g
+            dirty_start[g + 1] += 1
+            n_dirty += 1
+        else:
+            dirty_cell[j] = -1
+    for g in range(nx * ny):
+        dirty_start[g + 1] += dirty_start[g]
+    fill = dirty_start[:-1].copy()
+    dirty_order = np.empty(max(n_dirty, 1), dtype=np.int64)
+    for j in range(n):
+        if dirty_cell[j] >= 0:
+            dirty_order[fill[dirty_cell[j]]] = j
+            fill[dirty_cell[j]] += 1
+    done = np.empty(flagged.shape[0], dtype=np.int64)  # refreshed in this call: neither list has them right
+    for q in range(flagged.shape[0]):
+        i = flagged[q]
+        for r in range(nbr_count[i]):
+            _remove(nbr, nbr_count, nbr[i, r], i)
+        nbr_count[i] = 0
+        h = half[i]
+        for e in range(2):
+            sign = -1.0 if e == 0 else 1.0
+            ref_ends[i, 2 * e] = cx + (pos[i, 0] + sign * h * axis[i, 0] - cx) / lam
+            ref_ends[i, 2 * e + 1] = cy + (pos[i, 1] + sign * h * axis[i, 1] - cy) / lam
+        ref_ends[i, 4] = lam * lam / (4.0 * h * h) if h > 0.0 else 0.0
+        if i < n_build:
+            stale[i] = True
+        done[q] = i
+        # bins around rod i's centre in the undilated frame
+        bx = _bin(cx + (pos[i, 0] - cx) / lam, xmin, width, nx)
+        by = _bin(cy + (pos[i, 1] - cy) / lam, ymin, width, ny)
+        for gx in range(max(bx - span, 0), min(bx + span + 1, nx)):
+            for gy in range(max(by - span, 0), min(by + span + 1, ny)):
+                g = gx * ny + gy
+                for k in range(grid_start[g], grid_start[g + 1]):
+                    j = grid_order[k]
+                    if j == i or stale[j]:
+                        continue
+                    if _near_dilated_reference(i, j, lam, cx, cy, pos, axis, half, ref_ends, cutoff):
+                        if not _link(i, j, nbr, nbr_count):
+                            return False
+                for k in range(dirty_start[g], dirty_start[g + 1]):
+                    j = dirty_order[k]
+                    if j == i or _in(done, q, j):
+                        continue
+                    if _near_dilated_reference(i, j, lam, cx, cy, pos, axis, half, ref_ends, cutoff):
+                        if not _link(i, j, nbr, nbr_count):
+                            return False
+        for p in range(q):  # rods refreshed earlier in this call, with their new references
+            j = done[p]
+            if _near_dilated_reference(i, j, lam, cx, cy, pos, axis, half, ref_ends, cutoff):
+                if not _link(i, j, nbr, nbr_count):
+                    return False
+    return True
+
+
+@njit(inline="always", cache=True)
+def _in(values, count, value):
+    for a in range(count):
+        if values[a] == value:
+            return True
+    return False
 
 
 @njit(cache=True)
