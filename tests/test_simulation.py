@@ -211,3 +211,27 @@ def test_corrupt_axes_and_coordinates_in_a_file_give_one_line(tmp_path):
                  ["export", str(path), "--format", "csv", "--out", str(tmp_path / "c.csv")]):
         _one_line_exit_2(args, "Colony.u")
     _one_line_exit_2(["render", str(path), "--frame", "0", "--out", str(tmp_path / "d.png")], "Colony.x")
+
+
+def test_resume_is_exact_with_parallel_kernels_and_row_refreshes(tmp_path):
+    # above 2048 cells the parallel kernels run and rows are refreshed between rebuilds
+    from sessile import Colony
+    from sessile.analysis.synthetic import planted_domains
+
+    c, _ = planted_domains(n_side=11, seed=2)
+    assert c.n > 2048
+    start = Colony(x=c.x, u=c.u, length=c.length, v=0.5 * np.log(4) * (c.x - c.x.mean(axis=0)))
+    cfg = load_config(overrides={"run": {"seed": 1, "threads": THREADS}})
+
+    def run(path, steps):
+        sim = Simulation(cfg, colony=start)
+        sim.attach(TrajectoryOutput(path, interval=0.05))
+        sim.run(steps=steps, progress=False)
+        return sim
+
+    full = run(tmp_path / "full.h5", 160)
+    assert full.backend.refreshes > 0
+    run(tmp_path / "part.h5", 77)
+    resumed = Simulation.resume(tmp_path / "part.h5")
+    resumed.run(steps=160 - 77, progress=False)
+    _assert_same_colony(full.colony(), resumed.colony())
