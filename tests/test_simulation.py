@@ -127,23 +127,6 @@ def test_cli_simulate_writes_a_trajectory(tmp_path):
         assert traj.config["run"]["seed"] == 3
 
 
-@pytest.mark.parametrize("toml, field", [
-    ("[physics]\nstiffness = -1\n", "physics.stiffness"),
-    ("[run]\ndt = 0\n", "run.dt"),
-    ("[physics]\nstiffnes = 3\n", "physics.stiffnes"),
-    ("[growth]\nrate = 'fast'\n", "growth.rate"),
-])
-def test_bad_configs_are_rejected_with_the_field_named(tmp_path, toml, field):
-    cfg = tmp_path / "bad.toml"
-    cfg.write_text(toml)
-    r = subprocess.run([sys.executable, "-m", "sessile", "simulate", str(cfg), "--out", str(tmp_path / "x.h5")],
-                       capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2
-    assert field in r.stderr
-    assert "Traceback" not in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
-
-
 def test_missing_and_corrupt_files_exit_2(tmp_path):
     r = subprocess.run([sys.executable, "-m", "sessile", "simulate", str(tmp_path / "nope.toml")],
                        capture_output=True, text=True, timeout=60)
@@ -183,11 +166,15 @@ def _one_line_exit_2(args, *names):
 
 
 @pytest.mark.parametrize("toml, field", [
+    ("[physics]\nstiffness = -1\n", "physics.stiffness"),
+    ("[run]\ndt = 0\n", "run.dt"),
+    ("[physics]\nstiffnes = 3\n", "physics.stiffnes"),
+    ("[growth]\nrate = 'fast'\n", "growth.rate"),
     ("[run]\ndt = inf\n", "run.dt"),
     ("[physics]\nstiffness = inf\n", "physics.stiffness"),
     ("[growth]\nrate = nan\n", "growth.rate"),
 ])
-def test_infinite_and_nan_config_values_are_rejected(tmp_path, toml, field):
+def test_bad_configs_are_rejected_with_the_field_named(tmp_path, toml, field):
     cfg = tmp_path / "bad.toml"
     cfg.write_text(toml)
     _one_line_exit_2(["simulate", str(cfg), "--out", str(tmp_path / "x.h5")], field)
