@@ -222,3 +222,23 @@ def test_resume_is_exact_with_parallel_kernels_and_row_refreshes(tmp_path):
     resumed = Simulation.resume(tmp_path / "part.h5")
     resumed.run(steps=160 - 77, progress=False)
     _assert_same_colony(full.colony(), resumed.colony())
+
+
+def test_generation_is_reported_next_to_n(tmp_path):
+    import math
+
+    import pandas as pd
+
+    path = tmp_path / "g.h5"
+    _fresh(path, 1200)
+    out = tmp_path / "analysis"
+    r = subprocess.run([sys.executable, "-m", "sessile", "analyze", str(path), "--out", str(out), "--quiet",
+                        "--repeats", "2"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    summary = pd.read_csv(out / "summary.csv")
+    alpha = load_config().growth.rate
+    assert summary["generation"].iloc[0] == pytest.approx(summary["t"].iloc[0] * alpha / math.log(2))
+    assert list(summary.columns).index("generation") == list(summary.columns).index("t") + 1
+    text = subprocess.run([sys.executable, "-m", "sessile", "info", str(path)], capture_output=True, text=True,
+                          timeout=60).stdout
+    assert " g " in text.splitlines()[2] + " "

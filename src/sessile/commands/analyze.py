@@ -123,6 +123,17 @@ def _read(path: Path, frame: int):
         raise InputError(message if str(path) in message else f"{path}: {message}") from None
 
 
+def _growth_rate(path: Path) -> float | None:
+    """The growth rate alpha of the simulation that wrote ``path`` (None for imported colonies)."""
+    from ..io.trajectory import Trajectory
+
+    with Trajectory(path) as traj:
+        if traj.attrs.get("source"):
+            return None
+        rate = (traj.config or {}).get("growth", {}).get("rate")
+    return float(rate) if rate else None
+
+
 def analyze_file(path, out_dir, *, frame: int = -1, config: AnalysisConfig | None = None, quiet: bool = False):
     """Analyse frame ``frame`` of the sessile file ``path`` and write everything to ``out_dir``.
 
@@ -138,6 +149,10 @@ def analyze_file(path, out_dir, *, frame: int = -1, config: AnalysisConfig | Non
     colony = _read(Path(path), frame)
     result = analyze_colony(colony, config, progress=not quiet)
     result.source = {"input": str(path), "frame": int(frame), "t": colony.t, "step": colony.step}
+    rate = _growth_rate(Path(path))
+    if rate is not None:  # generation g = t alpha / ln 2, next to N (MODEL-NOTES)
+        result.summary.insert(int(result.summary.columns.get_loc("t")) + 1, "generation",
+                              colony.t * rate / math.log(2))
     write_outputs(result, out)
     if not quiet:
         cfg = result.config

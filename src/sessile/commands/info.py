@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import typer
@@ -36,8 +37,14 @@ def format_info(info: dict) -> str:
         ns = [f["n"] for f in frames]
         lines.append(f"frames: {len(frames)}  t = {frames[0]['t']:g} .. {frames[-1]['t']:g}  "
                      f"steps {frames[0]['step']} .. {frames[-1]['step']}  cells {min(ns)} .. {max(ns)}")
-        lines.append(f"{'index':>7} {'step':>10} {'t':>12} {'n':>8}")
-        lines += [f"{f['index']:>7} {f['step']:>10} {f['t']:>12.6g} {f['n']:>8}" for f in frames]
+        rate = (info.get("config") or {}).get("growth", {}).get("rate")
+        if rate:  # generation g = t alpha / ln 2 (MODEL-NOTES: always next to N)
+            lines.append(f"{'index':>7} {'step':>10} {'t':>12} {'g':>8} {'n':>8}")
+            lines += [f"{f['index']:>7} {f['step']:>10} {f['t']:>12.6g} {f['t'] * rate / math.log(2):>8.3f} "
+                      f"{f['n']:>8}" for f in frames]
+        else:
+            lines.append(f"{'index':>7} {'step':>10} {'t':>12} {'n':>8}")
+            lines += [f"{f['index']:>7} {f['step']:>10} {f['t']:>12.6g} {f['n']:>8}" for f in frames]
     else:
         lines.append("frames: 0")
     lines.append(f"extra arrays: {', '.join(info['extra']) or 'none'}")
