@@ -6,6 +6,7 @@ by :func:`sessile.viz.colony.plot_colony`.
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 from typing import Optional
 
@@ -28,7 +29,7 @@ def _figure(size: float):
     return fig, fig.add_subplot()
 
 
-def _draw(ax, colony, limits=None):
+def _draw(ax, colony, limits=None, rate=None):
     from ..viz.colony import plot_colony
 
     ax.clear()
@@ -36,7 +37,15 @@ def _draw(ax, colony, limits=None):
     if limits is not None:
         ax.set_xlim(*limits[0])
         ax.set_ylim(*limits[1])
-    ax.set_title(f"t = {colony.t:.4g}   N = {colony.n}")
+    generation = f"   g = {colony.t * rate / math.log(2):.2f}" if rate else ""  # g = t alpha / ln 2
+    ax.set_title(f"t = {colony.t:.4g}{generation}   N = {colony.n}")
+
+
+def _growth_rate(traj):
+    """The simulation's growth rate alpha, or None for imported colonies."""
+    if traj.attrs.get("source"):
+        return None
+    return (traj.config or {}).get("growth", {}).get("rate")
 
 
 def _check_drawable(colony, path, frame) -> None:
@@ -50,9 +59,10 @@ def render_frame(path, out, frame: int = -1, *, size: float = 6.0, dpi: int = 15
     """Draw frame ``frame`` of trajectory ``path`` to the image ``out`` (format from suffix)."""
     with Trajectory(path) as traj:
         colony = traj.frame(frame)
+        rate = _growth_rate(traj)
     _check_drawable(colony, path, frame)
     fig, ax = _figure(size)
-    _draw(ax, colony)
+    _draw(ax, colony, rate=rate)
     coll = ax.collections[-1] if ax.collections else None
     if coll is not None and colony.n:
         cbar = fig.colorbar(coll, ax=ax, shrink=0.8)
@@ -77,12 +87,13 @@ def render_movie(path, out, *, every: int = 1, fps: int = 10, size: float = 6.0,
         if indices[-1] != len(traj) - 1:
             indices.append(len(traj) - 1)
         colonies = [traj.frame(k) for k in indices]
+        rate = _growth_rate(traj)
     for k, colony in zip(indices, colonies):
         _check_drawable(colony, path, k)
     fig, ax = _figure(size)
-    _draw(ax, colonies[-1])
+    _draw(ax, colonies[-1], rate=rate)
     limits = (ax.get_xlim(), ax.get_ylim())
-    anim = FuncAnimation(fig, lambda i: _draw(ax, colonies[i], limits), frames=len(colonies), blit=False)
+    anim = FuncAnimation(fig, lambda i: _draw(ax, colonies[i], limits, rate), frames=len(colonies), blit=False)
     anim.save(out, writer=PillowWriter(fps=fps), dpi=dpi)
     log.info("wrote %d frames to %s", len(colonies), out)
     return Path(out)
