@@ -401,7 +401,16 @@ class Simulation:
                 w.add_lineage(s.ids[: s.n], s.parent[: s.n], s.birth_time[: s.n])
         if fresh:
             self._write(fresh)
-        bar = tqdm(total=until_cells, unit="cells", disable=(None if progress is None else not progress),
+        # the bar counts cells towards until_cells, else steps towards a time or a step count
+        if until_cells is not None:
+            bar_total, bar_unit = until_cells, "cells"
+        else:
+            bar_total, bar_unit = stop_step, "steps"
+
+        def bar_value():
+            return self.n if until_cells is not None else self.step
+
+        bar = tqdm(total=bar_total, unit=bar_unit, disable=(None if progress is None else not progress),
                    dynamic_ncols=True, leave=False)
         previous = self._install_sigint()
         start_wall = _time.perf_counter()
@@ -418,7 +427,7 @@ class Simulation:
                     last_written = self.step
                 if not bar.disable and self.step % 50 == 0:
                     elapsed = _time.perf_counter() - start_wall
-                    bar.n = self.n if until_cells else 0
+                    bar.n = min(bar_value(), bar_total)
                     bar.set_postfix_str(f"N={self.n} t={self.t:.3f} sub={self._last_substeps} "
                                         f"{particle_steps / max(elapsed, 1e-9):.3g} p-steps/s", refresh=False)
                     bar.refresh()
