@@ -9,34 +9,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sessile.analysis.synthetic import planted_domains
+from cli_helpers import assert_one_line_error, run_cli
 from sessile.cli import main
+from sessile.analysis.synthetic import planted_domains
 from sessile.colony import Colony
 from sessile.commands.analyze import analyze_file, parse_ct, parse_mappings, resolve_config
 from sessile.config import AnalysisConfig, ConfigError
 from sessile.errors import InputError
 from sessile.io.experimental import example_k12_path
 from sessile.io.trajectory import read_colony, write_colony
-
-
-def run_cli(capsys, *args) -> tuple[int, str, str]:
-    """Run the console entry point in-process; returns (exit status, stdout, stderr)."""
-    try:
-        main([str(a) for a in args])
-        code = 0
-    except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
-
-
-def assert_one_line_error(code: int, err: str, *fragments: str) -> None:
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("sessile: error: ") and "Traceback" not in err
-    for fragment in fragments:
-        assert fragment in lines[0], (fragment, lines[0])
 
 
 @pytest.fixture(scope="module")

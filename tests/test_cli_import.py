@@ -10,29 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sessile.cli import main
+from cli_helpers import assert_one_line_error, run_cli
 from sessile.io.experimental import example_k12_path, read_cellprofiler, read_csv_colony
 from sessile.io.trajectory import read_colony
-
-
-def run_cli(capsys, *args) -> tuple[int, str, str]:
-    """Run the console entry point in-process; returns (exit status, stdout, stderr)."""
-    try:
-        main([str(a) for a in args])
-        code = 0
-    except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
-
-
-def assert_one_line_error(code: int, err: str, *fragments: str) -> None:
-    assert code == 2
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("sessile: error: ") and "Traceback" not in err
-    for fragment in fragments:
-        assert fragment in lines[0], (fragment, lines[0])
 
 
 def _same_cells(a, b) -> None:

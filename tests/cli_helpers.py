@@ -1,0 +1,25 @@
+"""Running the ``sessile`` command line in-process, for the CLI tests."""
+from __future__ import annotations
+
+from sessile.cli import main
+
+
+def run_cli(capsys, *args) -> tuple[int, str, str]:
+    """Run the console entry point in-process; returns (exit status, stdout, stderr)."""
+    try:
+        main([str(a) for a in args])
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def assert_one_line_error(code: int, err: str, *fragments: str) -> None:
+    """Exit status 2 and exactly one ``sessile: error: ...`` line holding every fragment."""
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("sessile: error: ") and "Traceback" not in err
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
