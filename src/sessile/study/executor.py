@@ -1,0 +1,146 @@
+"""Where a study's (or a calibration's) tasks run: one small interface over a local
+process pool and a ``dask.distributed`` cluster.
+
+Both are :class:`concurrent.futures.Executor` objects, so the code that submits tasks
+is the same everywhere: ``executor.submit(fn, *args)`` with a top-level (picklable)
+function, and :func:`concurrent.futures.as_completed` over the futures.
+
+- **Local** (:func:`local_executor`): a :class:`~concurrent.futures.ProcessPoolExecutor`
+  with ``workers`` processes (default: one per core), started with ``spawn`` so that no
+  numba thread pool is forked, each worker limited to one numba thread.
+- **Dask** (:func:`dask_executor`): ``distributed.Client(address).get_executor()``;
+  ``address = "local"`` starts a :class:`distributed.LocalCluster` of ``workers``
+  single-threaded worker processes. Dask does the scheduling, retries and transport;
+  nothing of that is written here. Task results are written by the workers into the
+  study folder, which must therefore be on a file system that every worker sees (on a
+  cluster: a shared home or scratch directory).
+
+Use :func:`open_executor`, a context manager that picks one of the two from the
+command-line options and shuts it down on exit.
+"""
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+from concurrent.futures import Executor, ProcessPoolExecutor
+
+from ..errors import InputError
+
+__all__ = ["default_workers", "local_executor", "dask_executor", "open_executor", "worker_init"]
+
+log = logging.getLogger(__name__)
+
+
+def default_workers() -> int:
+    """One worker per core available to this process."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def worker_init() -> None:
+    """Limit a worker to one numba thread (the workers already use every core)."""
+    os.environ["NUMBA_NUM_THREADS"] = "1"
+    try:
+        import numba
+
+        numba.set_num_threads(1)
+    except Exception:  # pragma: no cover - numba's threading layer refused; not fatal
+        log.debug("could not limit numba threads in a worker", exc_info=True)
+
+
+def _check_workers(workers) -> int:
+    if workers is None:
+        return default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError(f"--workers: expected a positive number of worker processes, got {workers!r}")
+    if workers > 4096:
+        raise InputError(f"--workers: {workers} worker processes is beyond any machine; give at most 4096")
+    return workers
+
+
+def local_executor(workers: int | None = None) -> Executor:
+    """A process pool of ``workers`` processes (default one per core), one numba thread each."""
+    import multiprocessing
+
+    n = _check_workers(workers)
+    return ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=worker_init)
+
+
+class _DaskExecutor:
+    """A dask ``ClientExecutor`` with the client (and a LocalCluster we started) that must
+    be closed with it."""
+
+    def __init__(self, client, cluster=None):
+        self.client = client
+        self.cluster = cluster
+        self._executor = client.get_executor()
+
+    def submit(self, fn, /, *args, **kwargs):
+        return self._executor.submit(fn, *args, **kwargs)
+
+    def map(self, fn, *iterables, **kwargs):
+        return self._executor.map(fn, *iterables, **kwargs)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        try:
+            self._executor.shutdown(wait=wait)
+        finally:
+            self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.shutdown()
+        return False
+
+
+def dask_executor(address: str, workers: int | None = None, *, timeout: float = 10.0) -> _DaskExecutor:
+    """An executor on the dask cluster at ``address`` (``tcp://host:8786``), or on a new
+    :class:`distributed.LocalCluster` of ``workers`` single-threaded processes when
+    ``address == "local"``.
+
+    An address that does not answer within ``timeout`` seconds raises
+    :class:`~sessile.errors.InputError` naming it.
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:  # pragma: no cover - distributed is a dependency
+        raise InputError("--scheduler: dask.distributed is not installed (pip install 'dask[distributed]')") from None
+    address = str(address).strip()
+    if not address:
+        raise InputError("--scheduler: empty address; give tcp://host:port or 'local'")
+    if address == "local":
+        n = _check_workers(workers)
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+        client.run(worker_init)
+        return _DaskExecutor(client, cluster)
+    if "://" not in address:
+        raise InputError(f"--scheduler: {address!r} is not an address; give tcp://host:port or 'local'")
+    try:
+        client = Client(address, timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        raise InputError(f"--scheduler: no dask scheduler answers at {address} ({type(exc).__name__})") from None
+    client.run(worker_init)
+    return _DaskExecutor(client)
+
+
+@contextlib.contextmanager
+def open_executor(workers: int | None = None, scheduler: str | None = None):
+    """The executor chosen by ``--workers`` / ``--scheduler``, shut down on exit.
+
+    ``scheduler`` None: a local process pool of ``workers``; otherwise a dask cluster
+    (:func:`dask_executor`).
+    """
+    ex = local_executor(workers) if scheduler is None else dask_executor(scheduler, workers)
+    try:
+        yield ex
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True) if scheduler is None else ex.shutdown()
