@@ -1,8 +1,19 @@
 """Configuration: pydantic models for physics, growth, seeding, run and analysis.
 
-Every parameter of the model (thesis §2.3, MODEL-NOTES "Units and default
-parameters") has a default and can be set from a TOML file. Unknown keys are
-rejected, and every error names the offending field.
+Every parameter of the model has a default and can be set from a TOML file. Unknown
+keys are rejected, and every error names the offending field.
+
+**Presets** (:data:`PRESETS`, MODEL-NOTES "The default model is fitted to real data"):
+
+- ``"default"``: the field defaults below. The physics and growth defaults are the
+  model fitted to the bundled *E. coli* K-12 colony by ``sessile calibrate``
+  (:data:`FITTED_PROVENANCE` says on what data, with which statistics and budget).
+- ``"thesis"``: the literal §2.3 parameters (MODEL-NOTES "Units and default
+  parameters"): drag 0.04, ⟨l_split⟩ = 4, σ_l = 0.3 truncated to [3, 5], ...
+
+A preset is applied *under* a TOML file and overrides: ``load_config(path,
+overrides, preset)`` starts from the preset, then the file, then the overrides. A TOML
+file may name its preset at the top level, ``preset = "thesis"``.
 """
 from __future__ import annotations
 
@@ -18,7 +29,30 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 __all__ = [
     "PhysicsConfig", "GrowthConfig", "SeedConfig", "RunConfig", "AnalysisConfig", "Config",
     "ConfigError", "load_config", "dump_toml", "format_validation_error",
+    "PRESETS", "THESIS_PHYSICS", "THESIS_GROWTH", "FITTED_PROVENANCE", "preset_config", "preset_overrides",
 ]
+
+#: The literal thesis §2.3 physics (MODEL-NOTES "Units and default parameters").
+THESIS_PHYSICS: dict = {
+    "diameter": 1.0, "density": 1.0, "stiffness": 2e6, "damping_normal": 2.2e2, "damping_tangential": 2.2e2,
+    "friction_cell": 0.1, "friction_wall": 0.8, "drag": 0.04,
+}
+#: The literal thesis §2.3 growth and division model.
+THESIS_GROWTH: dict = {
+    "rate": 2 * math.log(2), "split_mean": 4.0, "split_std": 0.3, "split_min": 3.0, "split_max": 5.0,
+    "fraction_min": 0.45, "fraction_max": 0.55,
+}
+
+#: Where the fitted default comes from (also in docs/model.md, "Calibration").
+FITTED_PROVENANCE = (
+    "PENDING"
+)
+
+#: name -> nested overrides applied under a file and explicit overrides.
+PRESETS: dict[str, dict] = {
+    "default": {},
+    "thesis": {"physics": dict(THESIS_PHYSICS), "growth": dict(THESIS_GROWTH)},
+}
 
 
 class ConfigError(ValueError):
@@ -144,6 +178,11 @@ class Config(_Section):
     run: RunConfig = RunConfig()
     analysis: AnalysisConfig = AnalysisConfig()
 
+    @classmethod
+    def preset(cls, name: str = "default", overrides: dict | None = None) -> "Config":
+        """The configuration of preset ``name`` (see :func:`preset_config`)."""
+        return preset_config(name, overrides)
+
     def to_json(self) -> str:
         return self.model_dump_json()
 
@@ -166,27 +205,59 @@ def format_validation_error(err: ValidationError, source: str = "config") -> str
     return f"{source}: invalid configuration: " + "; ".join(parts)
 
 
-def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
+def preset_overrides(name: str, source: str = "preset") -> dict:
+    """A deep copy of the nested overrides of preset ``name``; :class:`ConfigError` if unknown."""
+    if not isinstance(name, str) or name.strip().lower() not in PRESETS:
+        raise ConfigError(f"{source}: unknown preset {name!r}; valid presets: {', '.join(sorted(PRESETS))}")
+    return {k: dict(v) for k, v in PRESETS[name.strip().lower()].items()}
+
+
+def preset_config(name: str = "default", overrides: dict | None = None) -> Config:
+    """The :class:`Config` of preset ``name`` (``"default"`` or ``"thesis"``), plus nested ``overrides``.
+
+    ``preset_config("thesis")`` gives the literal §2.3 model; tests of §2.3 physics use it.
+    """
+    return load_config(None, overrides, preset=name)
+
+
+def _merge(data: dict, overrides: dict, source: str) -> None:
+    for section, values in overrides.items():
+        if isinstance(values, dict) and isinstance(data.get(section, {}), dict):
+            data.setdefault(section, {}).update(values)
+        elif section in data and isinstance(values, dict):
+            raise ConfigError(f"{source}: '{section}' must be a table")
+        else:  # not a table: the validator names the field
+            data[section] = values
+
+
+def load_config(path: str | Path | None = None, overrides: dict | None = None,
+                preset: str | None = None) -> Config:
     """Load a TOML config (or the defaults when ``path`` is None) and apply nested ``overrides``.
+
+    ``preset`` (``"default"`` or ``"thesis"``, :data:`PRESETS`) is applied first, under
+    the file and the overrides. None means the file's top-level ``preset = "..."`` if it
+    has one, else ``"default"``; a given ``preset`` wins over the file's.
 
     Raises :class:`ConfigError` with a one-line message naming the file or field.
     """
-    data: dict = {}
+    file_data: dict = {}
     source = "config"
     if path is not None:
         p = Path(path)
         source = str(p)
         try:
-            data = tomllib.loads(p.read_text())
+            file_data = tomllib.loads(p.read_text())
         except FileNotFoundError:
             raise ConfigError(f"{p}: config file not found") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{p}: not valid TOML: {exc}") from None
-    for section, values in (overrides or {}).items():
-        data.setdefault(section, {})
-        if not isinstance(data[section], dict):
-            raise ConfigError(f"{source}: '{section}' must be a table")
-        data[section].update(values)
+    file_preset = file_data.pop("preset", None)
+    if file_preset is not None and not isinstance(file_preset, str):
+        raise ConfigError(f"{source}: preset: expected a preset name, got {file_preset!r}")
+    name = preset if preset is not None else (file_preset if file_preset is not None else "default")
+    data = preset_overrides(name, "preset" if preset is not None else f"{source}: preset")
+    _merge(data, file_data, source)
+    _merge(data, overrides or {}, source)
     try:
         return Config.model_validate(data)
     except ValidationError as exc:

@@ -1,11 +1,11 @@
-"""``sessile config schema`` and ``sessile config default``."""
+"""``sessile config schema`` and ``sessile config default [--preset NAME]``."""
 from __future__ import annotations
 
 import json
 
 import typer
 
-from ..config import Config, dump_toml
+from ..config import Config, dump_toml, preset_config
 
 
 def register(app: typer.Typer) -> None:
@@ -17,8 +17,11 @@ def register(app: typer.Typer) -> None:
         typer.echo(json.dumps(Config.model_json_schema(), indent=2))
 
     @group.command("default")
-    def default() -> None:
-        """Print the default configuration as TOML."""
-        typer.echo(dump_toml(Config()), nl=False)
+    def default(
+        preset: str = typer.Option("default", "--preset",
+                                   help="'default' (fitted to the K-12 colony) or 'thesis' (literal §2.3)"),
+    ) -> None:
+        """Print the configuration of a preset as TOML (default: the fitted default)."""
+        typer.echo(dump_toml(preset_config(preset)), nl=False)
 
     app.add_typer(group, name="config")

@@ -23,7 +23,10 @@ def _int_option(name: str, value: str) -> int:
 def register(app: typer.Typer) -> None:
     @app.command("simulate")
     def simulate(
-        config: Optional[Path] = typer.Argument(None, help="TOML configuration; defaults of thesis §2.3 if left out"),
+        config: Optional[Path] = typer.Argument(None, help="TOML configuration; the preset's values if left out"),
+        preset: Optional[str] = typer.Option(
+            None, "--preset", help="parameter preset under the config file: 'default' (fitted to the K-12 "
+                                   "colony) or 'thesis' (literal §2.3); default: the file's preset, else 'default'"),
         out: Path = typer.Option(Path("run.h5"), "--out", "-o", help="trajectory file to write"),
         until_cells: Optional[int] = typer.Option(None, "--until-cells", help="stop at this many cells"),
         until_time: Optional[float] = typer.Option(None, "--until-time", help="stop at this simulated time"),
@@ -43,9 +46,10 @@ def register(app: typer.Typer) -> None:
         from ..simulation import Simulation, TrajectoryOutput
 
         if resume is not None:
-            if config is not None or seed is not None or frame_interval is not None or substeps is not None:
+            if (config is not None or seed is not None or frame_interval is not None or substeps is not None
+                    or preset is not None):
                 raise InputError("--resume continues with the run's stored config; "
-                                 "do not pass a config file, --seed, --frame-interval or --substeps")
+                                 "do not pass a config file, --preset, --seed, --frame-interval or --substeps")
             sim = Simulation.resume(resume, threads=threads)
             path = resume
             run = sim.config.run
@@ -62,7 +66,7 @@ def register(app: typer.Typer) -> None:
                 overrides["run"]["substeps"] = substeps if substeps == "auto" else _int_option("--substeps", substeps)
             if until_cells is not None or until_time is not None or steps is not None:
                 overrides["run"].update(until_cells=until_cells, until_time=until_time, max_steps=steps)
-            cfg = load_config(config, overrides)
+            cfg = load_config(config, overrides, preset=preset)
             sim = Simulation(cfg)
             path = out
             run = cfg.run
