@@ -1,0 +1,387 @@
+"""The study file: what a chapter-5 study grows, analyses and compares (TOML -> pydantic).
+
+A study names
+
+- ``[model]``: the model config, a preset (``"default"``: fitted to K-12; ``"thesis"``:
+  the literal §2.3 parameters), an optional sessile config file ``config = "my.toml"``,
+  and ``[model.physics]`` / ``[model.growth]`` / ``[model.run]`` / ``[model.seed]``
+  overrides on top;
+- ``[ensemble]``: the number of colonies, their base seed (colony s uses run.seed =
+  seed + s) and the generation they are grown to;
+- ``[frames]``: the generations of the sweep figures (thesis: 7, 9 and 11), the
+  generation of the NMI figure, the snapshots drawn by domain, and the time series
+  (every ``series_step`` generations from ``series_from``);
+- ``[sweep]``: mappings, the c_t sweep, repeats and the resampled-network test at the
+  sweep generations;
+- ``[series]``: mappings, c_t and repeats analysed at every frame of the time series;
+- ``[[real]]``: the real colonies to compare with (default: the bundled K-12 colony,
+  frames 88 and 89);
+- ``[analysis]``: contact distance, optimiser, bulk margin and base seed shared by all
+  analyses.
+
+Generations are g = t alpha / ln 2 (MODEL-NOTES); trajectory frames are written every
+half generation, so every generation in the file must be a multiple of 0.5.
+``sessile study --print-default`` prints the default study; ``--quick`` replaces it by
+:data:`QUICK` (3 colonies to generation 9, a coarse c_t sweep).
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+import tomli_w
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
+
+from ..config import Config, ConfigError, format_validation_error, load_config
+from ..errors import InputError
+
+__all__ = ["StudySpec", "ModelSpec", "EnsembleSpec", "FramesSpec", "SweepSpec", "SeriesSpec", "RealSpec",
+           "StudyAnalysisSpec", "QUICK", "load_study", "default_study_toml", "FRAME_STEP", "BUNDLED_K12",
+           "MAX_CT_VALUES"]
+
+#: Generations between trajectory frames (Figs 5.2 and 5.3 need every half generation).
+FRAME_STEP = 0.5
+
+#: File name that stands for the K-12 colony shipped with sessile.
+BUNDLED_K12 = "bundled:k12"
+
+#: Most c_t values in one sweep (a sweep of 1e-12 steps is refused before it starts).
+MAX_CT_VALUES = 200
+
+_SWEEP_CT = [round(0.05 * k, 2) for k in range(1, 20)] + [0.96, 0.98]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
+
+
+def _half_generation(value: float, name: str) -> float:
+    if abs(value / FRAME_STEP - round(value / FRAME_STEP)) > 1e-9:
+        raise ValueError(f"{name}: generation {value:g} is not a multiple of {FRAME_STEP} "
+                         "(frames are written every half generation)")
+    return round(value / FRAME_STEP) * FRAME_STEP
+
+
+def _parse_ct(value):
+    """c_t list from a list or a ``"start:stop:step"`` string (stop included on the grid)."""
+    if isinstance(value, str):
+        from ..commands.analyze import parse_ct
+
+        try:
+            return parse_ct(value)
+        except InputError as exc:
+            raise ValueError(str(exc).removeprefix("--ct: ")) from None
+    return value
+
+
+def _check_ct(values: list[float]) -> list[float]:
+    if not values:
+        raise ValueError("give at least one threshold contact angle")
+    if len(values) > MAX_CT_VALUES:
+        raise ValueError(f"{len(values)} c_t values; at most {MAX_CT_VALUES}")
+    for c in values:
+        if not 0.0 <= c <= 1.0:
+            raise ValueError(f"c_t {c:g} is outside [0, 1]")
+    return list(dict.fromkeys(round(float(c), 10) for c in values))
+
+
+def _check_mappings(values: list[str]) -> list[str]:
+    from ..analysis.mappings import get_mapping
+
+    if not values:
+        raise ValueError("give at least one contact-angle mapping")
+    out = []
+    for name in values:
+        key = str(name).strip().lower()
+        try:
+            get_mapping(key)
+        except (InputError, ValueError, KeyError):
+            raise ValueError(f"unknown mapping {name!r} (heaviside, signum, linear, sigmoid)") from None
+        out.append(key)
+    return list(dict.fromkeys(out))
+
+
+class ModelSpec(_Section):
+    """The model: a preset, an optional config file, and overrides on top."""
+
+    preset: Literal["default", "thesis"] = Field("default", description="'default' (fitted to K-12) or 'thesis' (§2.3)")
+    config: str | None = Field(None, description="a sessile config TOML (relative to the study file)")
+    physics: dict = Field(default_factory=dict, description="[physics] overrides")
+    growth: dict = Field(default_factory=dict, description="[growth] overrides")
+    run: dict = Field(default_factory=dict, description="[run] overrides (dt, substeps, skin, ...)")
+    seed: dict = Field(default_factory=dict, description="[seed] overrides")
+
+
+class EnsembleSpec(_Section):
+    """The ensemble of simulated colonies."""
+
+    colonies: int = Field(8, ge=1, le=10_000, description="number of colonies")
+    seed: int = Field(0, ge=0, description="base seed; colony s uses run.seed = seed + s")
+    until_generation: float | None = Field(
+        None, gt=0, le=20, description="grow every colony to this generation; default the largest analysed one")
+
+
+class FramesSpec(_Section):
+    """Which frames are analysed, in generations g = t alpha / ln 2."""
+
+    generations: list[float] = Field([7.0, 9.0, 11.0], description="generations of the c_t sweep (Figs 5.8-5.11)")
+    nmi_generation: float = Field(9.0, description="generation of the NMI figure (Fig 5.8); one of 'generations'")
+    snapshots: list[float] = Field([9.0, 11.0], description="generations drawn by domain (Fig 5.7)")
+    series_from: float = Field(5.0, ge=0, description="first generation of the time series")
+    series_step: float = Field(0.5, gt=0, description="generations between analysed frames of the time series")
+
+    @field_validator("generations", "snapshots")
+    @classmethod
+    def _gens(cls, v):
+        if not v:
+            raise ValueError("give at least one generation")
+        return sorted(dict.fromkeys(_half_generation(float(g), "generations") for g in v))
+
+    @field_validator("nmi_generation", "series_from", "series_step")
+    @classmethod
+    def _gen(cls, v, info):
+        return _half_generation(float(v), info.field_name)
+
+    @model_validator(mode="after")
+    def _nmi_in(self):
+        if self.nmi_generation not in self.generations:
+            raise ValueError(f"nmi_generation {self.nmi_generation:g} must be one of generations {self.generations}")
+        return self
+
+
+class SweepSpec(_Section):
+    """The c_t sweep at the sweep generations (Figs 5.8-5.11, 5.9, §5.6)."""
+
+    mappings: list[str] = Field(["heaviside", "signum", "linear"], description="contact-angle mappings")
+    ct: list[float] = Field(_SWEEP_CT, description="threshold contact angles, a list or 'start:stop:step'")
+    repeats: int = Field(10, ge=1, le=1000, description="community-detection repeats per mapping and c_t")
+    resamples: int = Field(10, ge=0, le=1000, description="angle permutations of the resampled-network test (§5.6)")
+    resample_ct: list[float] = Field([0.81, 0.96], description="c_t values of the resampled-network test")
+    consensus_ct: float = Field(0.81, ge=0, le=1, description="c_t of the consensus matrices (Fig 5.9)")
+
+    @field_validator("ct", "resample_ct", mode="before")
+    @classmethod
+    def _parse(cls, v):
+        return _parse_ct(v)
+
+    @field_validator("ct")
+    @classmethod
+    def _ct(cls, v):
+        return _check_ct(v)
+
+    @field_validator("resample_ct")
+    @classmethod
+    def _rct(cls, v):
+        return _check_ct(v) if v else []
+
+    @field_validator("mappings")
+    @classmethod
+    def _maps(cls, v):
+        return _check_mappings(v)
+
+
+class SeriesSpec(_Section):
+    """The analysis of every frame of the time series (Figs 5.2-5.6, 5.12-5.14)."""
+
+    mappings: list[str] = Field(["heaviside", "signum", "linear"], description="contact-angle mappings")
+    ct: list[float] = Field([0.56, 0.81, 0.86, 0.96], description="threshold contact angles")
+    repeats: int = Field(3, ge=1, le=1000, description="community-detection repeats")
+
+    @field_validator("ct", mode="before")
+    @classmethod
+    def _parse(cls, v):
+        return _parse_ct(v)
+
+    @field_validator("ct")
+    @classmethod
+    def _ct(cls, v):
+        return _check_ct(v)
+
+    @field_validator("mappings")
+    @classmethod
+    def _maps(cls, v):
+        return _check_mappings(v)
+
+
+class RealSpec(_Section):
+    """One real colony: a CellProfiler table (with its ImageNumber) or a sessile file."""
+
+    file: str = Field(BUNDLED_K12, description=f"a CellProfiler CSV, a sessile .h5 file, or '{BUNDLED_K12}'")
+    frame: int | None = Field(None, description="CellProfiler ImageNumber (or sessile frame index)")
+    importer: Literal["auto", "cellprofiler", "sessile"] = Field(
+        "auto", description="'cellprofiler' for CSV, 'sessile' for an .h5 colony; 'auto' from the suffix")
+    diameter_px: float | None = Field(None, gt=0, description="cell diameter in pixels; default estimated")
+    label: str | None = Field(None, description="name in tables and figures; default from file and frame")
+
+    def resolved_label(self) -> str:
+        if self.label:
+            return self.label
+        stem = "k12" if self.file == BUNDLED_K12 else Path(self.file).stem
+        return f"{stem}_f{self.frame}" if self.frame is not None else stem
+
+
+class StudyAnalysisSpec(_Section):
+    """Settings shared by every analysis of the study."""
+
+    contact_distance: float = Field(1.2, gt=0, description="contact threshold delta_t [d]")
+    algorithm: Literal["leiden", "louvain"] = Field("leiden", description="optimiser for signed mappings")
+    bulk_margin: float | None = Field(None, ge=0, description="bulk margin [d]; default 2 <l_split>")
+    edge_width: float = Field(2.0, gt=0, description="cells within this distance of the edge form the edge [d]")
+    seed: int = Field(0, ge=0, description="base seed of community detection")
+
+
+class StudySpec(_Section):
+    """A whole chapter-5 study."""
+
+    model: ModelSpec = ModelSpec()
+    ensemble: EnsembleSpec = EnsembleSpec()
+    frames: FramesSpec = FramesSpec()
+    sweep: SweepSpec = SweepSpec()
+    series: SeriesSpec = SeriesSpec()
+    real: list[RealSpec] = Field(default_factory=lambda: [RealSpec(frame=88), RealSpec(frame=89)])
+    analysis: StudyAnalysisSpec = StudyAnalysisSpec()
+    _base_dir: Path | None = PrivateAttr(None)
+
+    @model_validator(mode="after")
+    def _within_run(self):
+        top = self.until_generation
+        for name, gens in (("frames.generations", self.frames.generations),
+                           ("frames.snapshots", self.frames.snapshots)):
+            for g in gens:
+                if g > top + 1e-9:
+                    raise ValueError(f"{name}: generation {g:g} is beyond the run "
+                                     f"(ensemble.until_generation = {top:g})")
+        if self.frames.series_from > top + 1e-9:
+            raise ValueError(f"frames.series_from: generation {self.frames.series_from:g} is beyond the run "
+                             f"(ensemble.until_generation = {top:g})")
+        for s in self.frames.snapshots:
+            if s not in self.frames.generations and s not in self.series_generations:
+                raise ValueError(f"frames.snapshots: generation {s:g} is neither a sweep generation nor "
+                                 "in the time series")
+        return self
+
+    # -------------------------------------------------------------- derived
+    @property
+    def until_generation(self) -> float:
+        if self.ensemble.until_generation is not None:
+            return _half_generation(self.ensemble.until_generation, "ensemble.until_generation")
+        return max(self.frames.generations + self.frames.snapshots)
+
+    @property
+    def series_generations(self) -> list[float]:
+        f = self.frames
+        n = int(math.floor((self.until_generation - f.series_from) / f.series_step + 1e-9)) + 1
+        return [round(f.series_from + k * f.series_step, 10) for k in range(max(n, 0))]
+
+    def model_config_for(self, base_dir: Path | None = None) -> Config:
+        """The resolved model Config (the study's frame schedule and stop applied)."""
+        m = self.model
+        path = None
+        if m.config is not None:
+            path = Path(m.config)
+            if base_dir is not None and not path.is_absolute():
+                path = base_dir / path
+        overrides = {k: dict(v) for k, v in (("physics", m.physics), ("growth", m.growth), ("run", m.run),
+                                               ("seed", m.seed)) if v}
+        kwargs = {} if m.preset == "default" else {"preset": m.preset}
+        try:
+            cfg = load_config(path, overrides, **kwargs)
+        except ConfigError as exc:
+            raise InputError(f"model: {exc}") from None
+        except TypeError:  # pragma: no cover - a sessile without presets
+            raise InputError(f"model.preset: {m.preset!r} is not available in this version") from None
+        interval = FRAME_STEP * math.log(2) / cfg.growth.rate
+        run = cfg.run.model_copy(update={"frame_interval": interval, "until_cells": None, "max_steps": None,
+                                         "until_time": self.until_generation * math.log(2) / cfg.growth.rate})
+        return cfg.model_copy(update={"run": run})
+
+    def settings(self) -> dict:
+        """The plain settings the figures, claims and report read."""
+        from ..analysis.pipeline import representative_ct
+
+        return {
+            "sweep_generations": list(self.frames.generations),
+            "nmi_generation": self.frames.nmi_generation,
+            "snapshot_generations": list(self.frames.snapshots),
+            "series_generations": self.series_generations,
+            "representative_ct": representative_ct(self.sweep.ct),
+            "consensus_ct": self.sweep.consensus_ct,
+            "mappings": list(self.sweep.mappings),
+            "series_mappings": list(self.series.mappings),
+            "sweep_ct": list(self.sweep.ct),
+            "series_ct": list(self.series.ct),
+            "resample_ct": list(self.sweep.resample_ct),
+            "real": [r.resolved_label() for r in self.real],
+            "colonies": self.ensemble.colonies,
+            "until_generation": self.until_generation,
+        }
+
+    def to_toml(self) -> str:
+        def clean(d):
+            return {k: clean(v) if isinstance(v, dict) else ([clean(x) if isinstance(x, dict) else x for x in v]
+                                                              if isinstance(v, list) else v)
+                    for k, v in d.items() if v is not None}
+        return tomli_w.dumps(clean(self.model_dump()))
+
+
+#: The ``--quick`` preset: 3 colonies to generation 9, a coarse sweep, few repeats.
+QUICK = {
+    "ensemble": {"colonies": 3, "until_generation": 9.0},
+    "frames": {"generations": [7.0, 9.0], "nmi_generation": 9.0, "snapshots": [7.0, 9.0], "series_from": 6.0,
+               "series_step": 0.5},
+    "sweep": {"ct": [0.1, 0.3, 0.5, 0.7, 0.81, 0.9, 0.96], "repeats": 3, "resamples": 3, "resample_ct": [0.96]},
+    "series": {"ct": [0.81, 0.96], "repeats": 2},
+}
+
+
+def _merge(base: dict, top: dict) -> dict:
+    out = dict(base)
+    for k, v in top.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def load_study(path: str | Path | None = None, *, quick: bool = False) -> StudySpec:
+    """The study of a TOML file (None: the embedded default); ``quick`` starts from :data:`QUICK`
+    (the file's own settings still win). Raises :class:`InputError` with one line naming the field."""
+    data: dict = {}
+    source = "study"
+    if path is not None:
+        p = Path(path)
+        source = str(p)
+        try:
+            data = tomllib.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise InputError(f"{p}: study file not found") from None
+        except IsADirectoryError:
+            raise InputError(f"{p}: is a folder, not a study file") from None
+        except UnicodeDecodeError:
+            raise InputError(f"{p}: not a text (UTF-8) study file") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError(f"{p}: not valid TOML: {exc}") from None
+    if quick:
+        data = _merge(QUICK, data)
+    try:
+        spec = StudySpec.model_validate(data)
+    except ValidationError as exc:
+        raise InputError(format_validation_error(exc, source).replace("invalid configuration", "invalid study"))
+    base = Path(path).parent if path is not None else None
+    for r in spec.real:
+        if r.file != BUNDLED_K12:
+            f = Path(r.file)
+            if base is not None and not f.is_absolute():
+                f = base / f
+            if not f.is_file():
+                raise InputError(f"{source}: real.file: {r.file} not found")
+    spec.model_config_for(base)  # fails early, naming the field, on a bad model
+    spec._base_dir = base
+    return spec
+
+
+def default_study_toml(quick: bool = False) -> str:
+    """The embedded default study (or the quick one) as TOML, to edit."""
+    head = ("# sessile study: the default chapter-5 study. Edit and run with\n"
+            "#   sessile study THIS.toml --out DIR\n")
+    return head + load_study(quick=quick).to_toml()

@@ -1,0 +1,328 @@
+"""The study's task functions, run in the workers: grow a colony, analyse a frame,
+import and analyse a real colony.
+
+Each is a top-level function ``run_<kind>(root, key, params) -> record`` (picklable for
+a process pool and for dask) that writes its payload atomically into the
+:class:`~sessile.study.store.Store` at ``root``, then its JSON record, and returns the
+record. ``params`` is the JSON-able dict that the key was computed from.
+
+The rows of the tables (:mod:`sessile.study.tables`) that one analysis contributes are
+built here by :func:`analyse_snapshot`, from the
+:class:`~sessile.analysis.pipeline.AnalysisResult` of
+:func:`~sessile.analysis.pipeline.analyze_colony`.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import sparse
+
+from ..colony import Colony
+from ..config import AnalysisConfig, Config
+from .store import Store, atomic_path
+
+__all__ = ["run_grow", "run_analyse", "run_real", "analyse_snapshot", "downsample_consensus",
+           "file_digest", "bundled_k12", "CONSENSUS_SIZE"]
+
+#: Consensus matrices are stored averaged down to at most this many rows and columns.
+CONSENSUS_SIZE = 400
+
+#: Contacts with c = |u_i . u_j| above this are "more parallel than perpendicular".
+PARALLEL = 1.0 / math.sqrt(2.0)
+
+
+def bundled_k12() -> Path:
+    from ..io.experimental import example_k12_path
+
+    return example_k12_path()
+
+
+def file_digest(path) -> str:
+    """blake2b of a file's bytes (a real colony's result changes when its file does)."""
+    h = hashlib.blake2b(digest_size=16)
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+# ----------------------------------------------------------------------------- grow
+def run_grow(root: str, key: str, params: dict) -> dict:
+    """Grow colony ``params["colony"]`` with ``params["config"]`` (JSON of a Config whose
+    run.until_time and run.frame_interval the study set) into ``tasks/grow/<key>.h5``."""
+    from ..io.trajectory import Trajectory
+    from ..simulation import Simulation, TrajectoryOutput
+
+    store = Store(root)
+    cfg = Config.from_json(params["config"])
+    final = store.payload_path("grow", key, ".h5")
+    start = time.perf_counter()
+    with atomic_path(final, create=False) as tmp:
+        sim = Simulation(cfg)
+        sim.attach(TrajectoryOutput(tmp, interval=cfg.run.frame_interval))
+        sim.run(until_time=cfg.run.until_time, progress=False)
+    with Trajectory(final) as traj:
+        info = traj.frames_info()
+    rate = cfg.growth.rate
+    record = {
+        "kind": "grow", "key": key, "colony": params["colony"], "seed": cfg.run.seed,
+        "frames": [{"frame": f["index"], "t": f["t"], "generation": f["t"] * rate / math.log(2), "N": f["n"]}
+                   for f in info],
+        "seconds": time.perf_counter() - start, "mean_substeps": sim.mean_substeps,
+    }
+    store.write_record("grow", key, record)
+    return record
+
+
+# ----------------------------------------------------------------------------- analyse
+def _analysis_config(common: dict, opts: dict) -> AnalysisConfig:
+    return AnalysisConfig(mappings=list(opts["mappings"]), ct=list(opts["ct"]), repeats=int(opts["repeats"]),
+                          algorithm=common["algorithm"], contact_distance=common["contact_distance"],
+                          bulk_margin=common["bulk_margin"], seed=common["seed"], resamples=0)
+
+
+def downsample_consensus(matrix, order: np.ndarray, size: int = CONSENSUS_SIZE) -> np.ndarray:
+    """The consensus matrix in ``order`` (RCM), averaged in blocks down to at most
+    ``size`` x ``size`` (dense float32); exact when N <= size."""
+    m = sparse.csr_array(matrix)
+    n = m.shape[0]
+    m = m[order][:, order]
+    if n <= size:
+        return m.toarray().astype(np.float32)
+    block = np.minimum((np.arange(n) * size) // n, size - 1)
+    s = sparse.csr_array((np.ones(n), (np.arange(n), block)), shape=(n, size))
+    counts = np.bincount(block, minlength=size).astype(np.float64)
+    small = (s.T @ m @ s).toarray() / np.outer(counts, counts)
+    return small.astype(np.float32)
+
+
+def _generation(colony: Colony, meta: dict) -> float:
+    if meta["source"] == "real":
+        return math.log2(max(colony.n, 1) / 2.0)
+    return colony.t * meta["rate"] / math.log(2)
+
+
+def analyse_snapshot(colony: Colony, meta: dict, common: dict, opts: dict) -> dict:
+    """Table rows (DataFrames keyed by table name) and consensus arrays for one snapshot.
+
+    ``meta``: source ("sim"/"real"), colony (index or label), frame, rate alpha (sim);
+    ``common``: contact_distance, algorithm, bulk_margin, seed, edge_width;
+    ``opts``: analysis ("series"/"sweep"/"match"), mappings, ct, repeats, and the
+    optional products: colony_level (frames, profiles, distributions), domain_size_ct,
+    resample_n and resample_ct, nmi, consensus_ct, memberships_ct.
+    """
+    from ..analysis.domains import enclosing_radius, smallest_enclosing_circle
+    from ..analysis.pipeline import analyze_colony
+    from ..analysis.resampling import resampled_network_test
+    from ..analysis.similarity import consensus_matrix, consensus_order, nmi
+    from ..analysis.structure import cell_area, centre_of_mass
+
+    cfg = _analysis_config(common, opts)
+    result = analyze_colony(colony, cfg)
+    gen = _generation(colony, meta)
+    keys = {"source": meta["source"], "colony": meta["colony"], "frame": meta["frame"], "t": float(colony.t),
+            "generation": gen, "N": colony.n}
+    pkeys = {**keys, "analysis": opts["analysis"]}
+    out: dict = {}
+
+    # partitions (summary over repeats) and repeats
+    summ = result.summary.copy()
+    keep = [c for c in summ.columns if c.endswith(("_mean", "_std")) and c not in
+            ("contact_number_mean", "bulk_contact_number_mean", "contact_angle_mean", "packing_fraction_mean",
+             "bulk_packing_fraction_mean")] + ["mapping", "ct", "repeats", "algorithm"]
+    summ = summ[[c for c in summ.columns if c in keep]]
+    if opts.get("resample_n"):
+        res = []
+        for name in dict.fromkeys(m for m, _ in result.partitions):
+            for ct in opts.get("resample_ct", []):
+                if (name, ct) not in result.partitions:
+                    continue
+                test = resampled_network_test(result.network, name, ct, n_resamples=opts["resample_n"], repeats=1,
+                                              seed=common["seed"], algorithm=common["algorithm"],
+                                              **_mapping_params(name, cfg))
+                res.append({"mapping": name, "ct": ct, "resamples": opts["resample_n"],
+                            "resample_observed_size_mean": test.observed_mean,
+                            "resample_permuted_size_mean": test.resampled_mean,
+                            "resample_F": test.statistic, "resample_p": test.pvalue})
+        if res:
+            summ = summ.merge(pd.DataFrame(res), on=["mapping", "ct"], how="left")
+    out["partitions"] = _with_keys(summ, pkeys)
+    rep = result.repeats.drop(columns=["algorithm"])
+    out["repeats"] = _with_keys(rep, pkeys)
+
+    # colony-level measures
+    if opts.get("colony_level"):
+        m = result.measures
+        row = m.row(colony, result.network)
+        angles = m.contacts.angle
+        circle = smallest_enclosing_circle(colony.x[:, :2])
+        c = centre_of_mass(colony)
+        rel = colony.x[:, :2] - c
+        r = np.hypot(rel[:, 0], rel[:, 1])
+        u = colony.u[:, :2] / np.linalg.norm(colony.u[:, :2], axis=1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sr = np.abs(np.einsum("ij,ij->i", u, rel)) / r
+        to_edge = circle.radius - np.hypot(colony.x[:, 0] - circle.x, colony.x[:, 1] - circle.y)
+        valid = r > 0
+        bulk = m.contacts.bulk & valid
+        edge = (to_edge < common["edge_width"]) & valid
+        frame_row = {**keys, **{k: row[k] for k in ("n_contacts", "contact_number_mean", "n_bulk",
+                                                    "bulk_contact_number_mean", "contact_angle_mean", "S",
+                                                    "C2_zero_crossing", "packing_fraction_mean",
+                                                    "bulk_packing_fraction_mean", "bulk_margin")},
+                     "parallel_fraction": float(np.mean(angles > PARALLEL)) if angles.size else math.nan,
+                     "bulk_S_r": float(sr[bulk].mean()) if bulk.any() else math.nan,
+                     "edge_S_r": float(sr[edge].mean()) if edge.any() else math.nan,
+                     "colony_radius": float(circle.radius)}
+        out["frames"] = pd.DataFrame([frame_row])
+        prof = []
+        g = m.radial_distribution
+        prof.append(_profile(keys, "g", g.r, g.g, np.full(g.r.shape, np.nan)))
+        p = m.pair_correlation
+        prof.append(_profile(keys, "C2", p.r, p.c2, p.count))
+        prof.append(_profile(keys, "S_r", m.radial_order.r, m.radial_order.value, m.radial_order.count))
+        prof.append(_profile(keys, "eta", m.radial_packing.r, m.radial_packing.value, m.radial_packing.count))
+        out["profiles"] = pd.concat(prof, ignore_index=True)
+        nc = m.contacts.contact_number.astype(np.int64)
+        counts = np.bincount(nc, minlength=1) if nc.size else np.zeros(1, np.int64)
+        k = np.arange(counts.size)
+        hist_c, edges = np.histogram(np.clip(angles, 0, 1), bins=50, range=(0.0, 1.0))
+        out["distributions"] = pd.concat([
+            pd.DataFrame({**keys, "quantity": "contact_number", "lo": k - 0.5, "hi": k + 0.5, "count": counts}),
+            pd.DataFrame({**keys, "quantity": "contact_angle", "lo": edges[:-1], "hi": edges[1:], "count": hist_c}),
+        ], ignore_index=True)
+
+    # domains of the best repeat
+    area = cell_area(colony.length, colony.diameter)
+    ds_rows = []
+    for (name, ct), parts in result.partitions.items():
+        if ct not in opts.get("domain_size_ct", []):
+            continue
+        best = result.best_partition(name, ct)
+        lab = best.membership
+        radii = enclosing_radius(colony, lab)
+        sizes = np.bincount(lab)
+        areas = np.bincount(lab, weights=area)
+        ds_rows.append(pd.DataFrame({**pkeys, "mapping": name, "ct": ct, "domain": radii.labels,
+                                     "size": sizes[radii.labels], "area": areas[radii.labels],
+                                     "radius": radii.radius}))
+    if ds_rows:
+        out["domain_sizes"] = pd.concat(ds_rows, ignore_index=True)
+
+    # NMI between repeats and between mappings (Fig 5.8)
+    if opts.get("nmi"):
+        names = list(dict.fromkeys(m for m, _ in result.partitions))
+        rows = []
+        for ct in cfg.ct:
+            for ia, a in enumerate(names):
+                for b in names[ia:]:
+                    pa, pb = result.partitions[(a, ct)], result.partitions[(b, ct)]
+                    pairs = ([(x, y) for i, x in enumerate(pa) for y in pa[i + 1:]] if a == b
+                             else [(x, y) for x in pa for y in pb])
+                    memo: dict = {}
+                    for x, y in pairs:
+                        kk = (x.membership.tobytes(), y.membership.tobytes())
+                        if kk not in memo:
+                            memo[kk] = 1.0 if kk[0] == kk[1] else nmi(x.membership, y.membership)
+                        rows.append((ct, a, b, memo[kk]))
+        out["nmi"] = pd.DataFrame({**{k: keys[k] for k in ("source", "colony", "frame", "generation", "N")},
+                                   "ct": [r[0] for r in rows], "mapping_a": [r[1] for r in rows],
+                                   "mapping_b": [r[2] for r in rows], "value": [r[3] for r in rows]})
+
+    # memberships for the colony drawings (Fig 5.7)
+    mem = []
+    for (name, ct), parts in result.partitions.items():
+        if ct in opts.get("memberships_ct", []) and name == "linear":
+            mem.append(pd.DataFrame({"colony": meta["colony"], "frame": meta["frame"], "generation": gen,
+                                     "mapping": name, "ct": ct, "id": colony.id,
+                                     "domain": result.best_partition(name, ct).membership}))
+    if mem:
+        out["memberships"] = pd.concat(mem, ignore_index=True)
+
+    consensus = {}
+    cct = opts.get("consensus_ct")
+    if cct is not None:
+        for name in dict.fromkeys(m for m, _ in result.partitions):
+            if (name, cct) in result.partitions:
+                mat = consensus_matrix(result.partitions[(name, cct)])
+                consensus[f"{name}_g{gen:g}_ct{cct:g}"] = downsample_consensus(mat, consensus_order(mat))
+    return {"tables": out, "consensus": consensus, "timings": dict(result.timings)}
+
+
+def _mapping_params(name: str, cfg: AnalysisConfig) -> dict:
+    return {"linear": {"exponent": cfg.linear_exponent},
+            "sigmoid": {"steepness": cfg.sigmoid_steepness}}.get(name, {})
+
+
+def _with_keys(df: pd.DataFrame, keys: dict) -> pd.DataFrame:
+    df = df.reset_index(drop=True)
+    head = pd.DataFrame({k: [v] * len(df) for k, v in keys.items()})
+    return pd.concat([head, df], axis=1)
+
+
+def _profile(keys: dict, quantity: str, r, value, count) -> pd.DataFrame:
+    return pd.DataFrame({**keys, "quantity": quantity, "r": np.asarray(r, float), "value": np.asarray(value, float),
+                         "count": np.asarray(count, float)})
+
+
+def run_analyse(root: str, key: str, params: dict) -> dict:
+    """Analyse frame ``params["frame"]`` of the colony grown by task ``params["grow"]``."""
+    from ..io.trajectory import read_colony
+
+    store = Store(root)
+    start = time.perf_counter()
+    path = store.payload_path("grow", params["grow"], ".h5")
+    colony = read_colony(path, params["frame"])
+    meta = {"source": "sim", "colony": params["colony"], "frame": params["frame"], "rate": params["rate"]}
+    payload = analyse_snapshot(colony, meta, params["common"], params["opts"])
+    store.write_pickle("analyse", key, payload)
+    record = {"kind": "analyse", "key": key, "colony": params["colony"], "frame": params["frame"],
+              "analysis": params["opts"]["analysis"], "N": colony.n,
+              "seconds": time.perf_counter() - start, "timings": payload["timings"]}
+    store.write_record("analyse", key, record)
+    return record
+
+
+def _import_real(params: dict) -> Colony:
+    file = bundled_k12() if params["file"] == "bundled:k12" else Path(params["file"])
+    importer = params["importer"]
+    if importer == "auto":
+        importer = "sessile" if file.suffix.lower() in (".h5", ".hdf5") else "cellprofiler"
+    if importer == "sessile":
+        from ..io.trajectory import read_colony
+
+        return read_colony(file, -1 if params["frame"] is None else params["frame"])
+    from ..io.cellprofiler import read_cellprofiler_frame
+
+    data = read_cellprofiler_frame(file, params["frame"])
+    return data.to_colony(params["diameter_px"])
+
+
+def run_real(root: str, key: str, params: dict) -> dict:
+    """Import real colony ``params["label"]`` (its one-frame file goes to
+    ``tasks/real/<key>.h5``) and analyse it: colony-level measures and every sweep
+    mapping at every sweep c_t, domain sizes kept at each."""
+    import json
+
+    from ..io.trajectory import write_colony
+
+    store = Store(root)
+    start = time.perf_counter()
+    colony = _import_real(params)
+    final = store.payload_path("real", key, ".h5")
+    with atomic_path(final, create=False) as tmp:
+        write_colony(tmp, colony, source=json.dumps({"study_real": params["label"], "file": params["file"],
+                                                     "frame": params["frame"]}))
+    meta = {"source": "real", "colony": params["label"], "frame": 0, "rate": None}
+    payload = analyse_snapshot(colony, meta, params["common"], params["opts"])
+    store.write_pickle("real", key, payload)
+    record = {"kind": "real", "key": key, "label": params["label"], "N": colony.n,
+              "seconds": time.perf_counter() - start, "timings": payload["timings"], "pid": os.getpid()}
+    store.write_record("real", key, record)
+    return record
