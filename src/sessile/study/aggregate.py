@@ -11,14 +11,11 @@ import numpy as np
 import pandas as pd
 
 from .store import Store, atomic_path, atomic_write_text
-from .tables import TABLES
+from .tables import EXTRA_TABLES, TABLES
 
 __all__ = ["collect_tables", "write_tables", "read_tables", "EXTRA_TABLES"]
 
 log = logging.getLogger(__name__)
-
-#: Tables beyond the analysis rows: the real colonies and the sim frames matched to them.
-EXTRA_TABLES = ("reals", "matches")
 
 
 def collect_tables(nodes: dict, outcome, store: Store) -> tuple[dict[str, pd.DataFrame], dict[str, np.ndarray]]:

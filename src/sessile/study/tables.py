@@ -7,7 +7,8 @@ Common key columns:
 - ``source``: ``"sim"`` (a simulated colony of the ensemble) or ``"real"`` (an imported
   experimental colony);
 - ``colony``: the colony's index in the ensemble (0, 1, ...) or the real colony's label
-  (e.g. ``"k12_f88"``);
+  (e.g. ``"k12_f88"``); in a table holding both, the indices are written as text
+  ("0", "1", ...), so compare with ``str(s)``;
 - ``frame``: the trajectory frame index (real colonies: their single frame, 0);
 - ``t`` [sqrt(d/g)] and ``generation`` g = t alpha / ln 2 (MODEL-NOTES; real colonies:
   log2(N / 2), the generation at which a two-cell seed reaches N);
@@ -57,6 +58,13 @@ nmi
     Pairwise NMI of partitions at the NMI generation (Fig 5.8): source, colony, frame,
     generation, N, ct, mapping_a, mapping_b, value; one row per pair of repeats (for
     mapping_a == mapping_b, the R(R-1)/2 distinct pairs; otherwise all R x R pairs).
+reals
+    One row per real colony: real (label), N, key (its task key; the imported colony is
+    ``DIR/tasks/real/<key>.h5``).
+matches
+    The simulated frame closest in N to each real colony, per simulated colony (Figs
+    5.15-5.16): real, colony, frame, N_real, N_sim. Their analyses are the "match"
+    rows of the other tables (one analysis per distinct frame).
 memberships
     Domain of every cell for the colony drawings (Fig 5.7): colony, frame, generation,
     mapping, ct, id, domain (best-quality repeat) — for colony 0 at the snapshot
@@ -68,7 +76,7 @@ Non-tabular data: ``DIR/tables/consensus.npz`` holds the RCM-ordered consensus m
 """
 from __future__ import annotations
 
-__all__ = ["TABLES", "FRAME_COLUMNS", "PARTITION_KEYS", "FRAME_KEYS"]
+__all__ = ["TABLES", "EXTRA_TABLES", "FRAME_COLUMNS", "PARTITION_KEYS", "FRAME_KEYS"]
 
 #: Columns that identify an analysed frame.
 FRAME_KEYS = ("source", "colony", "frame", "t", "generation", "N")
@@ -86,3 +94,6 @@ PARTITION_KEYS = FRAME_KEYS + ("analysis", "mapping", "ct")
 #: Table names, in the order they are written.
 TABLES = ("colonies", "growth", "frames", "partitions", "repeats", "profiles", "distributions",
           "domain_sizes", "nmi", "memberships")
+
+#: Tables of the colonies themselves: the real colonies and the frames matched to them.
+EXTRA_TABLES = ("reals", "matches")
