@@ -16,7 +16,7 @@ def _sim(colony, **overrides):
     over = {k: dict(v) for k, v in STILL.items()}
     for section, values in overrides.items():
         over.setdefault(section, {}).update(values)
-    return Simulation(load_config(overrides=over), colony=colony)
+    return Simulation(load_config(preset="thesis", overrides=over), colony=colony)
 
 
 def _kinetic(sim):
@@ -61,7 +61,7 @@ def test_neighbour_list_equals_brute_force_on_dense_configuration():
 
 def test_verlet_list_never_misses_a_contact_while_growing_and_dividing():
     # a short, real growing run: after every step, every contact must be in the list
-    cfg = load_config(overrides={"run": {"seed": 5}})
+    cfg = load_config(preset="thesis", overrides={"run": {"seed": 5}})
     sim = Simulation(cfg)
     sim.run(until_cells=60, progress=False)
     rebuilds = sim.backend.rebuilds
@@ -133,7 +133,7 @@ def test_parallel_rods_pressed_together_separate():
 
 
 def test_colony_grows_exponentially_at_rate_alpha():
-    cfg = load_config(overrides={"run": {"seed": 11}})
+    cfg = load_config(preset="thesis", overrides={"run": {"seed": 11}})
     sim = Simulation(cfg)
     times, counts = [], []
     while sim.n < 400:
@@ -147,7 +147,7 @@ def test_colony_grows_exponentially_at_rate_alpha():
 
 
 def test_rotating_the_initial_configuration_rotates_the_trajectory():
-    grown = Simulation(load_config(overrides={"run": {"seed": 4}}))
+    grown = Simulation(load_config(preset="thesis", overrides={"run": {"seed": 4}}))
     grown.run(until_cells=12, progress=False)
     start = grown.colony()
     phi = 0.7
@@ -158,7 +158,7 @@ def test_rotating_the_initial_configuration_rotates_the_trajectory():
         if rotate:
             c = Colony(x=c.x @ rot.T, u=c.u @ rot.T, length=c.length, id=c.id, parent=c.parent,
                        l_split=c.l_split, v=c.v @ rot.T, omega=c.omega, birth_time=c.birth_time, t=c.t)
-        sim = Simulation(load_config(overrides={"run": {"seed": 8}}), colony=c)
+        sim = Simulation(load_config(preset="thesis", overrides={"run": {"seed": 8}}), colony=c)
         sim.run(steps=1000, progress=False)
         runs.append(sim.colony())
     a, b = runs
@@ -172,9 +172,10 @@ def test_rotating_the_initial_configuration_rotates_the_trajectory():
 
 
 def test_blow_up_stops_with_a_clear_message():
-    grown = Simulation(load_config(overrides={"run": {"seed": 4}}))
+    grown = Simulation(load_config(preset="thesis", overrides={"run": {"seed": 4}}))
     grown.run(until_cells=40, progress=False)
-    sim = Simulation(load_config(overrides={"run": {"seed": 4, "dt": 0.01}}), colony=grown.colony())
+    sim = Simulation(load_config(preset="thesis", overrides={"run": {"seed": 4, "dt": 0.01}}),
+                     colony=grown.colony())
     with pytest.raises(BlowUpError, match=r"run\.dt = 0\.01 is too large"):
         sim.run(steps=100, progress=False)
 
@@ -182,7 +183,7 @@ def test_blow_up_stops_with_a_clear_message():
 def test_run_is_reproducible_from_the_seed():
     out = []
     for _ in range(2):
-        sim = Simulation(load_config(overrides={"run": {"seed": 9}}))
+        sim = Simulation(load_config(preset="thesis", overrides={"run": {"seed": 9}}))
         sim.run(until_cells=50, progress=False)
         out.append(sim.colony())
     np.testing.assert_array_equal(out[0].x, out[1].x)
@@ -238,7 +239,7 @@ def test_capacity_doubles_and_is_not_reallocated_every_division():
     assert s.capacity == 512
     np.testing.assert_array_equal(s.pos[:10], np.arange(20.0).reshape(10, 2))  # live slots kept
     # a growing run reallocates only O(log N) times
-    sim = Simulation(load_config(overrides={"run": {"seed": 2}}))
+    sim = Simulation(load_config(preset="thesis", overrides={"run": {"seed": 2}}))
     grown = []
     while sim.n < 300:
         cap = sim.state.capacity

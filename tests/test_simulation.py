@@ -17,7 +17,7 @@ CONFIG = {"run": {"seed": 3, "threads": THREADS, "frame_interval": 0.05}}
 
 
 def _fresh(path, steps):
-    sim = Simulation(load_config(overrides=CONFIG))
+    sim = Simulation(load_config(preset="thesis", overrides=CONFIG))
     sim.attach(TrajectoryOutput(path, interval=0.05))
     sim.run(steps=steps, progress=False)
     return sim
@@ -59,7 +59,8 @@ def test_the_last_frame_is_the_final_state(tmp_path):
 
 
 def _simulate_cmd(out, *extra):
-    return [sys.executable, "-m", "sessile", "simulate", "--out", str(out), "--quiet", "--frame-interval", "0.02",
+    return [sys.executable, "-m", "sessile", "simulate", "--preset", "thesis", "--out", str(out), "--quiet",
+            "--frame-interval", "0.02",
             "--seed", "3", "--threads", str(THREADS), *extra]
 
 
@@ -90,7 +91,8 @@ def test_a_killed_run_leaves_every_finished_frame_readable_and_resumes(tmp_path)
     # resuming the killed run reproduces an uninterrupted one
     resumed = Simulation.resume(out)
     resumed.run(steps=200, progress=False)
-    ref = Simulation(load_config(overrides={"run": {"seed": 3, "threads": THREADS, "frame_interval": 0.02}}))
+    ref = Simulation(load_config(preset="thesis",
+                                 overrides={"run": {"seed": 3, "threads": THREADS, "frame_interval": 0.02}}))
     ref.run(steps=last_step + 200, progress=False)
     _assert_same_colony(ref.colony(), resumed.colony())
 
@@ -139,9 +141,9 @@ def test_missing_and_corrupt_files_exit_2(tmp_path):
 
 
 def test_blow_up_keeps_the_earlier_frames_and_writes_no_garbage(tmp_path):
-    grown = Simulation(load_config(overrides={"run": {"seed": 4}}))
+    grown = Simulation(load_config(preset="thesis", overrides={"run": {"seed": 4}}))
     grown.run(until_cells=40, progress=False)
-    cfg = load_config(overrides={"run": {"seed": 4, "dt": 0.004}})
+    cfg = load_config(preset="thesis", overrides={"run": {"seed": 4, "dt": 0.004}})
     sim = Simulation(cfg, colony=grown.colony())
     sim.attach(TrajectoryOutput(tmp_path / "blow.h5", interval=0.004))
     from sessile import BlowUpError
@@ -208,7 +210,7 @@ def test_resume_is_exact_with_parallel_kernels_and_row_refreshes(tmp_path):
     c, _ = planted_domains(n_side=11, seed=2)
     assert c.n > 2048
     start = Colony(x=c.x, u=c.u, length=c.length, v=0.5 * np.log(4) * (c.x - c.x.mean(axis=0)))
-    cfg = load_config(overrides={"run": {"seed": 1, "threads": THREADS}})
+    cfg = load_config(preset="thesis", overrides={"run": {"seed": 1, "threads": THREADS}})
 
     def run(path, steps):
         sim = Simulation(cfg, colony=start)
@@ -236,7 +238,7 @@ def test_generation_is_reported_next_to_n(tmp_path):
                         "--repeats", "2"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     summary = pd.read_csv(out / "summary.csv")
-    alpha = load_config().growth.rate
+    alpha = load_config(preset="thesis").growth.rate
     assert summary["generation"].iloc[0] == pytest.approx(summary["t"].iloc[0] * alpha / math.log(2))
     assert list(summary.columns).index("generation") == list(summary.columns).index("t") + 1
     text = subprocess.run([sys.executable, "-m", "sessile", "info", str(path)], capture_output=True, text=True,

@@ -24,7 +24,7 @@ app = typer.Typer(
 )
 
 # Commands, in the order `sessile --help` lists them.
-_COMMAND_MODULES = ["simulate", "info", "render", "export", "config", "import_", "analyze"]
+_COMMAND_MODULES = ["simulate", "info", "render", "export", "config", "import_", "analyze", "calibrate", "study"]
 
 for _name in _COMMAND_MODULES:
     importlib.import_module(f"sessile.commands.{_name}").register(app)

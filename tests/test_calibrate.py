@@ -1,0 +1,184 @@
+"""sessile calibrate: statistics against numpy, the distance on a hand case, parsing and
+errors, failed trials, resume, and parameter recovery on a colony of known parameters."""
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.sparse import csgraph
+
+from cli_helpers import assert_one_line_error, run_cli
+from sessile.analysis.contacts import contact_network
+from sessile.calibrate.search import DEFAULT_RANGES, calibrate, candidate_config, parse_fit, trial_key
+from sessile.calibrate.statistics import colony_statistics, distance, statistic_names
+from sessile.config import ConfigError, load_config, preset_config
+from sessile.errors import InputError
+from sessile.simulation import Simulation, TrajectoryOutput
+
+TRUTH = {"physics.drag": 3.0, "growth.split_mean": 4.6}
+
+
+def _grow(path, n, seed, params=None, base=None):
+    cfg = candidate_config(base or preset_config("thesis"), params or {})
+    cfg.run.seed = seed
+    sim = Simulation(cfg)
+    sim.attach(TrajectoryOutput(path, interval=1e6))  # first and last frame only
+    sim.run(until_cells=n, progress=False)
+    return sim.colony()
+
+
+@pytest.fixture(scope="module")
+def real_small(tmp_path_factory):
+    """A 'real' colony of 60 cells at drag 3, split_mean 4.6 (seed 1000, not a calibration seed)."""
+    path = tmp_path_factory.mktemp("real") / "real60.h5"
+    col = _grow(path, 60, 1000, TRUTH)
+    return path, col
+
+
+def test_statistics_equal_direct_numpy_computations(real_small):
+    _, col = real_small
+    stats = colony_statistics(col)
+    assert list(stats) == statistic_names()
+    net = contact_network(col, 1.2)
+    length = col.length
+    assert stats["length_mean"] == pytest.approx(np.mean(length))
+    assert stats["length_std"] == pytest.approx(np.std(length))
+    for q in (10, 50, 90):
+        assert stats[f"length_q{q}"] == pytest.approx(np.percentile(length, q))
+    assert stats["contacts_mean"] == pytest.approx(2 * net.n_edges / col.n)
+    c = np.abs(np.einsum("ij,ij->i", col.u[net.i], col.u[net.j]))
+    assert stats["angle_mean"] == pytest.approx(c.mean())
+    assert stats["angle_frac90"] == pytest.approx(np.mean(c > 0.9))
+    assert stats["angle_q10"] == pytest.approx(np.percentile(c, 10))
+    for ct in (0.8, 0.9, 0.96):
+        keep = c >= ct
+        adj = np.zeros((col.n, col.n))
+        adj[net.i[keep], net.j[keep]] = 1
+        k, labels = csgraph.connected_components(adj, directed=False)
+        assert stats[f"heaviside_{ct:g}_mean_size"] == pytest.approx(col.n / k)
+        sizes = np.bincount(labels)
+        assert stats[f"heaviside_{ct:g}_cell_size"] == pytest.approx(np.median(sizes[labels]))
+        assert 1.0 <= stats[f"linear_{ct:g}_mean_size"] <= col.n
+
+
+def test_distance_on_a_hand_case():
+    ens = [[{"a": 1.0, "b": 10.0}, {"a": 3.0, "b": 10.0}]]
+    real = [{"a": 0.0, "b": 11.0}]
+    # a: mean 2, std sqrt(2) -> z^2 = 2; b: spread 0 -> floor 0.02 * 11 = 0.22 -> z^2 = (1/0.22)^2
+    expected = (2.0 + (1 / 0.22) ** 2) / 2
+    assert distance(ens, real) == pytest.approx(expected)
+    # two real colonies: the mean of their distances
+    assert distance(ens * 2, [real[0], {"a": 2.0, "b": 10.0}]) == pytest.approx(
+        (expected + (0 + 0) / 2) / 2)
+    # one seed: only the floors (absolute 1e-3 where the real value is 0)
+    assert distance([[{"a": 0.5}]], [{"a": 0.0}]) == pytest.approx((0.5 / 1e-3) ** 2)
+    assert distance([[{"a": math.nan}, {"a": 1.0}]], [{"a": 0.0}]) == math.inf
+
+
+def test_fit_names_ranges_and_their_errors():
+    ps = parse_fit("drag,growth.split_mean", ["drag=0.1:20"])
+    assert [p.key for p in ps] == ["physics.drag", "growth.split_mean"]
+    assert (ps[0].low, ps[0].high, ps[0].log) == (0.1, 20.0, True)
+    assert (ps[1].low, ps[1].high) == DEFAULT_RANGES["growth.split_mean"][:2]
+    assert parse_fit("friction_cell", ["friction_cell=0.1:1:log"])[0].log
+    for fit, ranges, fragment in [
+        ("drgа", (), "unknown field 'drgа'"),
+        ("physics.nope", (), "unknown field 'physics.nope'"),
+        ("diameter", (), "cannot be fitted"),
+        ("drag", ["drag=5:1"], "low 5 must be below high 1"),
+        ("drag", ["drag=0:1"], "must be > 0 on a log scale"),
+        ("drag", ["drag=a:1"], "'a' is not a number"),
+        ("drag", ["split_mean=3:5"], "not among the fitted fields"),
+        ("drag", ["drag"], "expected field=low:high"),
+        ("drag,drag", (), "named twice"),
+    ]:
+        with pytest.raises(InputError, match=fragment):
+            parse_fit(fit, ranges)
+
+
+def test_candidate_split_bounds_follow_the_fitted_mean_and_spread():
+    cfg = candidate_config(preset_config("thesis"), {"growth.split_mean": 6.0, "growth.split_std": 0.5})
+    assert (cfg.growth.split_min, cfg.growth.split_max) == (4.5, 7.5)
+    cfg = candidate_config(preset_config("thesis"), {"growth.split_mean": 3.0, "growth.split_std": 0.5})
+    assert cfg.growth.split_min == 2.2  # the floor: a daughter stays at least one diameter long
+    with pytest.raises(ConfigError, match="split_mean"):
+        candidate_config(preset_config("thesis"), {"growth.split_min": 4.5})  # above split_mean 4
+
+
+def test_trial_key_depends_on_parameters_seeds_and_targets():
+    base = preset_config("thesis")
+    a = candidate_config(base, {"physics.drag": 2.0})
+    b = candidate_config(base, {"physics.drag": 2.5})
+    s = {"cts": [0.9], "linear_repeats": 1, "contact_distance": 1.2}
+    assert trial_key(a, [60], [0, 1], s) == trial_key(a.model_copy(deep=True), [60], [0, 1], s)
+    assert len({trial_key(a, [60], [0, 1], s), trial_key(b, [60], [0, 1], s), trial_key(a, [61], [0, 1], s),
+                trial_key(a, [60], [0, 2], s)}) == 4
+
+
+def test_bad_input_is_a_one_line_error(tmp_path, capsys, real_small):
+    path, _ = real_small
+    code, _, err = run_cli(capsys, "calibrate", tmp_path / "missing.h5", "--fit", "drag", "--out", tmp_path / "o")
+    assert_one_line_error(code, err, "missing.h5", "not found")
+    code, _, err = run_cli(capsys, "calibrate", path, "--fit", "dragg", "--out", tmp_path / "o")
+    assert_one_line_error(code, err, "unknown field 'dragg'")
+    code, _, err = run_cli(capsys, "calibrate", path, "--fit", "drag", "--range", "drag=3:1", "--out", tmp_path / "o")
+    assert_one_line_error(code, err, "physics.drag low 3")
+    code, _, err = run_cli(capsys, "calibrate", path, "--fit", "drag", "--budget", "1", "--seeds", "2",
+                           "--out", tmp_path / "o")
+    assert_one_line_error(code, err, "--budget")
+
+
+def test_failed_trials_are_recorded_not_raised(tmp_path, real_small):
+    path, _ = real_small
+    # run.max_overlap tiny: every simulation stops as a blow-up; split_min above split_mean 4: invalid
+    base = load_config(preset="thesis", overrides={"run": {"max_overlap": 1e-6}})
+    res = calibrate([path], "drag", tmp_path / "fail", base=base, budget=4, seeds=2, workers=2, progress=False)
+    assert res.best is None and len(res.trials) == 2
+    assert all(t["state"] == "fail" and "blow-up" in t["error"] for t in res.trials)
+    trials = pd.read_csv(tmp_path / "fail" / "trials.csv")
+    assert (trials["state"] == "FAIL").all() and np.isinf(trials["distance"]).all()
+    res = calibrate([path], "split_min", tmp_path / "invalid", base=preset_config("thesis"), budget=3, seeds=1,
+                    workers=1, progress=False, ranges=["split_min=4.2:4.9"])
+    assert res.best is None and res.simulated == 0
+    assert all("split_mean" in t["error"] for t in res.trials)
+
+
+def test_a_second_run_resumes_from_the_trial_store(tmp_path, real_small):
+    path, _ = real_small
+    out = tmp_path / "resume"
+    kw = dict(base=preset_config("thesis"), seeds=2, workers=2, progress=False, ranges=["drag=0.5:10"])
+    first = calibrate([path], "drag", out, budget=8, **kw)
+    assert first.simulated == 8 and first.reused == 0 and first.best is not None
+    for name in ("best.toml", "trials.csv", "statistics.csv", "figures/distance.png", "figures/histograms.png"):
+        assert (out / name).exists(), name
+    second = calibrate([path], "drag", out, budget=8, **kw)
+    assert second.simulated == 0 and second.reused == 4
+    assert second.best["key"] == first.best["key"] and second.best["distance"] == first.best["distance"]
+    # a larger budget adds only the new trials
+    third = calibrate([path], "drag", out, budget=12, **kw)
+    assert third.simulated == 4 and third.reused == 4 and len(list((out / "trials").glob("*.json"))) == 6
+    # best.toml is a config sessile simulate accepts
+    best = load_config(out / "best.toml")
+    assert best.physics.drag == pytest.approx(third.best["params"]["physics.drag"])
+    stats = pd.read_csv(out / "statistics.csv")
+    assert set(stats["statistic"]) == set(statistic_names())
+
+
+def test_parameter_recovery_of_drag_and_split_mean(tmp_path):
+    """Calibrate drag and split_mean at once on a colony grown at drag 3, split_mean 4.6.
+
+    Tolerances from the seed-to-seed spread at N = 200 (6 seeds, measured): length_mean
+    3.03 +- 0.035 with slope 0.65 per unit of split_mean, so one colony pins split_mean
+    to about 0.05 (1 sigma) per length statistic; contacts_mean 3.66 +- 0.28 and
+    heaviside_0.9_mean_size 5.2 +- 0.7 with slopes 1.6 and 4.8 per e-fold of drag, so
+    ln(drag) to about 0.15 per statistic. The 'real' colony is a single draw, and the
+    search is a 45-trial TPE, so we allow about 3 sigma: |split_mean - 4.6| < 0.25 and
+    |ln(drag / 3)| < 0.5 (a factor 1.65).
+    """
+    path = tmp_path / "real200.h5"
+    _grow(path, 200, 1000, TRUTH)
+    res = calibrate([path], "drag,split_mean", tmp_path / "fit", base=preset_config("thesis"), budget=135,
+                    seeds=3, workers=2, progress=False, ranges=["drag=0.3:30", "split_mean=3.5:6"])
+    got = res.best["params"]
+    assert abs(got["growth.split_mean"] - 4.6) < 0.25, got
+    assert abs(math.log(got["physics.drag"] / 3.0)) < 0.5, got
