@@ -40,9 +40,26 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def worker_init() -> None:
-    """Limit a worker to one numba thread (the workers already use every core)."""
+def _exit_with_parent(parent: int) -> None:
+    import time
+
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(0)  # the driver was killed (kill -9): do not run on as an orphan
+
+
+def worker_init(watch_parent: bool = False) -> None:
+    """Limit a worker to one numba thread (the workers already use every core).
+
+    ``watch_parent``: exit when the parent process dies, so that a driver killed with
+    SIGKILL leaves no orphan workers (a task being written then is lost, as a killed
+    task should be; results are written atomically, so nothing half-written remains).
+    """
     os.environ["NUMBA_NUM_THREADS"] = "1"
+    if watch_parent:
+        import threading
+
+        threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
     try:
         import numba
 
@@ -67,7 +84,7 @@ def local_executor(workers: int | None = None) -> Executor:
 
     n = _check_workers(workers)
     return ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=worker_init)
+                               initializer=worker_init, initargs=(True,))
 
 
 class _DaskExecutor:

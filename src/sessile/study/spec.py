@@ -366,7 +366,8 @@ def load_study(path: str | Path | None = None, *, quick: bool = False) -> StudyS
     try:
         spec = StudySpec.model_validate(data)
     except ValidationError as exc:
-        raise InputError(format_validation_error(exc, source).replace("invalid configuration", "invalid study"))
+        raise InputError(format_validation_error(exc, source).replace("invalid configuration", "invalid study")
+                         .replace("Value error, ", "")) from None
     base = Path(path).parent if path is not None else None
     for r in spec.real:
         if r.file != BUNDLED_K12:
