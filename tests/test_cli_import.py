@@ -39,7 +39,8 @@ def test_import_cellprofiler_frame_and_diameter_options(tmp_path, capsys):
     assert code == 0, err
     assert "356 cells from ImageNumber 88" in stdout and "10.000 px (given)" in stdout
     _same_cells(read_colony(out), read_cellprofiler(example_k12_path(), frame=88, diameter_px=10.0))
-    code, _, err = run_cli(capsys, "import", "cellprofiler", example_k12_path(), "--frame", "-2", "--out", out)
+    code, _, err = run_cli(capsys, "import", "cellprofiler", example_k12_path(), "--frame", "-2", "--out", out,
+                           "--overwrite")
     assert code == 0, err
     assert read_colony(out).n == 356
 
@@ -61,7 +62,7 @@ def test_import_csv_round_trips_an_export_layout(tmp_path, capsys):
     _same_cells(back, read_csv_colony(src))
     assert back.n == n and back.t == 2.5
     np.testing.assert_array_equal(back.x[:, 0], table.x.to_numpy())
-    code, _, err = run_cli(capsys, "import", "csv", src, "--frame", "2", "--out", out)
+    code, _, err = run_cli(capsys, "import", "csv", src, "--frame", "2", "--out", out, "--overwrite")
     assert code == 0, err
     assert read_colony(out).n == 10 and read_colony(out).t == 2.0
 

@@ -50,7 +50,7 @@ def test_export_csv_and_extxyz_via_cli(run_file, tmp_path):
     res = sessile("export", run_file, "--format", "csv", "--out", tmp_path / "a.csv")
     assert res.returncode == 0, res.stderr
     table = pd.read_csv(tmp_path / "a.csv")
-    assert list(table.columns) == ["frame", "t", "id", "parent_id", "x", "y", "ux", "uy", "length"]
+    assert list(table.columns) == ["frame", "t", "n_cells", "id", "parent_id", "x", "y", "ux", "uy", "length"]
     assert len(table) == 3 + 5 + 7 + 9
     res = sessile("export", run_file, "--format", "extxyz", "--frame", "-1", "--out", tmp_path / "a.xyz")
     assert res.returncode == 0, res.stderr

@@ -80,14 +80,15 @@ def test_csv_columns_and_exact_values(tmp_path, dim):
     cols = [synthetic_colony(5 + k, dim=dim, seed=k, t=0.1 * k) for k in range(3)]
     path = write_csv(enumerate(cols), tmp_path / "c.csv")
     table = pd.read_csv(path)
-    expected = ["frame", "t", "id", "parent_id", "x", "y", "ux", "uy", "length"]
+    expected = ["frame", "t", "n_cells", "id", "parent_id", "x", "y", "ux", "uy", "length"]
     if dim == 3:
-        expected = ["frame", "t", "id", "parent_id", "x", "y", "z", "ux", "uy", "uz", "length"]
+        expected = ["frame", "t", "n_cells", "id", "parent_id", "x", "y", "z", "ux", "uy", "uz", "length"]
     assert list(table.columns) == expected
     assert len(table) == sum(c.n for c in cols)
     for k, col in enumerate(cols):
         part = table[table["frame"] == k]
         np.testing.assert_array_equal(part["t"], col.t)
+        np.testing.assert_array_equal(part["n_cells"], col.n)
         np.testing.assert_array_equal(part["id"], col.id)
         np.testing.assert_array_equal(part["parent_id"], col.parent)
         np.testing.assert_array_equal(part[list("xyz"[:dim])].to_numpy(), col.x)

@@ -1,7 +1,7 @@
 """User-facing errors. The CLI prints their message on one line and exits with status 2."""
 from __future__ import annotations
 
-__all__ = ["SessileError", "InputError", "BlowUpError"]
+__all__ = ["SessileError", "InputError", "BlowUpError", "OutputError"]
 
 
 class SessileError(Exception):
@@ -14,3 +14,7 @@ class InputError(SessileError, ValueError):
 
 class BlowUpError(SessileError, RuntimeError):
     """The integration became unstable (NaN or overlap above the limit)."""
+
+
+class OutputError(SessileError, OSError):
+    """An output could not be written (a full disk, a lost mount); the message says what was kept."""

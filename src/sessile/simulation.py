@@ -22,6 +22,7 @@ import time as _time
 import numpy as np
 from tqdm import tqdm
 
+from . import checks
 from .colony import Colony
 from .config import Config
 from .engine.backend import get_backend
@@ -46,6 +47,10 @@ STABILITY_TARGET = 1.5
 #: step that is a multiple of this; a fixed schedule keeps resumed runs exact.
 SORT_EVERY = 200
 
+#: The state is checked against the speed and spread bounds of :mod:`sessile.checks` every
+#: this many steps, and before every frame is written.
+CHECK_EVERY = 10
+
 
 class TrajectoryOutput:
     """Write frames to an HDF5 trajectory every ``interval`` of simulated time.
@@ -55,18 +60,26 @@ class TrajectoryOutput:
     from its last frame exactly.
     """
 
-    def __init__(self, path, interval: float = 0.25, *, resume: bool = False):
+    def __init__(self, path, interval: float = 0.25, *, resume: bool = False, overwrite: bool = True):
         if not interval > 0:
             raise InputError(f"frame interval must be positive, got {interval}")
         self.path = path
         self.interval = float(interval)
         self.resume = resume
+        self.overwrite = overwrite
         self._writer = None
 
     def open(self, sim: "Simulation") -> None:
+        """Open the file (taking its writer lock). An existing file that is overwritten is
+        replaced only once the run has committed its second frame (the first after the
+        starting state), or at a clean close."""
+        from pathlib import Path
+
         from .io.trajectory import TrajectoryWriter
 
-        self._writer = TrajectoryWriter(self.path, config_json=sim.config.to_json(), dim=2, resume=self.resume)
+        publish_after = 2 if not self.resume and Path(self.path).exists() else 1
+        self._writer = TrajectoryWriter(self.path, config_json=sim.config.to_json(), dim=2, resume=self.resume,
+                                        overwrite=self.overwrite, publish_after=publish_after)
 
     def add_lineage(self, ids, parents, birth_time) -> None:
         self._writer.add_lineage(ids, parents, birth_time)
@@ -83,10 +96,34 @@ class TrajectoryOutput:
             state=sim.resume_state(),
         )
 
-    def close(self) -> None:
+    def close(self, failed: bool = False) -> None:
+        """Close the file; ``failed``: the run stopped on an error (an overwritten file that the
+        run has not replaced yet is then kept)."""
         if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+            writer, self._writer = self._writer, None
+            writer.close(failed=failed)
+
+
+def _close_writers(writers, failed: bool) -> None:
+    """Close every writer (``close(failed=...)`` where it takes the flag). After a failure, an
+    error while closing is logged, so that it does not hide the error that stopped the run."""
+    import inspect
+
+    first = None
+    for w in writers:
+        try:
+            try:
+                takes_flag = "failed" in inspect.signature(w.close).parameters
+            except (TypeError, ValueError):
+                takes_flag = False
+            w.close(failed=failed) if takes_flag else w.close()
+        except Exception as exc:  # noqa: BLE001 - reported below
+            if failed:
+                log.warning("closing %s after the error failed too: %s", getattr(w, "path", w), exc)
+            elif first is None:
+                first = exc
+    if first is not None:
+        raise first
 
 
 class Simulation:
@@ -104,6 +141,7 @@ class Simulation:
 
     def __init__(self, config: Config, *, backend: str | None = None, colony: Colony | None = None,
                  _restore: dict | None = None):
+        checks.validate_physics(config)
         self.config = config
         run = config.run
         self.backend = get_backend(backend or run.backend, physics=config.physics, skin=run.skin,
@@ -119,6 +157,7 @@ class Simulation:
         self._steps_taken = 0
         self._last_substeps = 1
         self._warned_unstable = False
+        self._write_every: tuple = ()  # frame intervals in steps of the attached writers (set by run)
         self.wall_time = 0.0
         self.particle_steps = 0
         self.state = EngineState.allocate(64)
@@ -144,6 +183,10 @@ class Simulation:
             self.next_id = int(self.state.ids[: self.state.n].max()) + 1 if self.state.n else 0
             self.backend.rebuild(self.state)
             self._rate2 = self.backend.compute_forces(self.state)[1]
+        s = self.state
+        # the blow-up bounds never go below the starting colony's own speed and size
+        self._reference = checks.state_extent(s.pos[: s.n], s.vel[: s.n], s.omega[: s.n], s.length[: s.n])
+        self._substeps()  # a starting state that already needs too many sub-steps fails here
 
     # ------------------------------------------------------------------ set-up
     @property
@@ -283,7 +326,17 @@ class Simulation:
     def _substeps(self) -> int:
         sub = self.config.run.substeps
         if sub == "auto":
-            return max(1, math.ceil(self.dt * math.sqrt(self._rate2) / STABILITY_TARGET))
+            need = self.dt * math.sqrt(self._rate2) / STABILITY_TARGET if self._rate2 >= 0 else math.inf
+            if not need <= checks.MAX_SUBSTEPS:
+                p = self.config.physics
+                shown = f"{need:.3g}" if math.isfinite(need) else "an unbounded number of"
+                raise BlowUpError(
+                    f"step {self.step} (t = {self.t:.4g}, N = {self.n}): the contacts need {shown} sub-steps "
+                    f"per step, above the cap of {checks.MAX_SUBSTEPS}: physics.stiffness = {p.stiffness:g}, "
+                    f"physics.density = {p.density:g} and run.dt = {self.dt:g} make contacts too stiff to "
+                    "integrate; lower the stiffness or run.dt, or raise the density. No frame was written "
+                    "for this state.")
+            return max(1, math.ceil(need))
         return sub
 
     @property
@@ -313,15 +366,30 @@ class Simulation:
                         "stability limit 2%s", self.step, self.n, h * math.sqrt(self._rate2),
                         "" if run.substeps == "auto" else "; consider run.substeps = 'auto' or a smaller run.dt")
             self._warned_unstable = True
+        following = self.step + 1
+        if following % CHECK_EVERY == 0 or any(following % e == 0 for e in self._write_every):
+            self._check_state()  # before the step counts: a blow-up leaves step at the last good one
         self.step += 1
         events = self._divide()
         if self.step % SORT_EVERY == 0:
             self.backend.rebuild(self.state, sort=True)
         return events
 
-    def _blow_up(self, rep) -> None:
-        what = ("non-finite positions" if not rep.finite
-                else f"overlap {rep.max_overlap:.3g} d > run.max_overlap = {self.config.run.max_overlap:g}")
+    def _check_state(self) -> None:
+        """Stop with :class:`BlowUpError` when rods fly apart or move far faster than growth
+        can push them (bounds of :func:`sessile.checks.frame_bounds`)."""
+        s = self.state
+        n = s.n
+        try:
+            checks.check_state(s.pos[:n], s.vel[:n], s.omega[:n], s.length[:n], self.config,
+                               reference=self._reference)
+        except BlowUpError as exc:
+            self._blow_up(None, str(exc).split(": ", 1)[1])
+
+    def _blow_up(self, rep, what: str | None = None) -> None:
+        if what is None:
+            what = ("non-finite positions" if not rep.finite
+                    else f"overlap {rep.max_overlap:.3g} d > run.max_overlap = {self.config.run.max_overlap:g}")
         remedy = ("use run.substeps = 'auto' or a smaller run.dt" if self.config.run.substeps != "auto"
                   else "use a smaller run.dt")
         raise BlowUpError(
@@ -356,6 +424,7 @@ class Simulation:
             w.add_divisions(mother_ids, np.full(mother_ids.size, self.t))
 
     def _write(self, writers) -> None:
+        self._check_state()  # a frame is committed only if it passes the blow-up checks
         for w in writers:
             w.write(self)
 
@@ -386,21 +455,34 @@ class Simulation:
             raise InputError(f"until_time must be positive, got {until_time}")
         if until_cells is not None and until_cells < 1:
             raise InputError(f"until_cells must be >= 1, got {until_cells}")
+        if steps is not None and steps < 1:
+            raise InputError(f"steps must be >= 1, got {steps}")
         stop_step = None
         if until_time is not None:
             stop_step = round((until_time - self.t0) / self.dt)
         if steps is not None:
             stop_step = self.step + steps if stop_step is None else min(stop_step, self.step + steps)
         every = {id(w): max(1, round(w.interval / self.dt)) for w in self.writers}
-        fresh = []
-        for w in self.writers:
-            w.open(self)
-            if not getattr(w, "resume", False):
-                fresh.append(w)
-                s = self.state
-                w.add_lineage(s.ids[: s.n], s.parent[: s.n], s.birth_time[: s.n])
-        if fresh:
-            self._write(fresh)
+        self._write_every = tuple(set(every.values()))
+        fresh, opened = [], []
+        failed = True
+        try:
+            for w in self.writers:
+                w.open(self)
+                opened.append(w)
+                if not getattr(w, "resume", False):
+                    fresh.append(w)
+                    s = self.state
+                    w.add_lineage(s.ids[: s.n], s.parent[: s.n], s.birth_time[: s.n])
+            if fresh:
+                self._write(fresh)
+            self._run_loop(stop_step, until_cells, every, progress)
+            failed = False
+        finally:
+            _close_writers(opened, failed)
+        return self
+
+    def _run_loop(self, stop_step, until_cells, every, progress) -> None:
         # the bar counts cells towards until_cells, else steps towards a time or a step count
         if until_cells is not None:
             bar_total, bar_unit = until_cells, "cells"
@@ -440,11 +522,8 @@ class Simulation:
         finally:
             self._restore_sigint(previous)
             bar.close()
-            for w in self.writers:
-                w.close()
-        self.wall_time = _time.perf_counter() - start_wall
-        self.particle_steps = particle_steps
-        return self
+            self.wall_time = _time.perf_counter() - start_wall
+            self.particle_steps = particle_steps
 
     def _done(self, stop_step, until_cells) -> bool:
         if stop_step is not None and self.step >= stop_step:

@@ -11,11 +11,20 @@ Layout of ``out_dir``::
     figures/       colony_orientation, colony_domains_<mapping>_ct<c_t>,
                    consensus_<mapping>_ct<c_t>, g_r, c2_r, s_r, eta_r, contact_angle,
                    and, with several c_t, summary_<measure> against c_t
+    .sessile-manifest.json   every file this analysis writes (kept up to date as it goes)
+    COMPLETE       written last: the folder holds one whole analysis
+
+Every file is written under a temporary name and renamed into place when complete. A folder
+is complete only if it has ``COMPLETE``. Writing into a folder that holds an earlier analysis
+first removes ``COMPLETE``, then the earlier analysis's files (those its manifest lists, or
+for a folder older than manifests the fixed names above); other files are never touched.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -26,6 +35,7 @@ from scipy import sparse
 
 from .. import __version__
 from ..errors import InputError
+from ..io.safe import atomic_path, check_output_folder, same_file, temp_name
 from ..viz.figures import (
     colony_figure, consensus_matrix_figure, contact_angle_figure, pair_correlation_figure, packing_figure,
     radial_distribution_figure, radial_order_figure, save_figure,
@@ -34,7 +44,15 @@ from ..viz.figures import (
 if TYPE_CHECKING:  # pragma: no cover
     from .pipeline import AnalysisResult
 
-__all__ = ["CONSENSUS_MAX_PIXELS", "consensus_image", "summary_figure", "write_outputs"]
+__all__ = ["CONSENSUS_MAX_PIXELS", "MANIFEST", "MARKER", "consensus_image", "summary_figure", "write_outputs",
+           "previous_analysis", "check_analysis_folder"]
+
+#: The list of files an analysis folder holds, updated before each file is written.
+MANIFEST = ".sessile-manifest.json"
+#: Written last: an analysis folder without it is incomplete (a killed or failed analysis).
+MARKER = "COMPLETE"
+#: Files of an analysis folder written before manifests existed.
+_FIXED = ("domains.csv", "repeats.csv", "summary.csv", "config.toml", "run.json")
 
 log = logging.getLogger(__name__)
 
@@ -95,13 +113,13 @@ def _ct_tag(ct: float) -> str:
     return f"ct{ct:g}"
 
 
-def _figures(result: "AnalysisResult", folder: Path) -> list[Path]:
+def _figures(result: "AnalysisResult", folder: Path, writer: "_FolderWriter") -> list[Path]:
     colony, net, meas = result.colony, result.network, result.measures
     ct = result.representative_ct
     paths = []
 
     def save(fig, stem):
-        paths.extend(save_figure(fig, folder / stem))
+        paths.extend(writer.figure(fig, folder / stem))
 
     save(colony_figure(colony, title=f"N = {colony.n}, t = {colony.t:g}"), "colony_orientation")
     for name, (matrix, order) in result.consensus.items():
@@ -135,25 +153,131 @@ def _config_toml(result: "AnalysisResult") -> str:
     return tomli_w.dumps({"analysis": data})
 
 
-def write_outputs(result: "AnalysisResult", out_dir) -> list[Path]:
+def _safe_relative(out: Path, name) -> Path | None:
+    """``out / name`` for a manifest entry that stays inside ``out`` (None otherwise)."""
+    rel = Path(str(name))
+    if rel.is_absolute() or ".." in rel.parts or not rel.parts:
+        return None
+    return out / rel
+
+
+def previous_analysis(out_dir) -> list[Path]:
+    """The existing files of an earlier analysis in ``out_dir``: those its manifest lists
+    (temporary names included), else those its ``run.json`` lists, plus the fixed names and
+    the marker. Never a file sessile did not write."""
+    out = Path(out_dir)
+    if not out.is_dir():
+        return []
+    names: list[str] = []
+    for source, key in ((out / MANIFEST, "files"), (out / "run.json", "files")):
+        try:
+            data = json.loads(source.read_text())
+            listed = data.get(key, []) if isinstance(data, dict) else []
+            names += [str(n) for n in listed if isinstance(n, str)]
+        except (OSError, ValueError, UnicodeDecodeError):
+            pass
+    names += [*_FIXED, MARKER, MANIFEST]
+    found = []
+    for name in dict.fromkeys(names):
+        path = _safe_relative(out, name)
+        if path is not None and (path.is_file() or path.is_symlink()):
+            found.append(path)
+    return found
+
+
+def check_analysis_folder(out_dir, *, overwrite: bool = False, inputs=(), what: str = "--out") -> Path:
+    """Check that ``out_dir`` may receive an analysis: a missing or existing folder, and, when
+    it holds an earlier analysis, ``overwrite`` given and no input among its files."""
+    out = check_output_folder(out_dir, what=what)
+    old = previous_analysis(out)
+    for source in inputs:
+        if source is not None and any(same_file(source, p) for p in old):
+            raise InputError(f"{what}: {out} holds the input {source} among an earlier analysis's files; "
+                             "choose another folder")
+    if old and not overwrite:
+        raise InputError(f"{what}: {out} holds an earlier analysis; give --overwrite to replace it")
+    return out
+
+
+class _FolderWriter:
+    """Writes the files of one analysis into ``out``: each is listed in the manifest first,
+    then written under a temporary name and renamed into place."""
+
+    def __init__(self, out: Path):
+        self.out = out
+        self.listed: list[str] = []
+
+    def _list(self, *paths: Path) -> None:
+        self.listed += [str(p.relative_to(self.out)) for p in paths]
+        text = json.dumps({"format": "sessile-analysis-manifest", "files": self.listed}, indent=1) + "\n"
+        with atomic_path(self.out / MANIFEST) as tmp:
+            tmp.write_text(text)
+
+    def file(self, name: str, write) -> Path:
+        path = self.out / name
+        self._list(path, temp_name(path))
+        with atomic_path(path) as tmp:
+            write(tmp)
+        return path
+
+    def figure(self, fig, stem: Path) -> list[Path]:
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        tmp_stem = temp_name(stem)
+        finals = [stem.with_name(stem.name + ext) for ext in (".png", ".pdf")]
+        temps = [tmp_stem.with_name(tmp_stem.name + ext) for ext in (".png", ".pdf")]
+        self._list(*finals, *temps)
+        try:
+            written = save_figure(fig, tmp_stem)
+            for src, dst in zip(written, finals):
+                os.replace(src, dst)
+        finally:
+            for t in temps:
+                with contextlib.suppress(OSError):
+                    t.unlink()
+        return finals
+
+
+def _clear(out: Path) -> None:
+    """Remove an earlier analysis from ``out``: the marker first, then its listed files, then
+    the manifest, and ``figures/`` if that leaves it empty."""
+    old = previous_analysis(out)
+    with contextlib.suppress(FileNotFoundError):
+        (out / MARKER).unlink()
+    for path in old:
+        if path.name not in (MARKER, MANIFEST):
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+    with contextlib.suppress(FileNotFoundError):
+        (out / MANIFEST).unlink()
+    with contextlib.suppress(OSError):
+        (out / "figures").rmdir()  # only when empty
+    if old:
+        log.info("%s: removed %d file(s) of an earlier analysis", out, len(old))
+
+
+def write_outputs(result: "AnalysisResult", out_dir, *, overwrite: bool = True) -> list[Path]:
     """Write ``domains.csv``, ``repeats.csv``, ``summary.csv``, ``config.toml``,
     ``run.json`` and the figures (PNG + PDF, in ``figures/``) into ``out_dir``
-    (created if missing). Returns the paths written."""
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"out: {out} exists and is not a folder")
+    (created if missing), then ``COMPLETE``. Returns the paths written.
+
+    A folder holding an earlier analysis is refused unless ``overwrite`` (the Python
+    default); with it, the earlier analysis's files are removed first (only those).
+    """
+    out = check_analysis_folder(out_dir, overwrite=overwrite, what="out")
     out.mkdir(parents=True, exist_ok=True)
+    _clear(out)
+    writer = _FolderWriter(out)
     paths = []
     for name, table in (("domains", result.domains), ("repeats", result.repeats), ("summary", result.summary)):
-        path = out / f"{name}.csv"
-        table.to_csv(path, index=False)
-        paths.append(path)
-    (out / "config.toml").write_text(_config_toml(result))
-    paths.append(out / "config.toml")
-    paths.extend(_figures(result, out / "figures"))
+        paths.append(writer.file(f"{name}.csv", lambda tmp, table=table: table.to_csv(tmp, index=False)))
+    toml_text = _config_toml(result)
+    paths.append(writer.file("config.toml", lambda tmp: tmp.write_text(toml_text)))
+    paths.extend(_figures(result, out / "figures", writer))
     run = {"sessile_version": __version__, "source": result.source, "representative_ct": result.representative_ct,
            "timings_s": result.timings, "files": [str(p.relative_to(out)) for p in paths]}
-    (out / "run.json").write_text(json.dumps(run, indent=2, default=str) + "\n")
-    paths.append(out / "run.json")
+    run_text = json.dumps(run, indent=2, default=str) + "\n"
+    paths.append(writer.file("run.json", lambda tmp: tmp.write_text(run_text)))
+    marker = f"complete: {len(paths)} files, sessile {__version__}\n"
+    writer.file(MARKER, lambda tmp: tmp.write_text(marker))
     log.info("wrote %d files to %s", len(paths), out)
     return paths

@@ -32,6 +32,9 @@ log = logging.getLogger(__name__)
 #: ``sessile analyze`` without --mapping (and without mappings in --config).
 DEFAULT_MAPPINGS = ["linear"]
 
+#: Most c_t values one ``--ct`` may give (each costs a full set of community detections).
+MAX_CT_VALUES = 1000
+
 
 def _number(text: str, what: str) -> float:
     try:
@@ -76,6 +79,9 @@ def parse_ct(text: str) -> list[float]:
         _in_unit_interval(start, item)
         _in_unit_interval(stop, item)
         count = int(math.floor((stop - start) / step + 1e-9)) + 1
+        if count + len(values) > MAX_CT_VALUES:
+            raise InputError(f"--ct: the sweep {item!r} gives {count} values; at most {MAX_CT_VALUES} are allowed "
+                             "(use a larger step)")
         values.extend(min(round(start + k * step, 10), stop) for k in range(count))
     return list(dict.fromkeys(round(v, 10) for v in values))
 
@@ -134,18 +140,20 @@ def _growth_rate(path: Path) -> float | None:
     return float(rate) if rate else None
 
 
-def analyze_file(path, out_dir, *, frame: int = -1, config: AnalysisConfig | None = None, quiet: bool = False):
+def analyze_file(path, out_dir, *, frame: int = -1, config: AnalysisConfig | None = None, quiet: bool = False,
+                 overwrite: bool = True):
     """Analyse frame ``frame`` of the sessile file ``path`` and write everything to ``out_dir``.
 
     ``config`` defaults to ``AnalysisConfig()``. Prints one line (unless ``quiet``) and
     returns the :class:`~sessile.analysis.pipeline.AnalysisResult`. Bad input raises
-    :class:`InputError` with a one-line message.
+    :class:`InputError` with a one-line message. A folder holding an earlier analysis is
+    refused unless ``overwrite`` (the command line's ``--overwrite``); it is checked before
+    the analysis starts.
     """
-    from ..analysis.pipeline import analyze_colony, write_outputs
+    from ..analysis.pipeline import analyze_colony
+    from ..analysis.report import check_analysis_folder, write_outputs
 
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out: {out} exists and is not a folder")
+    out = check_analysis_folder(out_dir, overwrite=overwrite, inputs=[path])
     colony = _read(Path(path), frame)
     result = analyze_colony(colony, config, progress=not quiet)
     result.source = {"input": str(path), "frame": int(frame), "t": colony.t, "step": colony.step}
@@ -153,7 +161,7 @@ def analyze_file(path, out_dir, *, frame: int = -1, config: AnalysisConfig | Non
     if rate is not None:  # generation g = t alpha / ln 2, next to N (MODEL-NOTES)
         result.summary.insert(int(result.summary.columns.get_loc("t")) + 1, "generation",
                               colony.t * rate / math.log(2))
-    write_outputs(result, out)
+    write_outputs(result, out, overwrite=overwrite)
     if not quiet:
         cfg = result.config
         typer.echo(f"{out}: {colony.n} cells (t = {colony.t:g}), {result.network.n_edges} contacts; "
@@ -184,6 +192,8 @@ def register(app: typer.Typer) -> None:
                                       "(default: 0, off)"),
         config: Optional[Path] = typer.Option(None, "--config", help="TOML file whose 'analysis' table gives the settings (flags override it)"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no summary line"),
+        overwrite: bool = typer.Option(False, "--overwrite",
+                                       help="replace an earlier analysis in --out (only the files it wrote)"),
     ) -> None:
         """Find the microdomains of one colony frame and write tables and figures to --out."""
         if algorithm is not None and algorithm.strip().lower() not in ("leiden", "louvain"):
@@ -198,4 +208,4 @@ def register(app: typer.Typer) -> None:
             seed=seed,
             resamples=resamples,
         )
-        analyze_file(input, out, frame=frame, config=cfg, quiet=quiet)
+        analyze_file(input, out, frame=frame, config=cfg, quiet=quiet, overwrite=overwrite)

@@ -13,6 +13,7 @@ from typing import Optional
 import typer
 
 from ..errors import InputError
+from ..io.safe import atomic_path, check_output
 from ..io.trajectory import Trajectory
 
 __all__ = ["render_frame", "render_movie", "register"]
@@ -55,8 +56,27 @@ def _check_drawable(colony, path, frame) -> None:
         raise InputError(f"{path}: frame {frame}: {exc}") from None
 
 
+def image_formats() -> dict[str, str]:
+    """Image formats matplotlib's Agg canvas writes: suffix (no dot) -> description."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    return FigureCanvasAgg(Figure()).get_supported_filetypes()
+
+
+def _image_format(out) -> str:
+    suffix = Path(out).suffix.lower().lstrip(".")
+    formats = image_formats()
+    if suffix not in formats:
+        raise InputError(f"--out: {out}: unknown image format {('.' + suffix) if suffix else '(no suffix)'}; "
+                         f"use one of {', '.join('.' + k for k in sorted(formats))}")
+    return suffix
+
+
 def render_frame(path, out, frame: int = -1, *, size: float = 6.0, dpi: int = 150) -> Path:
-    """Draw frame ``frame`` of trajectory ``path`` to the image ``out`` (format from suffix)."""
+    """Draw frame ``frame`` of trajectory ``path`` to the image ``out`` (format from suffix;
+    written under a temporary name and renamed when complete)."""
+    fmt = _image_format(out)
     with Trajectory(path) as traj:
         colony = traj.frame(frame)
         rate = _growth_rate(traj)
@@ -67,7 +87,8 @@ def render_frame(path, out, frame: int = -1, *, size: float = 6.0, dpi: int = 15
     if coll is not None and colony.n:
         cbar = fig.colorbar(coll, ax=ax, shrink=0.8)
         cbar.set_label("orientation theta mod pi [rad]")
-    fig.savefig(out, dpi=dpi)
+    with atomic_path(out, keep_suffix=True) as tmp:
+        fig.savefig(tmp, dpi=dpi, format=fmt)
     return Path(out)
 
 
@@ -94,7 +115,8 @@ def render_movie(path, out, *, every: int = 1, fps: int = 10, size: float = 6.0,
     _draw(ax, colonies[-1], rate=rate)
     limits = (ax.get_xlim(), ax.get_ylim())
     anim = FuncAnimation(fig, lambda i: _draw(ax, colonies[i], limits, rate), frames=len(colonies), blit=False)
-    anim.save(out, writer=PillowWriter(fps=fps), dpi=dpi)
+    with atomic_path(out, keep_suffix=True) as tmp:
+        anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
     log.info("wrote %d frames to %s", len(colonies), out)
     return Path(out)
 
@@ -109,12 +131,18 @@ def register(app: typer.Typer) -> None:
         every: int = typer.Option(1, "--every", help="movie: use every K-th frame"),
         fps: int = typer.Option(10, "--fps", help="movie: frames per second"),
         dpi: int = typer.Option(150, "--dpi", help="image resolution"),
+        overwrite: bool = typer.Option(False, "--overwrite", help="replace existing image files"),
     ) -> None:
         """Draw the colony as capsules to scale, coloured by orientation."""
         if movie is not None and movie.suffix.lower() != ".gif":
             raise InputError(f"--movie: {movie} must be a .gif file (Pillow GIF writer)")
         if out is None and movie is None:
             out = path.with_suffix(".png")
+        if out is not None:
+            check_output(out, overwrite=overwrite, inputs=[path])
+            _image_format(out)
+        if movie is not None:
+            check_output(movie, overwrite=overwrite, inputs=[path], what="--movie")
         if out is not None:
             typer.echo(str(render_frame(path, out, frame, dpi=dpi)))
         if movie is not None:

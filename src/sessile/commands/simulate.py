@@ -20,6 +20,16 @@ def _int_option(name: str, value: str) -> int:
         raise InputError(f"{name}: expected an integer or 'auto', got {value!r}") from None
 
 
+def _check_mappings(cfg) -> None:
+    """Unknown analysis mappings are reported before the run, not after it."""
+    from ..analysis.mappings import MAPPINGS
+
+    unknown = [m for m in cfg.analysis.mappings if str(m).strip().lower() not in MAPPINGS]
+    if unknown:
+        raise InputError(f"analysis.mappings: unknown mapping {unknown[0]!r}; valid names: "
+                         f"{', '.join(sorted(MAPPINGS))}")
+
+
 def register(app: typer.Typer) -> None:
     @app.command("simulate")
     def simulate(
@@ -41,8 +51,13 @@ def register(app: typer.Typer) -> None:
         analyze: Optional[Path] = typer.Option(None, "--analyze",
                                                help="also analyse the last frame's microdomains into this folder"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
+        overwrite: bool = typer.Option(False, "--overwrite",
+                                       help="replace an existing --out file (and an earlier analysis in "
+                                            "--analyze); the old file stays until the run has written a frame"),
     ) -> None:
         """Grow a 2D colony with the Volfson model and write an HDF5 trajectory."""
+        from ..analysis.report import check_analysis_folder
+        from ..io.safe import check_output
         from ..simulation import Simulation, TrajectoryOutput
 
         if resume is not None:
@@ -50,6 +65,8 @@ def register(app: typer.Typer) -> None:
                     or preset is not None):
                 raise InputError("--resume continues with the run's stored config; "
                                  "do not pass a config file, --preset, --seed, --frame-interval or --substeps")
+            if analyze is not None:
+                check_analysis_folder(analyze, overwrite=overwrite, inputs=[resume], what="--analyze")
             sim = Simulation.resume(resume, threads=threads)
             path = resume
             run = sim.config.run
@@ -67,10 +84,15 @@ def register(app: typer.Typer) -> None:
             if until_cells is not None or until_time is not None or steps is not None:
                 overrides["run"].update(until_cells=until_cells, until_time=until_time, max_steps=steps)
             cfg = load_config(config, overrides, preset=preset)
+            seed_file = cfg.seed.file if cfg.seed.kind == "file" else None
+            check_output(out, overwrite=overwrite, inputs=[config, seed_file])
+            if analyze is not None:
+                check_analysis_folder(analyze, overwrite=overwrite, inputs=[out], what="--analyze")
+            _check_mappings(cfg)
             sim = Simulation(cfg)
             path = out
             run = cfg.run
-            sim.attach(TrajectoryOutput(path, interval=run.frame_interval))
+            sim.attach(TrajectoryOutput(path, interval=run.frame_interval, overwrite=overwrite))
         target = dict(until_cells=until_cells, until_time=until_time, steps=steps)
         if all(v is None for v in target.values()):
             target = dict(until_cells=run.until_cells, until_time=run.until_time, steps=run.max_steps)
@@ -87,4 +109,4 @@ def register(app: typer.Typer) -> None:
         if analyze is not None:
             from .analyze import analyze_file
 
-            analyze_file(path, analyze, frame=-1, config=sim.config.analysis, quiet=quiet)
+            analyze_file(path, analyze, frame=-1, config=sim.config.analysis, quiet=quiet, overwrite=overwrite)

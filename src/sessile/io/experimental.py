@@ -63,10 +63,12 @@ def read_csv_colony(path, frame: int | None = None) -> Colony:
       (-1 or empty for none);
     - optional ``frame`` (integers): the rows of one frame are imported; ``frame=None``
       takes the last, a negative value counts from the end;
-    - optional ``t`` [sqrt(d/g)], the same on every row of the frame (default 0).
+    - optional ``t`` [sqrt(d/g)], the same on every row of the frame (default 0);
+    - optional ``n_cells``, the frame's cell count on each of its rows: a frame with another
+      number of rows (a file cut short) is refused.
 
     This is the layout ``sessile export --format csv`` writes
-    (``frame, t, id, parent_id, x, y, ux, uy, length``), so an export imports back unchanged.
+    (``frame, t, n_cells, id, parent_id, x, y, ux, uy, length``), so an export imports back unchanged.
     """
     path = os.fspath(path)
     table = read_table(path)
@@ -77,6 +79,8 @@ def read_csv_colony(path, frame: int | None = None) -> Colony:
         table = table.iloc[np.flatnonzero(frames == chosen)]
     elif frame is not None and frame != -1:
         raise InputError(f"{path}: has no 'frame' column (it holds one frame), so frame {frame!r} does not exist")
+    if "n_cells" in table.columns:
+        _check_cell_count(table, path)
     dim = 3 if "z" in table.columns else 2
     coords = ["x", "y", "z"][:dim]
     axis_cols = ["ux", "uy", "uz"][:dim]
@@ -98,6 +102,24 @@ def read_csv_colony(path, frame: int | None = None) -> Colony:
     t = _frame_time(table, path, where)
     logger.debug("%s: imported %d cells in %dD", path, len(table), dim)
     return Colony(x=x, u=u, length=length, id=ids, parent=parent, t=t, step=0, diameter=1.0)
+
+
+def _check_cell_count(table, path) -> None:
+    """The frame's rows must number what its ``n_cells`` column says (written by
+    ``sessile export --format csv``); fewer rows mean a file cut short."""
+    import pandas as pd
+
+    counts = pd.to_numeric(table["n_cells"], errors="coerce").to_numpy(dtype=np.float64)
+    known = counts[np.isfinite(counts)]
+    frame = f"frame {table['frame'].iloc[0]}" if "frame" in table.columns and len(table) else "the frame"
+    if known.size == 0 or np.any(known != known[0]) or known[0] != np.round(known[0]) or known[0] < 0:
+        raise InputError(f"{path}: column 'n_cells' of {frame} is not one non-negative integer "
+                         "(the frame's cell count)")
+    expected = int(known[0])
+    if expected != len(table) or known.size != len(table):
+        raise InputError(f"{path}: {frame} has {len(table)} row(s) but its n_cells column says {expected}"
+                         f"{' (a row is cut short)' if known.size != len(table) and expected == len(table) else ''}"
+                         "; the file is truncated or edited")
 
 
 def _axis(table, axis_cols, dim, path, where) -> np.ndarray:

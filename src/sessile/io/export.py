@@ -3,6 +3,11 @@
 Every format carries ``id`` and ``parent_id``. Lengths are in cell diameters d, times in
 sqrt(d/g). Frames are given as an iterable of ``(frame_index, Colony)`` pairs, so the same
 writers serve a whole trajectory or a single colony.
+
+Every file is written under a temporary name in its folder and renamed into place once it is
+complete (:func:`sessile.io.safe.atomic_path`), so a killed export never leaves a partial
+file. The CSV carries each frame's cell count (``n_cells``) on every row, so that a reader
+can tell a frame cut short from a whole one.
 """
 from __future__ import annotations
 
@@ -16,6 +21,7 @@ import pandas as pd
 
 from ..colony import Colony
 from ..errors import InputError
+from .safe import atomic_path, check_output
 
 __all__ = ["FORMATS", "orientation_quaternion", "colony_table", "write_csv", "write_extxyz", "write_vtp",
            "write_vtp_series", "export_trajectory"]
@@ -50,10 +56,11 @@ def orientation_quaternion(u: np.ndarray) -> np.ndarray:
 
 
 def colony_table(colony: Colony, frame: int = 0) -> pd.DataFrame:
-    """One row per cell: frame, t, id, parent_id, x, y, [z], ux, uy, [uz], length."""
+    """One row per cell: frame, t, n_cells, id, parent_id, x, y, [z], ux, uy, [uz], length
+    (``n_cells``: the number of cells of the frame, the same on each of its rows)."""
     axes = "xyz"[: colony.dim]
     cols = {"frame": np.full(colony.n, frame, dtype=np.int64), "t": np.full(colony.n, colony.t),
-            "id": colony.id, "parent_id": colony.parent}
+            "n_cells": np.full(colony.n, colony.n, dtype=np.int64), "id": colony.id, "parent_id": colony.parent}
     cols.update({a: colony.x[:, i] for i, a in enumerate(axes)})
     cols.update({f"u{a}": colony.u[:, i] for i, a in enumerate(axes)})
     cols["length"] = colony.length
@@ -63,7 +70,7 @@ def colony_table(colony: Colony, frame: int = 0) -> pd.DataFrame:
 def write_csv(frames: Frames, path) -> Path:
     """All frames in one CSV, one row per cell and frame (columns of :func:`colony_table`)."""
     path = Path(path)
-    with open(path, "w", newline="") as fh:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
         header = True
         for k, colony in frames:
             colony_table(colony, k).to_csv(fh, index=False, header=header, float_format=_FLOAT)
@@ -83,7 +90,7 @@ def write_extxyz(frames: Frames, path) -> Path:
     """
     path = Path(path)
     props = "Properties=pos:R:3:orientation:R:4:aspherical_shape:R:3:id:I:1:parent_id:I:1"
-    with open(path, "w") as fh:
+    with atomic_path(path) as tmp, open(tmp, "w") as fh:
         for k, colony in frames:
             radius = np.full(colony.n, 0.5 * colony.diameter)
             shape = np.column_stack([radius, radius, np.maximum(colony.length - colony.diameter, 0.0)])
@@ -144,7 +151,8 @@ def write_vtp(colony: Colony, path) -> Path:
 </PolyData>
 </VTKFile>
 """
-    path.write_text(text)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
     return path
 
 
@@ -153,23 +161,35 @@ def write_vtp_series(frames: Frames, path) -> list[Path]:
     (with the simulated times) that ParaView opens as a time series. Returns all files."""
     path = Path(path)
     frames = list(frames)
-    width = max(4, len(str(max((k for k, _ in frames), default=0))))
+    names = vtp_series_names(path, [k for k, _ in frames])
     written, entries = [], []
-    for k, colony in frames:
-        out = path.with_name(f"{path.stem}_{k:0{width}d}{path.suffix or '.vtp'}")
+    for (k, colony), out in zip(frames, names):
         written.append(write_vtp(colony, out))
         entries.append(f'<DataSet timestep="{colony.t!r}" part="0" file="{out.name}"/>')
-    pvd = path.with_suffix(".pvd")
-    pvd.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n<Collection>\n'
-                   + "\n".join(entries) + "\n</Collection>\n</VTKFile>\n")
+    pvd = names[-1]
+    with atomic_path(pvd) as tmp:
+        tmp.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n<Collection>\n'
+                       + "\n".join(entries) + "\n</Collection>\n</VTKFile>\n")
     return [*written, pvd]
 
 
-def export_trajectory(traj_path, fmt: str, out=None, frame: int | None = None) -> list[Path]:
+def vtp_series_names(path, indices) -> list[Path]:
+    """The files :func:`write_vtp_series` writes for frame ``indices``: one .vtp each, then the .pvd."""
+    path = Path(path)
+    width = max(4, len(str(max(indices, default=0))))
+    return [*(path.with_name(f"{path.stem}_{k:0{width}d}{path.suffix or '.vtp'}") for k in indices),
+            path.with_suffix(".pvd")]
+
+
+def export_trajectory(traj_path, fmt: str, out=None, frame: int | None = None, *,
+                      overwrite: bool = True) -> list[Path]:
     """Export frame ``frame`` (all frames if None) of a trajectory file; returns the files written.
 
     ``fmt`` is one of :data:`FORMATS`; ``out`` defaults to the input name with the format's
     suffix. vtp writes one file per frame (with a frame suffix) when several are exported.
+    Every output is checked before anything is written (:func:`sessile.io.safe.check_output`):
+    an output that is the input, a folder or a special file is refused, and so is an existing
+    file unless ``overwrite`` (the command line's ``--overwrite``; True in the Python API).
     """
     from .trajectory import Trajectory
 
@@ -179,6 +199,9 @@ def export_trajectory(traj_path, fmt: str, out=None, frame: int | None = None) -
     out = Path(out) if out is not None else traj_path.with_suffix(f".{fmt}")
     with Trajectory(traj_path) as traj:
         indices = list(range(len(traj))) if frame is None else [traj._check_index(frame)]
+        targets = vtp_series_names(out, indices) if fmt == "vtp" and len(indices) != 1 else [out]
+        for target in targets:
+            check_output(target, overwrite=overwrite, inputs=[traj_path])
         frames = ((k, traj.frame(k)) for k in indices)
         if fmt == "csv":
             files = [write_csv(frames, out)]

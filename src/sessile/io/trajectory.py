@@ -16,6 +16,7 @@ the counter (and flushing again). A file being created or rewritten lives at
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import datetime
 import functools
@@ -29,7 +30,8 @@ import numpy as np
 
 from .. import __version__
 from ..colony import Colony
-from ..errors import InputError
+from ..errors import InputError, OutputError
+from .safe import WriterLock, check_output
 
 __all__ = ["TrajectoryWriter", "Trajectory", "write_colony", "read_colony", "FORMAT_NAME", "FORMAT_VERSION"]
 
@@ -125,27 +127,56 @@ class TrajectoryWriter:
     dim : int
         Spatial dimension, 2 or 3.
     resume : bool
-        False: create the file (an existing one is replaced). True: continue an existing
-        sessile trajectory; everything after its last complete frame is discarded. The file is
-        rewritten to ``<path>.partial`` and atomically renamed, so a kill during the resume
-        leaves the original intact.
+        False: create the file. True: continue an existing sessile trajectory; everything
+        after its last complete frame is discarded. The file is rewritten to
+        ``<path>.partial`` and atomically renamed, so a kill during the resume leaves the
+        original intact.
     attrs : dict, optional
         Extra file attributes (e.g. ``source`` for imported colonies).
+    overwrite : bool
+        Whether an existing file at ``path`` may be replaced (the command line passes its
+        ``--overwrite`` flag; the Python API replaces by default). Either way the old file
+        stays untouched until the new one has ``publish_after`` committed frames (or is
+        closed), and is then replaced atomically.
+    publish_after : int
+        Committed frames after which ``<path>.partial`` is renamed to ``path`` (default 1).
+
+    The writer holds an exclusive lock (:class:`~sessile.io.safe.WriterLock`, a ``flock`` on
+    ``<path>.lock``) from construction to :meth:`close`; a second writer of the same path
+    gets an :class:`InputError` naming the file. Folders, devices, FIFOs and sockets at
+    ``path`` are refused.
 
     The set of ``extra`` arrays is fixed by the first frame written to the file (HDF5 SWMR
     cannot create datasets later); each later frame must give the same names.
     """
 
-    def __init__(self, path, *, config_json: str, dim: int, resume: bool = False, attrs: dict | None = None):
+    def __init__(self, path, *, config_json: str, dim: int, resume: bool = False, attrs: dict | None = None,
+                 overwrite: bool = True, publish_after: int = 1):
         if dim not in (2, 3):
             raise InputError(f"dim: must be 2 or 3, got {dim!r}")
         self.path = Path(path)
         self.dim = int(dim)
+        self._file = None
         self._tmp = self.path.with_name(self.path.name + ".partial")
+        self._renamed = False
+        self._publish_after = max(1, int(publish_after))
+        self._failed = False
+        if resume:
+            if not self.path.exists():
+                raise InputError(f"{self.path}: file not found")
+        else:
+            check_output(self.path, overwrite=overwrite, what="output")
+        self._lock = WriterLock(self.path).acquire()
+        try:
+            self._setup(config_json, resume, attrs)
+        except BaseException:
+            self._abandon()
+            raise
+
+    def _setup(self, config_json: str, resume: bool, attrs: dict | None) -> None:
         self._pending = {name: [] for name in _TABLES}
         self._cursor = {"cells": 0, "lineage": 0, "divisions": 0, "state": 0}
         self._extra_spec: dict[str, tuple] | None = None
-        self._renamed = False
         self.last_frame = -1
         root_attrs = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "sessile_version": __version__,
                       "dim": self.dim, "config_json": str(config_json),
@@ -154,9 +185,27 @@ class TrajectoryWriter:
         if resume:
             self._resume(root_attrs)
         else:
-            self.path.unlink(missing_ok=True)
+            # we hold the lock, so a leftover .partial is the debris of a killed writer
+            self._tmp.unlink(missing_ok=True)
             self._file = h5py.File(self._tmp, "w", libver="latest")
             self._file.attrs.update(root_attrs)
+
+    def _abandon(self) -> None:
+        """Close after a failure in the constructor: drop the unpublished file and the lock."""
+        f = self._file
+        if f is not None:
+            with contextlib.suppress(Exception):
+                f.close()
+        if not self._renamed:
+            with contextlib.suppress(OSError):
+                self._tmp.unlink()
+        self._lock.release()
+
+    def _publish(self) -> None:
+        """Rename ``<path>.partial`` over ``path`` (atomic; the old file, if any, is replaced)."""
+        if not self._renamed:
+            os.replace(self._tmp, self.path)
+            self._renamed = True
 
     # ------------------------------------------------------------------ setup
     def _create_datasets(self, extra_spec: dict[str, tuple], diameter: float) -> None:
@@ -259,9 +308,19 @@ class TrajectoryWriter:
         elif set(spec) != set(self._extra_spec):
             raise ValueError(f"extra: this file stores {sorted(self._extra_spec)}, got {sorted(spec)} "
                              "(the set of extra arrays is fixed by the first frame)")
-        if not self._renamed:
-            os.replace(self._tmp, self.path)
-            self._renamed = True
+        if self._failed:
+            raise OutputError(f"{self.path}: an earlier write failed; no more frames can be added")
+        try:
+            return self._append_frame(colony, extra, state)
+        except OSError as exc:
+            self._failed = True
+            good = self.last_frame + 1
+            keeps = f"frames 0..{good - 1}" if good else "no frame"
+            reason = exc.strerror or (str(exc).splitlines() or [type(exc).__name__])[0]
+            raise OutputError(f"{self.path}: writing frame {good} failed ({reason}); "
+                              f"the file keeps {keeps}") from None
+
+    def _append_frame(self, colony: Colony, extra: dict, state: dict | None) -> int:
         f, cur = self._file, dict(self._cursor)
         for table, cols in _TABLES.items():
             if self._pending[table]:
@@ -289,25 +348,48 @@ class TrajectoryWriter:
         self._cursor = cur
         self._pending = {name: [] for name in _TABLES}
         self.last_frame = k
+        if k + 1 >= self._publish_after:
+            self._publish()
         return k
 
-    def close(self) -> None:
-        """Flush and close. A file with no frame yet is still left as a valid, empty trajectory."""
-        f = getattr(self, "_file", None)
+    def close(self, failed: bool = False) -> None:
+        """Flush, close, publish and release the lock.
+
+        A file with no frame yet is still left as a valid, empty trajectory. With
+        ``failed=True`` (the run stopped on an error) a file not yet published replaces
+        nothing: if a file already exists at ``path`` it is kept and the new frames are
+        dropped; otherwise the frames written so far are published.
+        """
+        f = self._file
         if f is None or not f.id.valid:
+            self._lock.release()
             return
-        if self._extra_spec is None:
-            self._create_datasets({}, 1.0)
-        if not self._renamed:
-            os.replace(self._tmp, self.path)
-            self._renamed = True
-        f.close()
+        try:
+            if self._failed:  # after an I/O error: close without more writes, keep what is committed
+                with contextlib.suppress(Exception):
+                    f.close()
+                if not self._renamed and not self.path.exists():
+                    with contextlib.suppress(OSError):
+                        self._publish()
+                return
+            if failed and not self._renamed and self.path.exists():
+                f.close()
+                self._tmp.unlink(missing_ok=True)
+                log.warning("%s: kept the existing file; the failed run's %d frame(s) were not written over it",
+                            self.path, self.last_frame + 1)
+                return
+            if self._extra_spec is None:
+                self._create_datasets({}, 1.0)
+            f.close()
+            self._publish()
+        finally:
+            self._lock.release()
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, *exc):
+        self.close(failed=exc_type is not None)
 
 
 class Trajectory:
@@ -462,10 +544,13 @@ class Trajectory:
         self.close()
 
 
-def write_colony(path, colony: Colony, *, config_json: str | None = None, source: str | None = None) -> None:
-    """Write one colony as a one-frame trajectory (used by importers); lineage from id/parent."""
+def write_colony(path, colony: Colony, *, config_json: str | None = None, source: str | None = None,
+                 overwrite: bool = True) -> None:
+    """Write one colony as a one-frame trajectory (used by importers); lineage from id/parent.
+    An existing file is replaced (atomically, once the new one is complete) only if ``overwrite``."""
     attrs = {"source": source} if source is not None else None
-    with TrajectoryWriter(path, config_json=config_json or "{}", dim=colony.dim, attrs=attrs) as writer:
+    with TrajectoryWriter(path, config_json=config_json or "{}", dim=colony.dim, attrs=attrs,
+                          overwrite=overwrite, publish_after=2) as writer:
         writer.add_lineage(colony.id, colony.parent, colony.birth_time)
         writer.append_frame(colony)
 

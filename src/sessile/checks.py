@@ -1,0 +1,134 @@
+"""Physical-sense checks: parameters that cannot make a meaningful run, and frames that are not
+a colony any more. See docs/model.md, "Robustness: what the run refuses".
+
+- :func:`validate_physics` (called by :class:`~sessile.simulation.Simulation` and by
+  ``sessile simulate`` before anything is written) rejects, with one line naming the fields:
+  a division length below the seed length or a daughter shorter than one diameter, a seed
+  shorter than one diameter, an explicit ``run.substeps`` above :data:`MAX_SUBSTEPS`, and
+  stiffness, density and time step whose contact frequency needs more than
+  :data:`MAX_SUBSTEPS` sub-steps per step.
+- :func:`frame_bounds` and :func:`check_state` flag a state whose rods fly apart or move far
+  faster than growth can push them (the blow-up that overlaps alone do not see).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import BlowUpError, InputError
+
+__all__ = ["MAX_SUBSTEPS", "SPEED_FACTOR", "SPREAD_FACTOR", "REFERENCE_OVERLAP", "validate_physics",
+           "estimated_substeps", "colony_scale", "frame_bounds", "check_state"]
+
+#: Most sub-steps per step a run may need ("auto") or ask for (an integer); beyond it a step
+#: of length dt costs over a thousand force evaluations, which means the parameters are wrong.
+MAX_SUBSTEPS = 1000
+
+#: A light contact, delta = 0.01 d, between the two smallest possible daughters sets the
+#: load-time estimate of the sub-step count (every growing colony has such contacts).
+REFERENCE_OVERLAP = 0.01
+
+#: Blow-up bound on speeds: the fastest rod tip, |v| + |omega| l / 2, may not exceed
+#: SPEED_FACTOR * alpha * R_N, where R_N is the colony scale of :func:`colony_scale`. Normal
+#: runs stay below 1.5 alpha R_N (default and dense colonies, N <= 300, docs/model.md).
+SPEED_FACTOR = 20.0
+
+#: Blow-up bound on positions: no centre may lie further than SPREAD_FACTOR * R_N from the
+#: colony's centroid (the loose default colony spans about 2 R_N).
+SPREAD_FACTOR = 20.0
+
+
+def colony_scale(n: int, split_max: float, diameter: float) -> float:
+    """R_N = sqrt(N l_max d / pi) + l_max: the radius of a disc tiled by N rods of the
+    largest length l_max = growth.split_max, plus one rod [d]."""
+    return math.sqrt(max(int(n), 1) * split_max * diameter / math.pi) + split_max
+
+
+def _error(message: str) -> InputError:
+    return InputError(f"config: {message}")
+
+
+def estimated_substeps(config) -> float:
+    """Sub-steps per step that "auto" needs for a contact of REFERENCE_OVERLAP between the two
+    smallest daughters (the engine's own bound: omega^2 = 1.5 k delta^(1/2) / m_eff)."""
+    from .physics import bodies
+
+    p, g = config.physics, config.growth
+    length = max(g.fraction_min * g.split_min, p.diameter)
+    with np.errstate(all="ignore"):
+        m = float(bodies.mass(np.array([length]), p.diameter, p.density)[0])
+        inertia = float(bodies.inertia_perp(np.array([length]), p.diameter, p.density)[0])
+        arm = 0.5 * (length - p.diameter) + 0.5 * p.diameter
+        try:
+            inv_m = 2.0 * (1.0 / m + arm * arm / inertia)
+            rate2 = 1.5 * p.stiffness * math.sqrt(REFERENCE_OVERLAP * p.diameter) * inv_m
+            return config.run.dt * math.sqrt(rate2) / 1.5
+        except (ZeroDivisionError, OverflowError, ValueError):
+            return math.inf
+
+
+def validate_physics(config) -> None:
+    """Raise :class:`InputError` (one line naming the fields and values) for parameters that
+    cannot give a meaningful run; see the module docstring."""
+    p, g, seed, run = config.physics, config.growth, config.seed, config.run
+    d = p.diameter
+    smallest = g.fraction_min * g.split_min
+    if g.split_min < d or smallest < d:
+        raise _error(f"growth.split_min = {g.split_min:g} with growth.fraction_min = {g.fraction_min:g} gives "
+                     f"daughters of {smallest:g} d, shorter than one diameter (physics.diameter = {d:g}); "
+                     f"cells must divide at >= {d / g.fraction_min:g}")
+    if seed.kind != "file":
+        if seed.length < d:
+            raise _error(f"seed.length = {seed.length:g} is below one diameter (physics.diameter = {d:g})")
+        if g.split_mean < seed.length:
+            raise _error(f"growth.split_mean = {g.split_mean:g} is below seed.length = {seed.length:g}: "
+                         "the seeds would divide at once")
+    if isinstance(run.substeps, int) and run.substeps > MAX_SUBSTEPS:
+        raise _error(f"run.substeps = {run.substeps} is above the cap of {MAX_SUBSTEPS} sub-steps per step; "
+                     "use a smaller run.dt")
+    need = estimated_substeps(config)
+    if not need <= MAX_SUBSTEPS:
+        shown = "an unbounded number of" if not math.isfinite(need) else f"about {need:.3g}"
+        raise _error(f"physics.stiffness = {p.stiffness:g}, physics.density = {p.density:g} and run.dt = "
+                     f"{run.dt:g} need {shown} sub-steps per step (cap {MAX_SUBSTEPS}); lower the stiffness "
+                     "or the time step, or raise the density")
+
+
+def frame_bounds(n: int, config, reference: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:
+    """(largest allowed tip speed, largest allowed centre distance from the centroid) for N
+    cells; ``reference`` (speed, radius) of the starting colony raises them for an imported
+    colony that starts larger or faster."""
+    scale = colony_scale(n, config.growth.split_max, config.physics.diameter)
+    speed = SPEED_FACTOR * max(config.growth.rate * scale, reference[0])
+    spread = SPREAD_FACTOR * max(scale, reference[1])
+    return speed, spread
+
+
+def state_extent(pos, vel, omega, length) -> tuple[float, float]:
+    """(fastest tip speed |v| + |omega| l / 2, largest distance of a centre from the centroid)."""
+    if len(pos) == 0:
+        return 0.0, 0.0
+    with np.errstate(all="ignore"):
+        tip = np.hypot(vel[:, 0], vel[:, 1]) + np.abs(omega) * 0.5 * length
+        centre = pos.mean(axis=0)
+        dist = np.hypot(pos[:, 0] - centre[0], pos[:, 1] - centre[1])
+        return float(np.max(tip)), float(np.max(dist))
+
+
+def check_state(pos, vel, omega, length, config, *, reference=(0.0, 0.0), where: str = "") -> None:
+    """Raise :class:`BlowUpError` when the state is not finite or exceeds :func:`frame_bounds`."""
+    n = len(pos)
+    speed, spread = state_extent(pos, vel, omega, length)
+    max_speed, max_spread = frame_bounds(n, config, reference)
+    what = None
+    if not (math.isfinite(speed) and math.isfinite(spread)):
+        what = "non-finite positions or velocities"
+    elif speed > max_speed:
+        what = (f"a rod moves at {speed:.3g} d/sqrt(d/g), above the bound {max_speed:.3g} "
+                f"({SPEED_FACTOR:g} x the growth speed alpha R_N)")
+    elif spread > max_spread:
+        what = (f"a rod lies {spread:.3g} d from the colony's centre, beyond the bound {max_spread:.3g} "
+                f"({SPREAD_FACTOR:g} x the colony scale R_N)")
+    if what is not None:
+        raise BlowUpError(f"blow-up {where}: {what}")
