@@ -10,6 +10,7 @@ consensus matrices.
 """
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 
@@ -80,8 +81,9 @@ def _frame_rows(rng) -> list[dict]:
     return rows
 
 
-def synthetic_tables(seed: int = 0) -> dict[str, pd.DataFrame]:
-    """Every table of :data:`sessile.study.tables.TABLES`, small and deterministic."""
+def synthetic_tables(seed: int = 0, roundtrip: bool = True) -> dict[str, pd.DataFrame]:
+    """Every table of :data:`sessile.study.tables.TABLES` and ``EXTRA_TABLES``, small and
+    deterministic; with ``roundtrip`` passed through CSV as ``read_tables`` gives them."""
     rng = np.random.default_rng(seed)
     keys = _frame_rows(rng)
 
@@ -147,10 +149,12 @@ def synthetic_tables(seed: int = 0) -> dict[str, pd.DataFrame]:
                 for ct in SWEEP_CT:
                     add_partition(key, "sweep", mapping, ct, keep_domains=False, resample=True)
     match_keys = [k for k in keys if k["source"] == "real"]
+    matched = {}
     for label, n_real in REAL.items():
         for c in range(N_COLONIES):
             own = [k for k in sim_keys if k["colony"] == c]
-            match_keys.append(min(own, key=lambda k: abs(k["N"] - n_real)))
+            matched.setdefault(label, []).append(min(own, key=lambda k: abs(k["N"] - n_real)))
+            match_keys.append(matched[label][-1])
     seen = set()
     for key in match_keys:
         ident = (key["source"], key["colony"], key["frame"])
@@ -219,9 +223,16 @@ def synthetic_tables(seed: int = 0) -> dict[str, pd.DataFrame]:
                                              "domain": domain.reshape(-1)}))
     memberships = pd.concat(memberships, ignore_index=True)
 
-    return {"colonies": colonies, "growth": growth, "frames": frames, "partitions": partitions,
-            "repeats": repeats, "profiles": profiles, "distributions": distributions,
-            "domain_sizes": domain_sizes, "nmi": nmi, "memberships": memberships}
+    reals = pd.DataFrame({"real": list(REAL), "N": list(REAL.values()), "key": ["abc123", "def456"]})
+    matches = pd.DataFrame([{"real": label, "colony": m["colony"], "frame": m["frame"], "N_real": REAL[label],
+                             "N_sim": m["N"]} for label, ms in matched.items() for m in ms])
+    tables = {"colonies": colonies, "growth": growth, "frames": frames, "partitions": partitions,
+              "repeats": repeats, "profiles": profiles, "distributions": distributions,
+              "domain_sizes": domain_sizes, "nmi": nmi, "memberships": memberships, "reals": reals,
+              "matches": matches}
+    if roundtrip:   # as read back from tables/*.csv: mixed sim/real colony columns become text
+        tables = {k: pd.read_csv(io.StringIO(v.to_csv(index=False, float_format="%.10g"))) for k, v in tables.items()}
+    return tables
 
 
 def drawn_colony(colony: int, g: float, n: int | None = None) -> Colony:

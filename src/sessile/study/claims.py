@@ -370,8 +370,9 @@ def claim_resampling_all(tables, settings, meta) -> dict:
 
 def matched_domain_sizes(tables, label: str, ct: float) -> tuple[np.ndarray, np.ndarray, pd.DataFrame, pd.DataFrame]:
     """Domain sizes [cells] of real colony ``label`` and of the simulated frames matched to it
-    ("match" analyses, linear, c_t nearest ``ct``): for each simulated colony, its matched frame
-    whose N is closest to the real N. Returns (sim sizes pooled, real sizes, sim rows, real rows)."""
+    ("match" analyses, linear, c_t nearest ``ct``): the frames of table ``matches`` for this
+    label, or without that table, for each simulated colony its "match" frame whose N is
+    closest to the real N. Returns (sim sizes pooled, real sizes, sim rows, real rows)."""
     ds = _table(tables, "domain_sizes", ("source", "colony", "frame", "N", "analysis", "mapping", "ct", "size"))
     match = ds[(ds["analysis"] == "match") & (ds["mapping"] == "linear")]
     if match.empty:
@@ -385,8 +386,16 @@ def matched_domain_sizes(tables, label: str, ct: float) -> tuple[np.ndarray, np.
     sim = match[match["source"] == "sim"]
     if sim.empty:
         raise _Missing("no simulated 'match' domain sizes")
-    dist = (sim["N"].astype(float) - n_real).abs()
-    sim = sim[np.isclose(dist, dist.groupby(sim["colony"]).transform("min"))]
+    matches = tables.get("matches")
+    if matches is not None and len(matches) and {"real", "colony", "frame"} <= set(matches.columns):
+        mine = matches[matches["real"].astype(str) == str(label)]
+        wanted = set(zip(mine["colony"].astype(str), mine["frame"].astype(int)))
+        sim = sim[[(str(c), int(f)) in wanted for c, f in zip(sim["colony"], sim["frame"])]]
+        if sim.empty:
+            raise _Missing(f"no domain sizes of the simulated frames matched to {label!r} (table matches)")
+    else:                                 # no matches table: each colony's match frame nearest in N
+        dist = (sim["N"].astype(float) - n_real).abs()
+        sim = sim[np.isclose(dist, dist.groupby(sim["colony"]).transform("min"))]
     return sim["size"].to_numpy(float), real["size"].to_numpy(float), sim, real
 
 
