@@ -118,6 +118,28 @@ class _DaskExecutor:
         return False
 
 
+def _probe(address: str, timeout: float) -> None:
+    """Fail fast, in one line, when nothing listens at a tcp:// address (dask's own client
+    would retry until its timeout)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(address)
+    if parts.scheme != "tcp":
+        return  # tls://, ucx:// ...: leave it to dask
+    try:
+        port = parts.port
+    except ValueError:
+        raise InputError(f"--scheduler: {address!r} has a bad port") from None
+    if not parts.hostname or port is None:
+        raise InputError(f"--scheduler: {address!r} needs a host and a port, e.g. tcp://host:8786")
+    try:
+        socket.create_connection((parts.hostname, port), timeout=timeout).close()
+    except OSError as exc:
+        raise InputError(f"--scheduler: no dask scheduler answers at {address} "
+                         f"({exc.strerror or type(exc).__name__})") from None
+
+
 def dask_executor(address: str, workers: int | None = None, *, timeout: float = 10.0) -> _DaskExecutor:
     """An executor on the dask cluster at ``address`` (``tcp://host:8786``), or on a new
     :class:`distributed.LocalCluster` of ``workers`` single-threaded processes when
@@ -141,6 +163,7 @@ def dask_executor(address: str, workers: int | None = None, *, timeout: float = 
         return _DaskExecutor(client, cluster)
     if "://" not in address:
         raise InputError(f"--scheduler: {address!r} is not an address; give tcp://host:port or 'local'")
+    _probe(address, timeout)
     try:
         client = Client(address, timeout=timeout)
     except (OSError, TimeoutError) as exc:
