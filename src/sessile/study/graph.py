@@ -76,6 +76,7 @@ def build_graph(spec: StudySpec) -> dict[str, Node]:
               "seed": a.seed, "edge_width": a.edge_width}
     sw, se, fr = spec.sweep, spec.series, spec.frames
     rep_ct = min(sw.ct, key=lambda c: abs(c - 0.96))
+    drawn_ct = sorted({min(se.ct, key=lambda c, m=m: abs(c - m)) for m in MEMBERSHIP_CT})
     sweep_ct = sorted(set(sw.ct) | {sw.consensus_ct} | set(sw.resample_ct))
     nodes: dict[str, Node] = {}
 
@@ -91,8 +92,8 @@ def build_graph(spec: StudySpec) -> dict[str, Node]:
 
         for g in spec.series_generations:
             opts = {"analysis": "series", "mappings": se.mappings, "ct": se.ct, "repeats": se.repeats,
-                    "colony_level": True, "domain_size_ct": se.ct,
-                    "memberships_ct": (se.ct if s == 0 and g in fr.snapshots else [])}
+                    "colony_level": True, "domain_size_ct": [min(se.ct, key=lambda c: abs(c - 0.96))],
+                    "memberships_ct": (drawn_ct if s == 0 and g in fr.snapshots else [])}
             name = f"series[{s},{g:g}]"
             nodes[name] = Node(name, "analyse", (f"grow[{s}]",),
                                lambda recs, s=s, g=g, o=opts: analyse_params(recs, s, g, o), run_analyse)
@@ -105,7 +106,8 @@ def build_graph(spec: StudySpec) -> dict[str, Node]:
             nodes[name] = Node(name, "analyse", (f"grow[{s}]",),
                                lambda recs, s=s, g=g, o=opts: analyse_params(recs, s, g, o), run_analyse)
 
-    match_opts = {"analysis": "match", "mappings": sw.mappings, "ct": sw.ct, "repeats": sw.repeats,
+    # Figs 5.15-5.16 compare linear domains; the real colonies get every sweep mapping
+    match_opts = {"analysis": "match", "mappings": ["linear"], "ct": sw.ct, "repeats": sw.repeats,
                   "colony_level": False, "domain_size_ct": sw.ct}
     base = getattr(spec, "_base_dir", None)
     for r in spec.real:
@@ -120,7 +122,8 @@ def build_graph(spec: StudySpec) -> dict[str, Node]:
             file, digest = str(p.resolve()), file_digest(p)
         params = {"label": label, "file": file, "digest": digest, "frame": r.frame, "importer": r.importer,
                   "diameter_px": r.diameter_px, "common": common,
-                  "opts": {**match_opts, "colony_level": True}}
+                  "opts": {**match_opts, "mappings": sw.mappings, "colony_level": True,
+                           "domain_size_mappings": ["linear"]}}
         nodes[f"real[{label}]"] = Node(f"real[{label}]", "real", (), lambda recs, p=params: p, run_real)
         for s in range(spec.ensemble.colonies):
             def match_params(recs, s=s, label=label):

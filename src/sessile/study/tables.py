@@ -53,7 +53,9 @@ distributions
 domain_sizes
     Every domain of the best-quality repeat: PARTITION_KEYS + domain, size (cells),
     area (sum of cell areas, d^2), radius (smallest enclosing circle of its centres, d).
-    Kept for the series analyses at the series c_t, for "match" analyses at every c_t.
+    Kept for the series analyses at the series c_t closest to 0.96 (every series
+    mapping), for the sweep analyses at the sweep c_t closest to 0.96 (every mapping),
+    and for the "match" analyses and real colonies at every sweep c_t (linear only).
 nmi
     Pairwise NMI of partitions at the NMI generation (Fig 5.8): source, colony, frame,
     generation, N, ct, mapping_a, mapping_b, value; one row per pair of repeats (for

@@ -114,7 +114,8 @@ def analyse_snapshot(colony: Colony, meta: dict, common: dict, opts: dict) -> di
     ``meta``: source ("sim"/"real"), colony (index or label), frame, rate alpha (sim);
     ``common``: contact_distance, algorithm, bulk_margin, seed, edge_width;
     ``opts``: analysis ("series"/"sweep"/"match"), mappings, ct, repeats, and the
-    optional products: colony_level (frames, profiles, distributions), domain_size_ct,
+    optional products: colony_level (frames, profiles, distributions), domain_size_ct
+    (and domain_size_mappings, default all),
     resample_n and resample_ct, nmi, consensus_ct, memberships_ct.
     """
     from ..analysis.domains import enclosing_radius, smallest_enclosing_circle
@@ -202,7 +203,7 @@ def analyse_snapshot(colony: Colony, meta: dict, common: dict, opts: dict) -> di
     area = cell_area(colony.length, colony.diameter)
     ds_rows = []
     for (name, ct), parts in result.partitions.items():
-        if ct not in opts.get("domain_size_ct", []):
+        if ct not in opts.get("domain_size_ct", []) or name not in opts.get("domain_size_mappings", [name]):
             continue
         best = result.best_partition(name, ct)
         lab = best.membership
