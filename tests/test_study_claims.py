@@ -252,3 +252,12 @@ def test_missing_columns_and_nan_values_do_not_raise(base):
     for start in ("bulk S_r", "contact angles", "domains larger than in resampled networks, all"):
         row = _claim(claims, start)
         assert np.isnan(row["value"]) and not row["holds"] and row["detail"].startswith("no data")
+
+
+def test_mixed_colony_types_are_one_colony(base):
+    """pandas can read 0 and "0" into one CSV column (mixed types across chunks)."""
+    t = _copy(base)
+    f = t["frames"]
+    f["colony"] = [int(c) if (c == "0" and k % 2) else c for k, c in enumerate(f["colony"].astype(str))]
+    row = _claim(evaluate_claims(t, syn.settings()), "bulk S_r")
+    assert row["detail"].startswith("n = 2 colonies")

@@ -30,7 +30,7 @@ from scipy import stats
 
 from ..analysis.structure import pearson_correlation
 
-__all__ = ["CLAIM_COLUMNS", "ISOTROPIC_S_R", "S_R_TOLERANCE", "PEARSON_THRESHOLD", "ALPHA", "evaluate_claims"]
+__all__ = ["CLAIM_COLUMNS", "normalise_tables", "ISOTROPIC_S_R", "S_R_TOLERANCE", "PEARSON_THRESHOLD", "ALPHA", "evaluate_claims"]
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +57,27 @@ NMI_ONE = 0.99
 
 
 # --------------------------------------------------------------------------- helpers
+def _colony_text(value) -> str:
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)) and float(value).is_integer():
+        return str(int(value))
+    return str(value)
+
+
+def normalise_tables(tables: dict | None) -> dict:
+    """Shallow copies of the tables with the ``colony`` column as text ("0", "1", ...,
+    "k12_f88"). A CSV read back by pandas can hold 0 and "0" in one column (mixed types
+    across read chunks); as text every colony has one key."""
+    out = {}
+    for name, table in (tables or {}).items():
+        if isinstance(table, pd.DataFrame) and "colony" in table.columns:
+            table = table.copy()
+            table["colony"] = pd.Series([_colony_text(v) for v in table["colony"]], index=table.index, dtype=object)
+        out[name] = table
+    return out
+
+
 class _Missing(Exception):
     """The data a claim needs are absent; the message says which."""
 
@@ -506,6 +527,7 @@ def evaluate_claims(tables: dict[str, pd.DataFrame], settings: dict) -> pd.DataF
     ``detail``.
     """
     settings = dict(settings or {})
+    tables = normalise_tables(tables)
     rows = []
     for name, fn in _claims(settings):
         meta = {"claim": name, "expected": ""}

@@ -32,6 +32,7 @@ from matplotlib.figure import Figure
 
 from .claims import (
     ISOTROPIC_S_R, _Missing, _nearest_ct, _nearest_generation, _sim, ensemble_series, matched_domain_sizes,
+    normalise_tables,
 )
 
 __all__ = ["FIGURES", "CAPTIONS", "PNG_DPI", "draw_figures", "figure_paths"]
@@ -892,7 +893,7 @@ def draw_figures(tables: dict, out_dir, settings: dict, *, trajectories: dict | 
     """
     folder = Path(out_dir) / "figures"
     folder.mkdir(parents=True, exist_ok=True)
-    ctx = _Context(tables=dict(tables or {}), settings=dict(settings or {}), trajectories=dict(trajectories or {}),
+    ctx = _Context(tables=normalise_tables(tables), settings=dict(settings or {}), trajectories=dict(trajectories or {}),
                    real_colonies=dict(real_colonies or {}), consensus=dict(consensus or {}))
     paths = []
     for stem, draw in FIGURES:

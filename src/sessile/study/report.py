@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
-from .claims import _nearest_generation
+from .claims import _nearest_generation, normalise_tables
 from .figures import CAPTIONS
 
 __all__ = ["write_report", "key_tables"]
@@ -107,7 +107,7 @@ def key_tables(tables: dict, settings: dict) -> list[tuple[str, pd.DataFrame]]:
     generation, mean domain sizes of the real colonies and of their simulated matches, the
     colonies, real colonies and matches."""
     out = []
-    tables = tables or {}
+    tables = normalise_tables(tables)
     frames = tables.get("frames")
     if frames is not None and len(frames) and {"source", "generation"} <= set(frames.columns):
         sim = frames[frames["source"] == "sim"]
