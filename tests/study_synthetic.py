@@ -36,7 +36,7 @@ DRAWN_CELLS = 150                            # cells per drawn frame (the files 
 def settings() -> dict:
     return {"sweep_generations": list(SWEEP_GENERATIONS), "nmi_generation": 9, "representative_ct": 0.96,
             "consensus_ct": 0.81, "mappings": list(MAPPINGS), "sweep_ct": list(SWEEP_CT),
-            "series_ct": list(SERIES_CT), "real": list(REAL)}
+            "series_ct": list(SERIES_CT), "real": list(REAL), "snapshot_generations": list(SNAPSHOT_GENERATIONS)}
 
 
 def _n_cells(g: float, colony: int) -> int:

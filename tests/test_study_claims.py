@@ -144,8 +144,8 @@ def _tiny():
     })
     key = dict(source="sim", t=math.nan, N=100)
     parts = []
-    for colony, sil in ((0, [0.3, 0.5, 0.4]), (1, [0.3, 0.4, 0.45])):
-        for ct, s in zip((0.9, 0.96, 0.99), sil):
+    for colony, sil in ((0, [0.1, 0.3, 0.5, 0.4]), (1, [0.1, 0.3, 0.4, 0.45])):
+        for ct, s in zip((0.8, 0.9, 0.96, 0.99), sil):
             parts.append({**key, "colony": colony, "frame": 4, "generation": 9.0, "analysis": "sweep",
                           "mapping": "linear", "ct": ct, "silhouette_mean": s, "nmi_mean": 0.9,
                           "resample_observed_size_mean": 5.0, "resample_permuted_size_mean": 2.0,
@@ -221,15 +221,16 @@ def test_values_equal_a_direct_computation_on_tiny_tables():
 def test_silhouette_within_one_sweep_step():
     t = _tiny()
     p = t["partitions"]
-    sel = (p["generation"] == 9) & (p["ct"] == 0.99)
-    p.loc[sel, "silhouette_mean"] = 1.0              # argmax at 0.99, one step from 0.96
+    at9 = p["generation"] == 9
+    p.loc[at9 & (p["ct"] == 0.99), "silhouette_mean"] = 1.0      # argmax at 0.99, one step from 0.96
     row = _claim(evaluate_claims(t, TINY_SETTINGS), "silhouette maximum at c_t = 0.96, linear")
     assert row["value"] == 0.99 and row["holds"]
-    p.loc[sel, "silhouette_mean"] = 0.0
-    p.loc[(p["generation"] == 9) & (p["ct"] == 0.9), "silhouette_mean"] = 1.0
-    row = _claim(evaluate_claims(t, {**TINY_SETTINGS, "representative_ct": 0.99}),
-                 "silhouette maximum at c_t = 0.99, linear")        # argmax 0.9: two steps from 0.99
-    assert row["value"] == 0.9 and not row["holds"]
+    p.loc[at9 & (p["ct"] == 0.8), "silhouette_mean"] = 2.0       # argmax at 0.8, two steps from 0.96
+    row = _claim(evaluate_claims(t, TINY_SETTINGS), "silhouette maximum at c_t = 0.96, linear")
+    assert row["value"] == 0.8 and not row["holds"]
+    # the claim is about the thesis's 0.96, whatever the representative c_t
+    row = _claim(evaluate_claims(t, {**TINY_SETTINGS, "representative_ct": 0.8}), "silhouette maximum at c_t = 0.96, l")
+    assert not row["holds"]
 
 
 @pytest.mark.parametrize("drop", ["frames", "partitions", "domain_sizes", "all"])

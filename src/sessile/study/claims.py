@@ -30,7 +30,7 @@ from scipy import stats
 
 from ..analysis.structure import pearson_correlation
 
-__all__ = ["CLAIM_COLUMNS", "normalise_tables", "ISOTROPIC_S_R", "S_R_TOLERANCE", "PEARSON_THRESHOLD", "ALPHA", "evaluate_claims"]
+__all__ = ["CLAIM_COLUMNS", "THESIS_CT", "normalise_tables", "ISOTROPIC_S_R", "S_R_TOLERANCE", "PEARSON_THRESHOLD", "ALPHA", "evaluate_claims"]
 
 log = logging.getLogger(__name__)
 
@@ -48,6 +48,11 @@ S_R_TOLERANCE = 0.03
 #: Pearson r between r_sigma and the C2 zero crossing above which Fig 5.14's "strong
 #: correlation (r ~ 0.7)" counts as reproduced.
 PEARSON_THRESHOLD = 0.5
+
+#: The thesis's best threshold (silhouette maximum, Fig 5.11; the c_t of Figs 5.14-5.16). Claim
+#: names quote it; the data used are at the analysed c_t nearest ``settings["representative_ct"]``,
+#: and ``detail`` gives that value.
+THESIS_CT = 0.96
 
 #: Significance level of the tests (C2 slope, resampling ANOVA, KS tests).
 ALPHA = 0.05
@@ -260,8 +265,8 @@ def claim_heaviside_deterministic(tables, settings, meta) -> dict:
 
 def _silhouette_claim(mapping: str) -> Callable:
     def claim_silhouette(tables, settings, meta) -> dict:
-        target = float(settings.get("representative_ct", 0.96))
-        claim = f"silhouette maximum at c_t = {target:g}, {mapping} (Fig 5.11)"
+        target = THESIS_CT
+        claim = f"silhouette maximum at c_t = 0.96, {mapping} (Fig 5.11)"
         expected = f"{target:g} (within one sweep step)"
         meta.update(claim=claim, expected=expected)
         g = settings.get("nmi_generation", 9)
@@ -284,7 +289,7 @@ def _silhouette_claim(mapping: str) -> Callable:
 
     claim_silhouette.__doc__ = (f"Fig 5.11: the silhouette index of {mapping} peaks at c_t = 0.96. Argmax over c_t "
                                 "of the ensemble-mean silhouette_mean (sweep, generation 9); holds if it lies "
-                                "within one grid step of the sweep value nearest the representative c_t.")
+                                "within one grid step of the sweep value nearest 0.96.")
     return claim_silhouette
 
 
@@ -355,7 +360,7 @@ def claim_resampling_representative(tables, settings, meta) -> dict:
     angles), linear at the representative c_t. value = largest one-way ANOVA p over the
     analysed frames; holds if every frame has observed > permuted mean size and p < 0.05."""
     target = float(settings.get("representative_ct", 0.96))
-    claim = f"domains larger than in resampled networks, linear c_t = {target:g} (§5.6), max ANOVA p"
+    claim = f"domains larger than in resampled networks, linear c_t = 0.96 (§5.6), max ANOVA p"
     expected = f"< {ALPHA} with observed > permuted size in every frame (thesis: p << 1)"
     meta.update(claim=claim, expected=expected)
     rows = _resampled(tables, settings)
@@ -423,7 +428,7 @@ def matched_domain_sizes(tables, label: str, ct: float) -> tuple[np.ndarray, np.
 def _ks_claim(label: str) -> Callable:
     def claim_ks(tables, settings, meta) -> dict:
         target = float(settings.get("representative_ct", 0.96))
-        claim = f"simulated and real ({label}) domain sizes agree, linear c_t = {target:g} (Figs 5.15, 5.16), KS p"
+        claim = f"simulated and real ({label}) domain sizes agree, linear c_t = 0.96 (Figs 5.15, 5.16), KS p"
         expected = f"> {ALPHA} (thesis: reasonable agreement)"
         meta.update(claim=claim, expected=expected)
         sim, real, sim_rows, real_rows = matched_domain_sizes(tables, label, target)
@@ -467,7 +472,7 @@ def claim_exponential_areas(tables, settings, meta) -> dict:
     holds if p > 0.05. The p ignores that the parameters were fitted (Lilliefors), so it is
     lenient."""
     target = float(settings.get("representative_ct", 0.96))
-    claim = f"domain areas are exponentially distributed, linear c_t = {target:g} (You et al. 2018), KS p"
+    claim = f"domain areas are exponentially distributed, linear c_t = 0.96 (You et al. 2018), KS p"
     expected = f"> {ALPHA}"
     meta.update(claim=claim, expected=expected)
     areas, rows = domain_areas(tables, settings)
@@ -491,21 +496,20 @@ def _claims(settings) -> list[tuple[str, Callable]]:
         ("NMI = 1 for linear at c_t <= 0.2 (Fig 5.8)", claim_nmi_linear_low_ct),
         ("Heaviside partitions are deterministic, NMI = 1 at every c_t (Fig 5.8)", claim_heaviside_deterministic),
     ]
-    target = float(settings.get("representative_ct", 0.96))
     for mapping in ("linear", "signum"):
-        out.append((f"silhouette maximum at c_t = {target:g}, {mapping} (Fig 5.11)", _silhouette_claim(mapping)))
+        out.append((f"silhouette maximum at c_t = 0.96, {mapping} (Fig 5.11)", _silhouette_claim(mapping)))
     out += [
         ("first zero crossing of C2 grows in time (Fig 5.12), slope [d/generation]", claim_c2_growth),
         ("r_sigma correlates with the C2 zero crossing, linear (Fig 5.14), Pearson r", claim_pearson_r_sigma_c2),
-        (f"domains larger than in resampled networks, linear c_t = {target:g} (§5.6), max ANOVA p",
+        (f"domains larger than in resampled networks, linear c_t = 0.96 (§5.6), max ANOVA p",
          claim_resampling_representative),
         ("domains larger than in resampled networks, all mappings and c_t (§5.6), fraction significant",
          claim_resampling_all),
     ]
     for label in real:
-        out.append((f"simulated and real ({label}) domain sizes agree, linear c_t = {target:g} (Figs 5.15, 5.16), "
+        out.append((f"simulated and real ({label}) domain sizes agree, linear c_t = 0.96 (Figs 5.15, 5.16), "
                     "KS p", _ks_claim(label)))
-    out.append((f"domain areas are exponentially distributed, linear c_t = {target:g} (You et al. 2018), KS p",
+    out.append((f"domain areas are exponentially distributed, linear c_t = 0.96 (You et al. 2018), KS p",
                 claim_exponential_areas))
     return out
 

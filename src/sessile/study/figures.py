@@ -425,7 +425,8 @@ def fig_radial_distribution(ctx: _Context) -> Figure:
 
 
 def fig_domains(ctx: _Context) -> Figure:
-    """Fig 5.7: colony 0 coloured by domain, linear, c_t in {0.56, 0.86, 0.96}, two snapshots."""
+    """Fig 5.7: colony 0 coloured by domain, linear, c_t in {0.56, 0.86, 0.96}, at the snapshot
+    generations (``settings["snapshot_generations"]``; default the first and last in the table)."""
     from ..analysis.contacts import contact_network
     from ..viz.colony import plot_colony
 
@@ -436,8 +437,12 @@ def fig_domains(ctx: _Context) -> Figure:
     path = _lookup(ctx.trajectories, 0)
     if path is None:
         raise _Missing("no trajectory of colony 0 given")
-    gens = sorted(mem["generation"].astype(float).unique())
-    gens = [gens[0], gens[-1]] if len(gens) > 1 else gens
+    have = np.array(sorted(mem["generation"].astype(float).unique()))
+    wanted = list(ctx.settings.get("snapshot_generations") or [])
+    if wanted:                      # the study's snapshot generations, as present in the table
+        gens = sorted({float(have[np.argmin(np.abs(have - float(g)))]) for g in wanted})
+    else:
+        gens = [float(have[0]), float(have[-1])] if have.size > 1 else [float(have[0])]
     cts = []
     for ct in DOMAIN_DRAWING_CT:
         near = _nearest_ct(mem, ct)
