@@ -57,7 +57,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Grow a 2D colony with the Volfson model and write an HDF5 trajectory."""
         from ..analysis.report import check_analysis_folder
-        from ..io.safe import check_output
+        from ..io.safe import WriterLock, check_output
         from ..simulation import Simulation, TrajectoryOutput
 
         if resume is not None:
@@ -67,6 +67,8 @@ def register(app: typer.Typer) -> None:
                                  "do not pass a config file, --preset, --seed, --frame-interval or --substeps")
             if analyze is not None:
                 check_analysis_folder(analyze, overwrite=overwrite, inputs=[resume], what="--analyze")
+            with WriterLock(resume):  # a file being written: say so before reading it
+                pass
             sim = Simulation.resume(resume, threads=threads)
             path = resume
             run = sim.config.run

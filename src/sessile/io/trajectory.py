@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import datetime
+import errno
 import functools
 import json
 import logging
@@ -75,6 +76,19 @@ def _append(ds: h5py.Dataset, start: int, data: np.ndarray) -> int:
     if len(data):
         ds[start:end] = data
     return end
+
+
+#: Bytes reserved on disk before each frame on top of its chunks (HDF5 metadata: chunk
+#: indices, object headers); see :meth:`TrajectoryWriter._reserve`.
+RESERVE_MARGIN = 256 * 1024
+
+
+def _open_fd(path) -> int | None:
+    """A second descriptor on the file HDF5 writes, for space reservation (None if it fails)."""
+    try:
+        return os.open(path, os.O_RDWR | os.O_CLOEXEC)
+    except OSError:
+        return None
 
 
 #: Metadata read attempts of SWMR readers. A reader retries a metadata block whose checksum
@@ -161,6 +175,8 @@ class TrajectoryWriter:
         self._renamed = False
         self._publish_after = max(1, int(publish_after))
         self._failed = False
+        self._full = False
+        self._fd = None
         if resume:
             if not self.path.exists():
                 raise InputError(f"{self.path}: file not found")
@@ -189,6 +205,7 @@ class TrajectoryWriter:
             self._tmp.unlink(missing_ok=True)
             self._file = h5py.File(self._tmp, "w", libver="latest")
             self._file.attrs.update(root_attrs)
+        self._fd = _open_fd(self.path if self._renamed else self._tmp)
 
     def _abandon(self) -> None:
         """Close after a failure in the constructor: drop the unpublished file and the lock."""
@@ -199,6 +216,7 @@ class TrajectoryWriter:
         if not self._renamed:
             with contextlib.suppress(OSError):
                 self._tmp.unlink()
+        self._fd_close()
         self._lock.release()
 
     def _publish(self) -> None:
@@ -308,17 +326,60 @@ class TrajectoryWriter:
         elif set(spec) != set(self._extra_spec):
             raise ValueError(f"extra: this file stores {sorted(self._extra_spec)}, got {sorted(spec)} "
                              "(the set of extra arrays is fixed by the first frame)")
-        if self._failed:
+        if self._failed or self._full:
             raise OutputError(f"{self.path}: an earlier write failed; no more frames can be added")
+        good = self.last_frame + 1
+        keeps = f"frames 0..{good - 1}" if good else "no frame"
+        try:
+            self._reserve(colony.n, extra)
+        except OSError as exc:  # nothing of this frame was written: the file is intact
+            self._full = True
+            raise OutputError(f"{self.path}: no room for frame {good} ({exc.strerror or exc}); "
+                              f"the file keeps {keeps}") from None
         try:
             return self._append_frame(colony, extra, state)
-        except OSError as exc:
+        except (OSError, RuntimeError) as exc:  # h5py reports failed writes as either
             self._failed = True
-            good = self.last_frame + 1
-            keeps = f"frames 0..{good - 1}" if good else "no frame"
-            reason = exc.strerror or (str(exc).splitlines() or [type(exc).__name__])[0]
+            reason = getattr(exc, "strerror", None) or (str(exc).splitlines() or [type(exc).__name__])[0]
             raise OutputError(f"{self.path}: writing frame {good} failed ({reason}); "
                               f"the file keeps {keeps}") from None
+
+    def _reserve(self, n: int, extra: dict) -> None:
+        """Allocate on disk, beyond the file's end, the space the next frame's chunks need
+        (plus RESERVE_MARGIN for metadata), so that a full disk or quota stops the run before
+        HDF5 writes anything of the frame. Raises OSError (ENOSPC, EDQUOT, EFBIG) if there is no
+        room; file systems without allocation support are skipped."""
+        if self._fd is None:
+            return
+        f, cur = self._file, self._cursor
+        rows = {"cells": n, "lineage": sum(len(r[0]) for r in self._pending["lineage"]),
+                "divisions": sum(len(r[0]) for r in self._pending["divisions"]), "state": 1 << 16}
+        need = RESERVE_MARGIN
+        for group in ("cells", "extra", "frames", "lineage", "divisions", "state"):
+            if group not in f:
+                continue
+            key = "cells" if group == "extra" else group
+            for ds in f[group].values():
+                if ds.chunks is None:
+                    continue
+                start = self.last_frame + 1 if group == "frames" else cur[key]
+                add = 1 if group == "frames" else rows[key]
+                chunk = ds.chunks[0]
+                new_chunks = -(-(start + add) // chunk) - (-(-start // chunk))
+                need += new_chunks * chunk * ds.dtype.itemsize * int(np.prod(ds.chunks[1:], dtype=np.int64))
+        try:
+            os.posix_fallocate(self._fd, int(f.id.get_filesize()), int(need))
+        except OSError as exc:
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+                raise
+            log.debug("%s: no space reservation (%s)", self.path, exc)
+            self._fd_close()
+
+    def _fd_close(self) -> None:
+        fd, self._fd = self._fd, None
+        if fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(fd)
 
     def _append_frame(self, colony: Colony, extra: dict, state: dict | None) -> int:
         f, cur = self._file, dict(self._cursor)
@@ -362,6 +423,7 @@ class TrajectoryWriter:
         """
         f = self._file
         if f is None or not f.id.valid:
+            self._fd_close()
             self._lock.release()
             return
         try:
@@ -383,6 +445,7 @@ class TrajectoryWriter:
             f.close()
             self._publish()
         finally:
+            self._fd_close()
             self._lock.release()
 
     def __enter__(self):
