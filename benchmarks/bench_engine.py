@@ -32,9 +32,9 @@ def dense_colony(n_cells: int, seed: int = 0, rate: float = 2 * np.log(2)):
     return Colony(x=c.x, u=c.u, length=c.length, v=v)  # l_split drawn by the simulation
 
 
-def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto") -> dict:
+def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto", preset: str = "default") -> dict:
     numba.set_num_threads(threads)
-    cfg = load_config(overrides={"run": {"threads": threads, "substeps": substeps}})
+    cfg = load_config(overrides={"run": {"threads": threads, "substeps": substeps}}, preset=preset)
     sim = Simulation(cfg, colony=dense_colony(n_cells))
     sim.run(steps=20, progress=False)  # relax and warm up
     n0 = sim.n
@@ -61,10 +61,10 @@ def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto") -> dict
     }
 
 
-def bench_grow(n_cells: int, threads: int | None = None) -> dict:
+def bench_grow(n_cells: int, threads: int | None = None, preset: str = "default") -> dict:
     if threads:
         numba.set_num_threads(threads)
-    cfg = load_config(overrides={"run": {"threads": threads}} if threads else None)
+    cfg = load_config(overrides={"run": {"threads": threads}} if threads else None, preset=preset)
     sim = Simulation(cfg)
     t0 = time.perf_counter()
     sim.run(until_cells=n_cells, progress=False)
@@ -83,6 +83,7 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--steps", type=int, default=None)
     ap.add_argument("--substeps", default="1",
                     help="sub-steps for the step benchmark: 1 (default, cost of one step of dt) or 'auto'")
+    ap.add_argument("--preset", default="default", help="config preset: default (fitted) or thesis (§2.3)")
     args = ap.parse_args(argv)
     if args.smoke:
         sizes, threads, grow = [200], [1], [200]
@@ -95,12 +96,13 @@ def main(argv=None) -> list[dict]:
     for n in sizes:
         for th in threads:
             steps = args.steps or (20 if args.smoke else 200)  # the colony grows ~30 % in 200 steps
-            r = bench_steps(n, th, steps, args.substeps if args.substeps == "auto" else int(args.substeps))
-            results.append({"bench": "steps", **r})
+            r = bench_steps(n, th, steps, args.substeps if args.substeps == "auto" else int(args.substeps),
+                            preset=args.preset)
+            results.append({"bench": "steps", "preset": args.preset, **r})
             print(json.dumps(results[-1]))
     for n in grow:
-        r = bench_grow(n)
-        results.append({"bench": "grow", **r})
+        r = bench_grow(n, preset=args.preset)
+        results.append({"bench": "grow", "preset": args.preset, **r})
         print(json.dumps(results[-1]))
     return results
 

@@ -100,7 +100,7 @@ def test_candidate_split_bounds_follow_the_fitted_mean_and_spread():
     cfg = candidate_config(preset_config("thesis"), {"growth.split_mean": 6.0, "growth.split_std": 0.5})
     assert (cfg.growth.split_min, cfg.growth.split_max) == (4.5, 7.5)
     cfg = candidate_config(preset_config("thesis"), {"growth.split_mean": 3.0, "growth.split_std": 0.5})
-    assert cfg.growth.split_min == 2.2  # the floor: a daughter stays at least one diameter long
+    assert cfg.growth.split_min == 2.25  # the floor: a daughter stays at least one diameter long
     with pytest.raises(ConfigError, match="split_mean"):
         candidate_config(preset_config("thesis"), {"growth.split_min": 4.5})  # above split_mean 4
 
@@ -180,5 +180,6 @@ def test_parameter_recovery_of_drag_and_split_mean(tmp_path):
     res = calibrate([path], "drag,split_mean", tmp_path / "fit", base=preset_config("thesis"), budget=135,
                     seeds=3, workers=2, progress=False, ranges=["drag=0.3:30", "split_mean=3.5:6"])
     got = res.best["params"]
+    print(f"recovered {got} at distance {res.best['distance']:.3g} (truth {TRUTH})")
     assert abs(got["growth.split_mean"] - 4.6) < 0.25, got
     assert abs(math.log(got["physics.drag"] / 3.0)) < 0.5, got

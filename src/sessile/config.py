@@ -45,7 +45,16 @@ THESIS_GROWTH: dict = {
 
 #: Where the fitted default comes from (also in docs/model.md, "Calibration").
 FITTED_PROVENANCE = (
-    "PENDING"
+    "Fitted on 2026-12-15 with `sessile calibrate` to the bundled E. coli K-12 colony "
+    "(src/sessile/data/k12_cellprofiler_frames_88_89.csv, frames 88 and 89 imported with "
+    "`sessile import cellprofiler`, N = 356 and 409, d from neighbour spacing), jointly; "
+    "fitted: physics.drag, physics.friction_cell, physics.damping_normal, physics.damping_tangential, "
+    "growth.split_mean, growth.split_std (split_min/max = max(mean - 3 std, 2.25), mean + 3 std); "
+    "statistics: length mean/std/q10/q50/q90, mean contact number, contact-angle mean/fraction > 0.9/"
+    "q10/q50, heaviside and linear mean domain size N/K and cell-median domain size at c_t 0.8, 0.9, 0.96 "
+    "(22 statistics), each normalised by its spread over 4 seeds; optuna TPE (sampler seed 0), "
+    "budget 2004 simulations = 501 trials x 4 seeds; best distance 3.41 (mean squared z), "
+    "values rounded to 3 significant figures. See docs/model.md, 'Calibration'."
 )
 
 #: name -> nested overrides applied under a file and explicit overrides.
@@ -64,29 +73,47 @@ class _Section(BaseModel):
 
 
 class PhysicsConfig(_Section):
-    """Contact law, drag and body properties (thesis eqs 2.1-2.8), reduced units."""
+    """Contact law, drag and body properties (thesis eqs 2.1-2.8), reduced units.
+
+    Defaults: drag, friction_cell and the two dampings are **fitted** to the K-12 colony
+    (:data:`FITTED_PROVENANCE`); the rest are the §2.3 values. The literal §2.3 values
+    are :data:`THESIS_PHYSICS` (preset ``"thesis"``).
+    """
 
     diameter: float = Field(1.0, gt=0, description="cell diameter d [d]")
     density: float = Field(1.0, gt=0, description="mass density rho [rho d^3 / d^3]")
     stiffness: float = Field(2e6, gt=0, description="Hertz stiffness k_n [M g / d^(3/2)] (eq 2.6)")
-    damping_normal: float = Field(2.2e2, ge=0, description="normal damping gamma_n [(g/d)^(1/2)] (eq 2.6)")
-    damping_tangential: float = Field(2.2e2, ge=0, description="tangential damping gamma_t [(g/d)^(1/2)] (eq 2.7)")
-    friction_cell: float = Field(0.1, ge=0, description="Coulomb friction coefficient mu_cc, cell-cell")
+    damping_normal: float = Field(155.0, ge=0,
+        description="normal damping gamma_n [(g/d)^(1/2)] (eq 2.6); fitted to K-12 (thesis: 220)")
+    damping_tangential: float = Field(471.0, ge=0,
+        description="tangential damping gamma_t [(g/d)^(1/2)] (eq 2.7); fitted to K-12 (thesis: 220)")
+    friction_cell: float = Field(0.824, ge=0,
+        description="Coulomb friction coefficient mu_cc, cell-cell; fitted to K-12 (thesis: 0.1)")
     friction_wall: float = Field(
         0.8, ge=0,
         description="Coulomb friction coefficient mu_cw, cell-wall; the 2D model has no walls, so it is unused there",
     )
-    drag: float = Field(0.04, ge=0, description="Stokes drag factor beta [(g/d)^(1/2)] (eq 2.8)")
+    drag: float = Field(2.79, ge=0,
+        description="Stokes drag factor beta [(g/d)^(1/2)] (eq 2.8); fitted to K-12 (thesis: 0.04)")
 
 
 class GrowthConfig(_Section):
-    """Exponential elongation and division (thesis eq 2.4, §2.1)."""
+    """Exponential elongation and division (thesis eq 2.4, §2.1).
+
+    Defaults: split_mean and split_std are **fitted** to the K-12 colony, with the
+    truncation [split_min, split_max] = [mean - 3 std, mean + 3 std]
+    (:data:`FITTED_PROVENANCE`); the rate and daughter fractions are the §2.3 values
+    (:data:`THESIS_GROWTH`, preset ``"thesis"``: 4, 0.3, [3, 5]).
+    """
 
     rate: float = Field(2 * math.log(2), gt=0, description="growth rate alpha, dl/dt = alpha l [(g/d)^(1/2)]")
-    split_mean: float = Field(4.0, gt=0, description="mean division length <l_split> [d]")
-    split_std: float = Field(0.3, ge=0, description="standard deviation sigma_l of the division length [d]")
-    split_min: float = Field(3.0, gt=0, description="lower truncation of the division-length Gaussian [d]")
-    split_max: float = Field(5.0, gt=0, description="upper truncation of the division-length Gaussian [d]")
+    split_mean: float = Field(6.10, gt=0, description="mean division length <l_split> [d]; fitted to K-12 (thesis: 4)")
+    split_std: float = Field(1.11, ge=0,
+        description="standard deviation sigma_l of the division length [d]; fitted to K-12 (thesis: 0.3)")
+    split_min: float = Field(2.77, gt=0,
+        description="lower truncation of the division-length Gaussian [d]; split_mean - 3 split_std (thesis: 3)")
+    split_max: float = Field(9.43, gt=0,
+        description="upper truncation of the division-length Gaussian [d]; split_mean + 3 split_std (thesis: 5)")
     fraction_min: float = Field(0.45, gt=0, lt=1, description="lower bound of the daughter fraction p")
     fraction_max: float = Field(0.55, gt=0, lt=1, description="upper bound of the daughter fraction p")
 

@@ -21,7 +21,7 @@ from scipy.spatial import cKDTree
 from scipy.stats import pearsonr
 
 from ..colony import Colony
-from ..config import GrowthConfig
+from ..config import THESIS_GROWTH
 from ..errors import InputError
 from .domains import smallest_enclosing_circle
 
@@ -120,9 +120,11 @@ def radial_profile(r, values, bins=None, *, default_width: float = 1.0, name: st
 
 # --------------------------------------------------------------------------- bulk
 def default_margin(colony: Colony) -> float:
-    """2 <l_split> [d]: from the colony's l_split where known, else from the default growth model."""
+    """2 <l_split> [d]: from the colony's l_split where known, else the thesis's <l_split> = 4
+    (experimental colonies; kept at the §2.3 value, not the fitted default, so that their
+    bulk does not change with the model's preset)."""
     ls = colony.l_split[np.isfinite(colony.l_split)] if colony.n else np.empty(0)
-    mean = float(ls.mean()) if ls.size else GrowthConfig().split_mean
+    mean = float(ls.mean()) if ls.size else THESIS_GROWTH["split_mean"]
     return 2.0 * mean
 
 

@@ -85,9 +85,13 @@ def _distance_figure(result, path: Path) -> None:
     params = result.parameters
     ok = [r for r in result.trials if r["state"] == "ok" and math.isfinite(r["distance"])]
     pairs = [(a, b) for i, a in enumerate(params) for b in params[i + 1:]]
-    ncol = len(params) + len(pairs)
-    fig = Figure(figsize=(3.6 * ncol, 3.3), layout="constrained")
-    axes = fig.subplots(1, ncol, squeeze=False)[0]
+    panels = len(params) + len(pairs)
+    ncol = min(5, panels)
+    nrow = -(-panels // ncol)
+    fig = Figure(figsize=(3.6 * ncol, 3.1 * nrow), layout="constrained")
+    axes = fig.subplots(nrow, ncol, squeeze=False).ravel()
+    for ax in axes[panels:]:
+        ax.set_visible(False)
     d = np.array([r["distance"] for r in ok])
     logd = np.log10(np.maximum(d, 1e-12)) if d.size else d
     best = result.best
@@ -114,7 +118,7 @@ def _distance_figure(result, path: Path) -> None:
             ax.set_yscale("log")
         ax.set_xlabel(a.key)
         ax.set_ylabel(b.key)
-        fig.colorbar(sc, ax=ax, label="log10 distance")
+        fig.colorbar(sc, ax=ax, label="log10 D")
     fig.suptitle(f"{len(result.trials)} trials x {len(result.seeds)} seeds")
     fig.savefig(path, dpi=110)
 

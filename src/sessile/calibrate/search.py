@@ -70,9 +70,9 @@ DEFAULT_RANGES: dict[str, tuple[float, float, bool]] = {
     "growth.fraction_max": (0.5, 0.7, False),
 }
 #: When split_mean or split_std is fitted (and split_min/split_max are not), the
-#: truncation follows: [max(mean - 3 std, SPLIT_MIN_FLOOR), mean + 3 std]. 2.2 d keeps
-#: a daughter (fraction >= 0.45) at least one diameter long.
-SPLIT_MIN_FLOOR = 2.2
+#: truncation follows: [max(mean - 3 std, SPLIT_MIN_FLOOR), mean + 3 std]. 2.25 d keeps
+#: a daughter (fraction >= 0.45) at least one diameter long (sessile.checks refuses less).
+SPLIT_MIN_FLOOR = 2.25
 
 _SECTIONS = {"physics": PhysicsConfig, "growth": GrowthConfig}
 _NOT_FITTABLE = {"physics.diameter", "physics.density"}
@@ -235,6 +235,7 @@ def simulate_statistics(config_json: str, targets: list[int], seed: int, setting
     from ..simulation import Simulation
 
     start = time.perf_counter()
+    logging.getLogger("sessile").setLevel(logging.ERROR)  # a worker's stability notes would flood the terminal
     try:
         cfg = Config.from_json(config_json)
         cfg.run.seed = int(seed)
