@@ -10,6 +10,7 @@ consensus matrices.
 """
 from __future__ import annotations
 
+import functools
 import io
 import math
 from pathlib import Path
@@ -83,7 +84,13 @@ def _frame_rows(rng) -> list[dict]:
 
 def synthetic_tables(seed: int = 0, roundtrip: bool = True) -> dict[str, pd.DataFrame]:
     """Every table of :data:`sessile.study.tables.TABLES` and ``EXTRA_TABLES``, small and
-    deterministic; with ``roundtrip`` passed through CSV as ``read_tables`` gives them."""
+    deterministic; with ``roundtrip`` passed through CSV as ``read_tables`` gives them.
+    Built once per process; each call returns fresh copies."""
+    return {k: v.copy() for k, v in _synthetic_tables(seed, roundtrip).items()}
+
+
+@functools.lru_cache(maxsize=4)
+def _synthetic_tables(seed: int, roundtrip: bool) -> dict[str, pd.DataFrame]:
     rng = np.random.default_rng(seed)
     keys = _frame_rows(rng)
 

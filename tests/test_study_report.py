@@ -90,11 +90,9 @@ def test_text_is_escaped_and_metadata_shown(report):
 
 def test_key_tables():
     tables = syn.synthetic_tables()
-    titles = [t for t, _ in key_tables(tables, syn.settings())]
-    assert any(t.startswith("Colony-level measures: ensemble mean") for t in titles)
-    assert any(t.startswith("Silhouette index") for t in titles)
-    per_gen = dict(key_tables(tables, syn.settings()))["Colony-level measures: ensemble mean per generation "
-                                                       "(simulated colonies)"]
+    keyed = dict(key_tables(tables, syn.settings()))
+    assert any(t.startswith("Silhouette index") for t in keyed)
+    per_gen = keyed["Colony-level measures: ensemble mean per generation (simulated colonies)"]
     f = tables["frames"][tables["frames"]["source"] == "sim"]
     assert per_gen.loc[9.0, "N"] == pytest.approx(f[f["generation"] == 9]["N"].mean())
     assert per_gen.loc[9.0, "colonies"] == 2
