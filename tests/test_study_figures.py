@@ -117,7 +117,7 @@ def test_growth_deviation_against_a_direct_fit():
 def test_histogram_box_stats():
     st = figs.histogram_box_stats([-0.5, 0.5, 1.5, 2.5], [0.5, 1.5, 2.5, 3.5], [0, 1, 2, 1], discrete=True)
     values = np.array([1, 2, 2, 3])
-    assert st["med"] == 2 and st["q1"] == 1 and st["q3"] == 2     # lower/upper values at the quartiles
+    assert st["med"] == 2 and st["q1"] == 1 and st["q3"] == 2     # the values at the quartiles
     assert st["whislo"] == values.min() and st["whishi"] == values.max()
     st = figs.histogram_box_stats([0, 0.5], [0.5, 1.0], [1, 1], discrete=False)
     assert st["med"] == pytest.approx(0.5) and st["q1"] == pytest.approx(0.25) and st["q3"] == pytest.approx(0.75)
@@ -137,3 +137,17 @@ def test_correlation_matrix_is_pearson_of_ensemble_series(study):
     p = p[(p["analysis"] == "series") & (p["mapping"] == "linear") & (p["ct"] == 0.96)]
     rs = p.groupby("generation")["r_sigma_mean"].mean()
     assert mat.loc["C2 zero crossing", "r_σ linear"] == pytest.approx(np.corrcoef(c2, rs)[0, 1])
+
+
+def test_box_whiskers_end_at_data_inside_the_fences():
+    # values 0 (x4), 1 (x4), 5 (x1): q1 = 0, q3 = 1, upper fence 2.5 -> whisker at 1, not 2.5 or 5
+    st = figs.histogram_box_stats(np.arange(6) - 0.5, np.arange(6) + 0.5, [4, 4, 0, 0, 0, 1], discrete=True)
+    assert (st["q1"], st["q3"], st["whislo"], st["whishi"]) == (0, 1, 0, 1)
+
+
+def test_sparse_edge_shells_are_left_out():
+    # r = 5 is reached by one colony of three; colony 1's shell at r = 3 holds one cell
+    rows = pd.DataFrame({"colony": ["0", "0", "0", "1", "1", "2", "2"], "r": [1, 3, 5, 1, 3, 1, 3],
+                         "count": [10, 10, 10, 10, 1, 10, 10], "value": [0.6, 0.6, 1.0, 0.6, 0.0, 0.6, 0.6]})
+    kept = figs._well_sampled(rows)
+    assert sorted(zip(kept["colony"], kept["r"])) == [("0", 1), ("0", 3), ("1", 1), ("2", 1), ("2", 3)]

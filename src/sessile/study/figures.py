@@ -201,6 +201,23 @@ def _n_text(rows: pd.DataFrame) -> str:
     return f"N ≈ {n.mean():.0f}" if n.size else "N = ?"
 
 
+#: Radial shells with fewer cells than this in a colony are left out of Figs 5.3 and 5.4 (at the
+#: colony edge a shell may hold one cell, whose S_r is 0 or 1).
+MIN_SHELL_COUNT = 3
+
+
+def _well_sampled(rows: pd.DataFrame) -> pd.DataFrame:
+    """Shells with at least MIN_SHELL_COUNT cells, and only radii reached by at least half the
+    colonies (beyond that the 'ensemble mean' is one colony's edge)."""
+    if "count" in rows.columns:
+        rows = rows[rows["count"].fillna(0) >= MIN_SHELL_COUNT]
+    if rows.empty:
+        return rows
+    n_col = rows["colony"].nunique()
+    per_r = rows.groupby(rows["r"].astype(float).round(6))["colony"].transform("nunique")
+    return rows[per_r >= max(1, math.ceil(n_col / 2))]
+
+
 def _profile_figure(ctx: _Context, quantity: str, ylabel: str, hline: float | None = None) -> Figure:
     prof = _profiles(ctx, quantity)
     gens = _pick_generations(prof["generation"])
@@ -208,7 +225,7 @@ def _profile_figure(ctx: _Context, quantity: str, ylabel: str, hline: float | No
     ax = fig.add_subplot()
     for g, colour in zip(gens, _gcolours(len(gens))):
         rows = _nearest_generation(prof, g)
-        ens = _ensemble(rows, "r", "value")
+        ens = _ensemble(_well_sampled(rows), "r", "value")
         _band(ax, ens.index, ens["mean"], ens["std"], color=colour, marker=".", ms=3,
               label=f"g = {g:g} ({_n_text(rows)})")
     if hline is not None:
@@ -358,8 +375,13 @@ def histogram_box_stats(lo, hi, count, *, discrete: bool) -> dict | None:
         vmin, vmax = float(lo[occupied].min()), float(hi[occupied].max())
     q1, med, q3 = q(0.25), q(0.5), q(0.75)
     iqr = q3 - q1
-    return {"med": med, "q1": q1, "q3": q3, "whislo": max(vmin, q1 - 1.5 * iqr),
-            "whishi": min(vmax, q3 + 1.5 * iqr), "fliers": []}
+    lo_fence, hi_fence = q1 - 1.5 * iqr, q3 + 1.5 * iqr
+    if discrete:                    # whiskers end at the most extreme value inside the fences
+        inside = value[occupied & (value >= lo_fence - 1e-12) & (value <= hi_fence + 1e-12)]
+        whislo, whishi = (float(inside.min()), float(inside.max())) if inside.size else (q1, q3)
+    else:
+        whislo, whishi = max(vmin, lo_fence), min(vmax, hi_fence)
+    return {"med": med, "q1": q1, "q3": q3, "whislo": whislo, "whishi": whishi, "fliers": []}
 
 
 def fig_contacts(ctx: _Context) -> Figure:
@@ -727,7 +749,7 @@ def _log_bins(values: list[np.ndarray]) -> np.ndarray:
 
 def _pdf_line(ax, values: np.ndarray, bins: np.ndarray, **kw) -> None:
     dens, edges = np.histogram(values, bins=bins, density=True)
-    centres = np.sqrt(edges[:-1] * edges[1:])
+    centres = np.sqrt((edges[:-1] + 0.5) * (edges[1:] - 0.5))   # geometric mean of the sizes in the bin
     ok = dens > 0
     ax.plot(centres[ok], dens[ok], marker="o", ms=3, **kw)
 
