@@ -78,7 +78,9 @@ def normalise_tables(tables: dict | None) -> dict:
     for name, table in (tables or {}).items():
         if isinstance(table, pd.DataFrame) and "colony" in table.columns:
             table = table.copy()
-            table["colony"] = pd.Series([_colony_text(v) for v in table["colony"]], index=table.index, dtype=object)
+            col = table["colony"]
+            text = {v: _colony_text(v) for v in pd.unique(col)}
+            table["colony"] = col.map(text).astype(object)
         out[name] = table
     return out
 
