@@ -32,7 +32,8 @@ def collect_tables(nodes: dict, outcome, store: Store) -> tuple[dict[str, pd.Dat
             colonies.append({"colony": rec["colony"], "seed": rec["seed"], "key": rec["key"],
                              "frames": len(rec["frames"]), "N_final": rec["frames"][-1]["N"],
                              "t_final": rec["frames"][-1]["t"], "mean_substeps": rec.get("mean_substeps")})
-            growth.extend({"colony": rec["colony"], **f} for f in rec["frames"])
+            growth.extend({"colony": rec["colony"], "frame": f["frame"], "t": f["t"], "generation": f["generation"],
+                           "N": f["N"]} for f in rec["frames"])
             continue
         if node.kind == "real":
             parts["reals"].append(pd.DataFrame([{"real": rec["label"], "N": rec["N"], "key": rec["key"]}]))
