@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import BlowUpError, InputError
 
-__all__ = ["MAX_SUBSTEPS", "SPEED_FACTOR", "SPREAD_FACTOR", "REFERENCE_OVERLAP", "validate_physics",
+__all__ = ["load_config_checked", "MAX_SUBSTEPS", "SPEED_FACTOR", "SPREAD_FACTOR", "REFERENCE_OVERLAP", "validate_physics",
            "estimated_substeps", "colony_scale", "frame_bounds", "check_state"]
 
 #: Most sub-steps per step a run may need ("auto") or ask for (an integer); beyond it a step
@@ -30,8 +30,9 @@ MAX_SUBSTEPS = 1000
 REFERENCE_OVERLAP = 0.01
 
 #: Blow-up bound on speeds: the fastest rod tip, |v| + |omega| l / 2, may not exceed
-#: SPEED_FACTOR * alpha * R_N, where R_N is the colony scale of :func:`colony_scale`. Normal
-#: runs stay below 1.5 alpha R_N (default and dense colonies, N <= 300, docs/model.md).
+#: SPEED_FACTOR * alpha * R_N + v_c, where R_N is the colony scale of :func:`colony_scale`
+#: and v_c = :func:`contact_speed`. Normal runs stay below 1.7 alpha R_N (default and dense
+#: colonies, N <= 300, docs/model.md).
 SPEED_FACTOR = 20.0
 
 #: Blow-up bound on positions: no centre may lie further than SPREAD_FACTOR * R_N from the
@@ -43,6 +44,22 @@ def colony_scale(n: int, split_max: float, diameter: float) -> float:
     """R_N = sqrt(N l_max d / pi) + l_max: the radius of a disc tiled by N rods of the
     largest length l_max = growth.split_max, plus one rod [d]."""
     return math.sqrt(max(int(n), 1) * split_max * diameter / math.pi) + split_max
+
+
+def contact_speed(config) -> float:
+    """v_c = sqrt(0.8 k_n delta_max^(5/2) / m_min): the speed the elastic energy
+    (2/5) k_n delta^(5/2) of the largest overlap the run allows (delta_max = run.max_overlap)
+    gives the lightest daughter. Any speed below it can come from a legal contact."""
+    from .physics import bodies
+
+    p, g = config.physics, config.growth
+    length = max(g.fraction_min * g.split_min, p.diameter)
+    with np.errstate(all="ignore"):
+        m = float(bodies.mass(np.array([length]), p.diameter, p.density)[0])
+        try:
+            return math.sqrt(0.8 * p.stiffness * (config.run.max_overlap * p.diameter) ** 2.5 / m)
+        except (ZeroDivisionError, OverflowError, ValueError):
+            return math.inf
 
 
 def _error(message: str) -> InputError:
@@ -100,7 +117,7 @@ def frame_bounds(n: int, config, reference: tuple[float, float] = (0.0, 0.0)) ->
     cells; ``reference`` (speed, radius) of the starting colony raises them for an imported
     colony that starts larger or faster."""
     scale = colony_scale(n, config.growth.split_max, config.physics.diameter)
-    speed = SPEED_FACTOR * max(config.growth.rate * scale, reference[0])
+    speed = SPEED_FACTOR * max(config.growth.rate * scale, reference[0]) + contact_speed(config)
     spread = SPREAD_FACTOR * max(scale, reference[1])
     return speed, spread
 
@@ -126,9 +143,25 @@ def check_state(pos, vel, omega, length, config, *, reference=(0.0, 0.0), where:
         what = "non-finite positions or velocities"
     elif speed > max_speed:
         what = (f"a rod moves at {speed:.3g} d/sqrt(d/g), above the bound {max_speed:.3g} "
-                f"({SPEED_FACTOR:g} x the growth speed alpha R_N)")
+                f"({SPEED_FACTOR:g} x the growth speed alpha R_N plus the contact speed)")
     elif spread > max_spread:
         what = (f"a rod lies {spread:.3g} d from the colony's centre, beyond the bound {max_spread:.3g} "
                 f"({SPREAD_FACTOR:g} x the colony scale R_N)")
     if what is not None:
         raise BlowUpError(f"blow-up {where}: {what}")
+
+
+def load_config_checked(path=None, overrides: dict | None = None, **kwargs):
+    """:func:`sessile.config.load_config`, but a file that is not UTF-8 text (a binary file,
+    Latin-1, an HDF5 file given by mistake) is an :class:`InputError` naming it."""
+    from pathlib import Path
+
+    from .config import load_config
+
+    if path is not None and Path(path).is_file():
+        try:
+            Path(path).read_bytes().decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise InputError(f"{path}: not a UTF-8 text (TOML) file (byte {exc.start}); "
+                             "give a sessile TOML config") from None
+    return load_config(path, overrides, **kwargs)

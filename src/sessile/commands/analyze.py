@@ -22,7 +22,8 @@ from typing import Optional
 import typer
 from pydantic import ValidationError
 
-from ..config import AnalysisConfig, ConfigError, format_validation_error, load_config
+from ..config import AnalysisConfig, ConfigError, format_validation_error
+from ..checks import load_config_checked
 from ..errors import InputError
 
 __all__ = ["parse_ct", "parse_mappings", "resolve_config", "analyze_file", "register"]
@@ -104,7 +105,7 @@ def resolve_config(config_path: Path | None = None, **flags) -> AnalysisConfig:
     and the given ``flags`` (AnalysisConfig field names; None means not given)."""
     data = {"mappings": list(DEFAULT_MAPPINGS)}
     if config_path is not None:
-        from_file = load_config(config_path).analysis
+        from_file = load_config_checked(config_path).analysis
         data.update(from_file.model_dump(include=from_file.model_fields_set))
     data.update({k: v for k, v in flags.items() if v is not None})
     try:

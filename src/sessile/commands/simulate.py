@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from ..config import load_config
+from ..checks import load_config_checked
 from ..errors import InputError
 
 log = logging.getLogger(__name__)
@@ -85,7 +85,7 @@ def register(app: typer.Typer) -> None:
                 overrides["run"]["substeps"] = substeps if substeps == "auto" else _int_option("--substeps", substeps)
             if until_cells is not None or until_time is not None or steps is not None:
                 overrides["run"].update(until_cells=until_cells, until_time=until_time, max_steps=steps)
-            cfg = load_config(config, overrides, preset=preset)
+            cfg = load_config_checked(config, overrides, preset=preset)
             seed_file = cfg.seed.file if cfg.seed.kind == "file" else None
             check_output(out, overwrite=overwrite, inputs=[config, seed_file])
             if analyze is not None:

@@ -484,9 +484,12 @@ class Trajectory:
         except InputError:
             self._file.close()
             raise
-        except (KeyError, OSError, ValueError, TypeError) as exc:
+        except (KeyError, OSError, ValueError, TypeError, RuntimeError, AttributeError) as exc:
             self._file.close()
-            raise InputError(f"{self.path}: corrupt sessile trajectory ({exc})") from None
+            raise InputError(f"{self.path}: not a valid sessile trajectory ({_short(exc)})") from None
+
+    def _invalid(self, what) -> InputError:
+        return InputError(f"{self.path}: not a valid sessile trajectory ({_short(what)})")
 
     def _load_header(self) -> None:
         f = self._file
@@ -502,6 +505,16 @@ class Trajectory:
         self.diameter = float(self.attrs.get("diameter", 1.0))
         if "frames" not in f:
             raise InputError(f"{self.path}: trajectory has no frame datasets (writer killed before its first frame?)")
+        try:
+            json.loads(self.config_json)
+        except ValueError:
+            raise self._invalid("the config_json attribute is not JSON") from None
+        required = ([f"cells/{n}" for n, *_ in _CELL_FIELDS] + [f"frames/{n}" for n, _ in _FRAME_FIELDS]
+                    + ["frames/committed", "state/json", "extra"]
+                    + [f"{t}/{n}" for t, cols in _TABLES.items() for n, _ in cols])
+        missing = [name for name in required if name not in f]
+        if missing:
+            raise self._invalid(f"missing {missing[0]}")
         self.refresh()
 
     def refresh(self) -> None:
@@ -514,6 +527,10 @@ class Trajectory:
         self._index = {name: f[f"frames/{name}"][:n] for name, _ in _FRAME_FIELDS}
         if any(len(v) != n for v in self._index.values()):
             raise InputError(f"{self.path}: corrupt frame index ({n} frames committed, fewer indexed)")
+        for name in ("n", "cell_offset", "lineage_rows", "division_rows", "state_offset", "state_size"):
+            if n and np.any(self._index[name] < 0):
+                k = int(np.flatnonzero(self._index[name] < 0)[0])
+                raise self._invalid(f"frame {k} has {name} = {int(self._index[name][k])}")
         self.extra_spec = {k: (ds.dtype.str, ds.shape[1:]) for k, ds in f["extra"].items()}
         if n:
             end = int(self._index["cell_offset"][-1] + self._index["n"][-1])
@@ -531,7 +548,10 @@ class Trajectory:
     @property
     def config(self) -> dict:
         """The resolved configuration as a dict (parsed ``config_json``)."""
-        return json.loads(self.config_json)
+        try:
+            return json.loads(self.config_json)
+        except ValueError:
+            raise self._invalid("the config_json attribute is not JSON") from None
 
     @property
     def extra_names(self) -> list[str]:
@@ -554,7 +574,10 @@ class Trajectory:
         k = self._check_index(k)
         rows = self._rows(k)
         f = self._file
-        data = {name: f[f"cells/{name}"][rows] for name, _, _ in _CELL_FIELDS}
+        try:
+            data = {name: f[f"cells/{name}"][rows] for name, _, _ in _CELL_FIELDS}
+        except (KeyError, OSError, RuntimeError, ValueError) as exc:
+            raise self._invalid(f"frame {k}: {exc}") from None
         try:
             colony = Colony(**data, t=float(self._index["t"][k]), step=int(self._index["step"][k]),
                             diameter=self.diameter)
@@ -579,14 +602,23 @@ class Trajectory:
         """The ``state`` dict stored with frame ``k`` ({} if none was given)."""
         k = self._check_index(k)
         start, size = int(self._index["state_offset"][k]), int(self._index["state_size"][k])
-        raw = self._file["state/json"][start:start + size]
-        return json.loads(raw.tobytes().decode()) if size else {}
+        try:
+            raw = self._file["state/json"][start:start + size]
+            return json.loads(raw.tobytes().decode()) if size else {}
+        except (UnicodeDecodeError, ValueError, OSError, RuntimeError) as exc:
+            raise self._invalid(f"the state of frame {k} is not UTF-8 JSON ({type(exc).__name__})") from None
 
     def lineage(self):
         """pandas DataFrame of all cells born up to the last frame: id, parent, birth_time,
         division_time (NaN for cells that have not divided)."""
         import pandas as pd
 
+        try:
+            return self._lineage(pd)
+        except (KeyError, OSError, RuntimeError, ValueError) as exc:
+            raise self._invalid(f"lineage: {exc}") from None
+
+    def _lineage(self, pd):
         f = self._file
         n_lin = int(self._index["lineage_rows"][-1]) if self.n_frames else 0
         n_div = int(self._index["division_rows"][-1]) if self.n_frames else 0
@@ -605,6 +637,12 @@ class Trajectory:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _short(exc, limit: int = 200) -> str:
+    """One line of at most ``limit`` characters of an error message."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def write_colony(path, colony: Colony, *, config_json: str | None = None, source: str | None = None,
