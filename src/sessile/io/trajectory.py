@@ -596,7 +596,10 @@ class Trajectory:
         k = self._check_index(k)
         if name not in self.extra_spec:
             raise InputError(f"extra array {name!r} not in {self.path} (has: {', '.join(self.extra_names) or 'none'})")
-        return self._file[f"extra/{name}"][self._rows(k)]
+        try:
+            return self._file[f"extra/{name}"][self._rows(k)]
+        except (KeyError, OSError, RuntimeError, ValueError) as exc:
+            raise self._invalid(f"extra/{name} of frame {k}: {exc}") from None
 
     def state(self, k: int = -1) -> dict:
         """The ``state`` dict stored with frame ``k`` ({} if none was given)."""
@@ -605,8 +608,10 @@ class Trajectory:
         try:
             raw = self._file["state/json"][start:start + size]
             return json.loads(raw.tobytes().decode()) if size else {}
-        except (UnicodeDecodeError, ValueError, OSError, RuntimeError) as exc:
+        except (UnicodeDecodeError, ValueError) as exc:
             raise self._invalid(f"the state of frame {k} is not UTF-8 JSON ({type(exc).__name__})") from None
+        except (KeyError, OSError, RuntimeError) as exc:
+            raise self._invalid(f"state of frame {k}: {exc}") from None
 
     def lineage(self):
         """pandas DataFrame of all cells born up to the last frame: id, parent, birth_time,
