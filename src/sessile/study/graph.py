@@ -23,7 +23,7 @@ from typing import Callable
 
 from .spec import BUNDLED_K12, StudySpec
 from .store import Store, task_key
-from .tasks import file_digest, run_analyse, run_grow, run_real
+from .tasks import C2_RMAX, file_digest, run_analyse, run_grow, run_real
 
 __all__ = ["Node", "build_graph", "run_graph", "GraphOutcome"]
 
@@ -92,7 +92,8 @@ def build_graph(spec: StudySpec) -> dict[str, Node]:
 
         for g in spec.series_generations:
             opts = {"analysis": "series", "mappings": se.mappings, "ct": se.ct, "repeats": se.repeats,
-                    "colony_level": True, "domain_size_ct": [min(se.ct, key=lambda c: abs(c - 0.96))],
+                    "colony_level": True, "c2_rmax": C2_RMAX,
+                    "domain_size_ct": [min(se.ct, key=lambda c: abs(c - 0.96))],
                     "memberships_ct": (drawn_ct if s == 0 and g in fr.snapshots else [])}
             name = f"series[{s},{g:g}]"
             nodes[name] = Node(name, "analyse", (f"grow[{s}]",),
@@ -122,7 +123,7 @@ def build_graph(spec: StudySpec) -> dict[str, Node]:
             file, digest = str(p.resolve()), file_digest(p)
         params = {"label": label, "file": file, "digest": digest, "frame": r.frame, "importer": r.importer,
                   "diameter_px": r.diameter_px, "common": common,
-                  "opts": {**match_opts, "mappings": sw.mappings, "colony_level": True,
+                  "opts": {**match_opts, "mappings": sw.mappings, "colony_level": True, "c2_rmax": C2_RMAX,
                            "domain_size_mappings": ["linear"]}}
         nodes[f"real[{label}]"] = Node(f"real[{label}]", "real", (), lambda recs, p=params: p, run_real)
         for s in range(spec.ensemble.colonies):

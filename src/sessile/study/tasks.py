@@ -33,6 +33,12 @@ __all__ = ["run_grow", "run_analyse", "run_real", "analyse_snapshot", "downsampl
 #: Consensus matrices are stored averaged down to at most this many rows and columns.
 CONSENSUS_SIZE = 400
 
+#: C2(r) of the study reaches out to min(R - margin, C2_RMAX) [d] (R: the colony's
+#: enclosing radius), beyond the pipeline's default (the margin, 2 <l_split>), so that
+#: the first zero crossing stays inside the range as the features grow (Fig 5.12).
+C2_RMAX = 30.0
+C2_WIDTH = 0.5
+
 #: Contacts with c = |u_i . u_j| above this are "more parallel than perpendicular".
 PARALLEL = 1.0 / math.sqrt(2.0)
 
@@ -114,7 +120,8 @@ def analyse_snapshot(colony: Colony, meta: dict, common: dict, opts: dict) -> di
     ``meta``: source ("sim"/"real"), colony (index or label), frame, rate alpha (sim);
     ``common``: contact_distance, algorithm, bulk_margin, seed, edge_width;
     ``opts``: analysis ("series"/"sweep"/"match"), mappings, ct, repeats, and the
-    optional products: colony_level (frames, profiles, distributions), domain_size_ct
+    optional products: colony_level (frames, profiles, distributions; C2 out to
+    ``c2_rmax`` [d] when given), domain_size_ct
     (and domain_size_mappings, default all),
     resample_n and resample_ct, nmi, consensus_ct, memberships_ct.
     """
@@ -122,7 +129,7 @@ def analyse_snapshot(colony: Colony, meta: dict, common: dict, opts: dict) -> di
     from ..analysis.pipeline import analyze_colony
     from ..analysis.resampling import resampled_network_test
     from ..analysis.similarity import consensus_matrix, consensus_order, nmi
-    from ..analysis.structure import cell_area, centre_of_mass
+    from ..analysis.structure import cell_area, centre_of_mass, polar_pair_correlation
 
     cfg = _analysis_config(common, opts)
     result = analyze_colony(colony, cfg)
@@ -173,6 +180,12 @@ def analyse_snapshot(colony: Colony, meta: dict, common: dict, opts: dict) -> di
         valid = r > 0
         bulk = m.contacts.bulk & valid
         edge = (to_edge < common["edge_width"]) & valid
+        rmax = opts.get("c2_rmax")
+        p = m.pair_correlation
+        if rmax:
+            reach = max(m.margin, min(circle.radius - m.margin, float(rmax)))
+            p = polar_pair_correlation(colony, bins=np.arange(0.0, reach + C2_WIDTH / 2, C2_WIDTH), margin=m.margin)
+        row["C2_zero_crossing"] = p.zero_crossing
         frame_row = {**keys, **{k: row[k] for k in ("n_contacts", "contact_number_mean", "n_bulk",
                                                     "bulk_contact_number_mean", "contact_angle_mean", "S",
                                                     "C2_zero_crossing", "packing_fraction_mean",
@@ -185,7 +198,6 @@ def analyse_snapshot(colony: Colony, meta: dict, common: dict, opts: dict) -> di
         prof = []
         g = m.radial_distribution
         prof.append(_profile(keys, "g", g.r, g.g, np.full(g.r.shape, np.nan)))
-        p = m.pair_correlation
         prof.append(_profile(keys, "C2", p.r, p.c2, p.count))
         prof.append(_profile(keys, "S_r", m.radial_order.r, m.radial_order.value, m.radial_order.count))
         prof.append(_profile(keys, "eta", m.radial_packing.r, m.radial_packing.value, m.radial_packing.count))
