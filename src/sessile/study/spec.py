@@ -151,27 +151,22 @@ class FramesSpec(_Section):
         return self
 
 
-class SweepSpec(_Section):
-    """The c_t sweep at the sweep generations (Figs 5.8-5.11, 5.9, §5.6)."""
+class _Detection(_Section):
+    """Mappings x c_t x repeats of one kind of analysis (validators shared by sweep and series)."""
 
     mappings: list[str] = Field(["heaviside", "signum", "linear"], description="contact-angle mappings")
-    ct: list[float] = Field(_SWEEP_CT, description="threshold contact angles, a list or 'start:stop:step'")
-    repeats: int = Field(10, ge=1, le=1000, description="community-detection repeats per mapping and c_t")
-    resamples: int = Field(10, ge=0, le=1000, description="angle permutations of the resampled-network test (§5.6)")
-    resample_ct: list[float] = Field([0.81, 0.96], description="c_t values of the resampled-network test")
-    consensus_ct: float = Field(0.81, ge=0, le=1, description="c_t of the consensus matrices (Fig 5.9)")
 
-    @field_validator("ct", "resample_ct", mode="before")
+    @field_validator("ct", "resample_ct", mode="before", check_fields=False)
     @classmethod
     def _parse(cls, v):
         return _parse_ct(v)
 
-    @field_validator("ct")
+    @field_validator("ct", check_fields=False)
     @classmethod
     def _ct(cls, v):
         return _check_ct(v)
 
-    @field_validator("resample_ct")
+    @field_validator("resample_ct", check_fields=False)
     @classmethod
     def _rct(cls, v):
         return _check_ct(v) if v else []
@@ -182,27 +177,21 @@ class SweepSpec(_Section):
         return _check_mappings(v)
 
 
-class SeriesSpec(_Section):
+class SweepSpec(_Detection):
+    """The c_t sweep at the sweep generations (Figs 5.8-5.11, 5.9, §5.6)."""
+
+    ct: list[float] = Field(_SWEEP_CT, description="threshold contact angles, a list or 'start:stop:step'")
+    repeats: int = Field(10, ge=1, le=1000, description="community-detection repeats per mapping and c_t")
+    resamples: int = Field(10, ge=0, le=1000, description="angle permutations of the resampled-network test (§5.6)")
+    resample_ct: list[float] = Field([0.81, 0.96], description="c_t values of the resampled-network test")
+    consensus_ct: float = Field(0.81, ge=0, le=1, description="c_t of the consensus matrices (Fig 5.9)")
+
+
+class SeriesSpec(_Detection):
     """The analysis of every frame of the time series (Figs 5.2-5.6, 5.12-5.14)."""
 
-    mappings: list[str] = Field(["heaviside", "signum", "linear"], description="contact-angle mappings")
     ct: list[float] = Field([0.56, 0.81, 0.86, 0.96], description="threshold contact angles")
     repeats: int = Field(3, ge=1, le=1000, description="community-detection repeats")
-
-    @field_validator("ct", mode="before")
-    @classmethod
-    def _parse(cls, v):
-        return _parse_ct(v)
-
-    @field_validator("ct")
-    @classmethod
-    def _ct(cls, v):
-        return _check_ct(v)
-
-    @field_validator("mappings")
-    @classmethod
-    def _maps(cls, v):
-        return _check_mappings(v)
 
 
 class RealSpec(_Section):
