@@ -129,9 +129,17 @@ def test_aggregates_match_direct_computation(tiny):
         path = out / "tasks" / "grow" / f"{key}.h5"
         with Trajectory(path) as traj:
             info = traj.frames_info()
+            lineage = traj.lineage()
         growth = tables["growth"][tables["growth"].colony.astype(int) == s]
-        assert list(growth.N) == [f["n"] for f in info]
-        np.testing.assert_allclose(growth.generation, [f["t"] * alpha / math.log(2) for f in info])
+        np.testing.assert_allclose(growth.generation, growth.t * alpha / math.log(2))
+        assert np.all(np.diff(growth.generation) > 0) and growth.generation.max() == pytest.approx(6.0)
+        # N(t) against a direct count over the lineage, and against the frames at frame times
+        for t, n in zip(growth.t, growth.N):
+            alive = (lineage.birth_time <= t) & ~(lineage.division_time <= t)
+            assert n == int(alive.sum())
+        for f in info:
+            at = growth[np.isclose(growth.t, f["t"], rtol=0, atol=1e-9)]
+            assert list(at.N) == [f["n"]]
         frames = tables["frames"][(tables["frames"].source == "sim") & (tables["frames"].colony.astype(str) == str(s))]
         assert sorted(frames.generation.round(6)) == [5.0, 5.5, 6.0]
         for _, row in frames.iterrows():
@@ -156,8 +164,10 @@ def test_aggregates_match_direct_computation(tiny):
     m = tables["matches"]
     real_n = int(tables["reals"].N.iloc[0])
     for _, row in m.iterrows():
-        g = tables["growth"][tables["growth"].colony.astype(int) == int(row.colony)]
-        assert abs(row.N_sim - real_n) == (g.N - real_n).abs().min()
+        key = col.key[col.colony.astype(int) == int(row.colony)].iloc[0]
+        with Trajectory(out / "tasks" / "grow" / f"{key}.h5") as traj:
+            sizes = np.array([f["n"] for f in traj.frames_info()])
+        assert abs(row.N_sim - real_n) == np.abs(sizes - real_n).min()
     # the NMI table: Heaviside repeats are identical
     nmi = tables["nmi"]
     assert (nmi[(nmi.mapping_a == "heaviside") & (nmi.mapping_b == "heaviside")].value == 1.0).all()

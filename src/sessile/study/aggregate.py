@@ -32,8 +32,10 @@ def collect_tables(nodes: dict, outcome, store: Store) -> tuple[dict[str, pd.Dat
             colonies.append({"colony": rec["colony"], "seed": rec["seed"], "key": rec["key"],
                              "frames": len(rec["frames"]), "N_final": rec["frames"][-1]["N"],
                              "t_final": rec["frames"][-1]["t"], "mean_substeps": rec.get("mean_substeps")})
-            growth.extend({"colony": rec["colony"], "frame": f["frame"], "t": f["t"], "generation": f["generation"],
-                           "N": f["N"]} for f in rec["frames"])
+            rate = nodes[name].rate
+            growth.append(pd.DataFrame({"colony": rec["colony"], "t": rec["growth"]["t"],
+                                        "generation": np.asarray(rec["growth"]["t"]) * rate / np.log(2),
+                                        "N": rec["growth"]["N"]}))
             continue
         if node.kind == "real":
             parts["reals"].append(pd.DataFrame([{"real": rec["label"], "N": rec["N"], "key": rec["key"]}]))
@@ -51,7 +53,7 @@ def collect_tables(nodes: dict, outcome, store: Store) -> tuple[dict[str, pd.Dat
         consensus.update(payload["consensus"])
     tables = {name: (pd.concat(dfs, ignore_index=True) if dfs else pd.DataFrame()) for name, dfs in parts.items()}
     tables["colonies"] = pd.DataFrame(colonies)
-    tables["growth"] = pd.DataFrame(growth)
+    tables["growth"] = pd.concat(growth, ignore_index=True) if growth else pd.DataFrame()
     for name, df in tables.items():
         sort = [c for c in ("source", "colony", "frame", "analysis", "mapping", "ct", "repeat", "quantity")
                 if c in df.columns]
@@ -97,7 +99,8 @@ def read_tables(out_dir) -> tuple[dict[str, pd.DataFrame], dict[str, np.ndarray]
     for name in TABLES + EXTRA_TABLES:
         path = folder / f"{name}.csv"
         try:
-            tables[name] = pd.read_csv(path)
+            # colony holds indices and real labels: read it as text, as claims and figures compare it
+            tables[name] = pd.read_csv(path, dtype={"colony": str, "real": str}, low_memory=False)
         except FileNotFoundError:
             raise InputError(f"{path}: missing; run the study again (without --redraw)") from None
         except pd.errors.EmptyDataError:

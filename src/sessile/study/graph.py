@@ -42,6 +42,7 @@ class Node:
     deps: tuple[str, ...]
     make: Callable[[dict], dict]
     fn: Callable
+    rate: float | None = None  # growth rate alpha of a grow node [(g/d)^(1/2)]
 
 
 @dataclass
@@ -82,8 +83,8 @@ def build_graph(spec: StudySpec) -> dict[str, Node]:
 
     for s in range(spec.ensemble.colonies):
         run = cfg.run.model_copy(update={"seed": spec.ensemble.seed + s})
-        grow_params = {"colony": s, "config": cfg.model_copy(update={"run": run}).to_json()}
-        nodes[f"grow[{s}]"] = Node(f"grow[{s}]", "grow", (), lambda recs, p=grow_params: p, run_grow)
+        grow_params = {"colony": s, "config": cfg.model_copy(update={"run": run}).to_json(), "schema": 2}
+        nodes[f"grow[{s}]"] = Node(f"grow[{s}]", "grow", (), lambda recs, p=grow_params: p, run_grow, rate=rate)
 
         def analyse_params(recs, s=s, g=None, opts=None):
             grow = recs[f"grow[{s}]"]

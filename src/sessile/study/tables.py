@@ -21,7 +21,8 @@ Tables
 colonies
     One row per simulated colony: colony, seed, frames, N_final, t_final.
 growth
-    One row per trajectory frame of every simulated colony (Fig 5.2): colony, frame, t,
+    N(t) of every simulated colony every 0.05 generation, from its lineage (cells born
+    by t minus cells divided by t), for the growth synchrony of Fig 5.2: colony, t,
     generation, N.
 frames
     One row per analysed frame (simulated frames of the time series, and real colonies),

@@ -39,6 +39,9 @@ CONSENSUS_SIZE = 400
 C2_RMAX = 30.0
 C2_WIDTH = 0.5
 
+#: Generations between the samples of N(t) in the growth table (Fig 5.2).
+GROWTH_STEP = 0.05
+
 #: Contacts with c = |u_i . u_j| above this are "more parallel than perpendicular".
 PARALLEL = 1.0 / math.sqrt(2.0)
 
@@ -75,11 +78,23 @@ def run_grow(root: str, key: str, params: dict) -> dict:
         sim.run(until_time=cfg.run.until_time, progress=False)
     with Trajectory(final) as traj:
         info = traj.frames_info()
+        lineage = traj.lineage()
     rate = cfg.growth.rate
+    # N(t) between frames (Fig 5.2) from the lineage: cells born by t minus cells divided
+    # by t, on a grid of whole steps (t = step * dt, as the simulation computes it, so a
+    # division at a grid time is counted exactly)
+    every = max(1, round(GROWTH_STEP * math.log(2) / rate / cfg.run.dt))
+    steps = np.arange(0, sim.step + 1, every)
+    t = steps * cfg.run.dt
+    born = np.sort(lineage["birth_time"].to_numpy(float))
+    died = np.sort(lineage["division_time"].to_numpy(float))
+    died = died[np.isfinite(died)]
+    n_t = np.searchsorted(born, t, side="right") - np.searchsorted(died, t, side="right")
     record = {
         "kind": "grow", "key": key, "colony": params["colony"], "seed": cfg.run.seed,
         "frames": [{"frame": f["index"], "t": f["t"], "generation": f["t"] * rate / math.log(2), "N": f["n"]}
                    for f in info],
+        "growth": {"t": t.tolist(), "N": n_t.astype(int).tolist()},
         "seconds": time.perf_counter() - start, "mean_substeps": sim.mean_substeps,
     }
     store.write_record("grow", key, record)
