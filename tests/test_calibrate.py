@@ -183,3 +183,30 @@ def test_parameter_recovery_of_drag_and_split_mean(tmp_path):
     print(f"recovered {got} at distance {res.best['distance']:.3g} (truth {TRUTH})")
     assert abs(got["growth.split_mean"] - 4.6) < 0.25, got
     assert abs(math.log(got["physics.drag"] / 3.0)) < 0.5, got
+
+
+def test_internal_errors_are_not_stored_as_failed_trials(tmp_path, real_small, monkeypatch):
+    """A worker that raises (a bug, a lost worker) is not the candidate's fault: the trial is
+    not stored, so running the command again retries it instead of reusing a failure."""
+    import contextlib
+    from concurrent.futures import ThreadPoolExecutor
+
+    import sessile.calibrate.search as search
+    import sessile.study.executor as executor
+
+    path, _ = real_small
+
+    def broken(*args, **kwargs):
+        raise AttributeError("simulated internal error")
+
+    @contextlib.contextmanager
+    def threads(workers=None, scheduler=None):
+        with ThreadPoolExecutor(max_workers=1) as ex:
+            yield ex
+
+    monkeypatch.setattr(executor, "open_executor", threads)
+    monkeypatch.setattr(search, "simulate_statistics", broken)
+    out = tmp_path / "broken"
+    res = calibrate([path], "drag", out, base=preset_config("thesis"), budget=2, seeds=1, workers=1, progress=False)
+    assert res.best is None and all("simulated internal error" in t["error"] for t in res.trials)
+    assert not list((out / "trials").glob("*.json"))

@@ -437,7 +437,12 @@ def calibrate(reals, fit, out_dir, *, base: Config | None = None, budget: int = 
 
             def finish(number: int, record: dict) -> None:
                 record["distance"] = _trial_distance(record, reals_t, names)
-                store.put(record)
+                if record.get("transient"):
+                    # not the candidate's fault (a worker died or the code raised): not
+                    # stored, so that running the command again retries it
+                    log.error("trial %d: %s (not stored; it is retried on the next run)", number, record["error"])
+                else:
+                    store.put(record)
                 ok = record["state"] == "ok" and math.isfinite(record["distance"])
                 if ok:
                     study.tell(number, record["distance"])
@@ -475,7 +480,8 @@ def calibrate(reals, fit, out_dir, *, base: Config | None = None, budget: int = 
                         try:
                             res = fut.result()
                         except Exception as exc:  # a worker died: a failed simulation, not a crash
-                            res = {"state": "fail", "seed": -1, "error": f"{type(exc).__name__}: {exc}"}
+                            res = {"state": "fail", "seed": -1, "error": f"{type(exc).__name__}: {exc}",
+                                   "transient": True}
                         simulated += 1
                         bar.update(1)
                         fl = flights[number]
@@ -488,6 +494,7 @@ def calibrate(reals, fit, out_dir, *, base: Config | None = None, budget: int = 
                             rec["state"] = "fail" if failed else "ok"
                             if failed:
                                 rec["error"] = failed[0]["error"]
+                                rec["transient"] = any(r.get("transient") for r in failed)
                                 rec["seeds_results"] = []
                             else:
                                 rec["substeps"] = float(np.mean([r["substeps"] for r in results]))
