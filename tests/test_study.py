@@ -221,7 +221,7 @@ def test_failed_task_is_reported_and_others_go_on(tmp_path):
     text = TINY.replace('[model.physics]\ndrag = 2.0', '[model.physics]\ndrag = 2.0\n[model.run]\ndt = 0.05\nsubsteps = 1')
     res = _cli("study", _write(tmp_path, text), "--out", tmp_path / "out", "--workers", "2", "--no-pdf", "-q")
     assert res.returncode == 1, res.stderr
-    assert "task grow[0]" in res.stderr and "BlowUpError" in res.stderr
+    assert "task grow[0] (key " in res.stderr and "BlowUpError" in res.stderr
     assert "Traceback" not in res.stderr
     assert (tmp_path / "out" / "tasks" / "real").is_dir()  # the real colony was still analysed
 

@@ -57,7 +57,8 @@ def register(app: typer.Typer) -> None:
                    f"{t.get('wall', 0):.1f} s. Report: {out / 'report.html'}")
         if result.failed:
             for name, msg in result.failed.items():
-                typer.echo(f"sessile: error: task {name}: {msg}", err=True)
+                key = result.keys.get(name)
+                typer.echo(f"sessile: error: task {name}{f' (key {key})' if key else ''}: {msg}", err=True)
             typer.echo(f"sessile: error: {len(result.failed)} task(s) failed; the others were kept. "
                        f"Fix the cause and run the same command again to finish.", err=True)
             raise typer.Exit(1)

@@ -38,11 +38,12 @@ log = logging.getLogger(__name__)
 @dataclass
 class StudyRun:
     """The outcome of :meth:`Study.run`: computed and cached task names, failures
-    ({task: one-line error}), timings [s] and the paths written."""
+    ({task: one-line error}), task keys ({task: key}), timings [s] and the paths written."""
 
     computed: list = field(default_factory=list)
     cached: list = field(default_factory=list)
     failed: dict = field(default_factory=dict)
+    keys: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
     products_cached: bool = False
     paths: dict = field(default_factory=dict)
@@ -99,6 +100,7 @@ class Study:
                 outcome = run_graph(nodes, store, executor, progress=progress)
             result.timings["tasks_wall"] = time.perf_counter() - t0
             result.computed, result.cached, result.failed = outcome.computed, outcome.cached, outcome.failed
+            result.keys = outcome.keys
             _task_timings(nodes, outcome, result.timings)
 
             products_key = task_key("products", {"tasks": sorted(outcome.keys.values()),
