@@ -258,6 +258,7 @@ def test_print_default_round_trips(tmp_path):
     spec = load_study(path)
     assert spec.frames.generations == [7.0, 9.0, 11.0] and spec.ensemble.colonies >= 3
     assert [r.frame for r in spec.real] == [88, 89]
+    assert _cli("config", "default", "--study").stdout == res.stdout
     quick = _cli("study", "--print-default", "--quick")
     assert load_study(_write(tmp_path, quick.stdout, "q.toml")).until_generation == 9.0
 

@@ -1,4 +1,4 @@
-"""``sessile config schema`` and ``sessile config default [--preset NAME]``."""
+"""``sessile config schema`` and ``sessile config default [--preset NAME | --study]``."""
 from __future__ import annotations
 
 import json
@@ -20,8 +20,14 @@ def register(app: typer.Typer) -> None:
     def default(
         preset: str = typer.Option("default", "--preset",
                                    help="'default' (fitted to the K-12 colony) or 'thesis' (literal §2.3)"),
+        study: bool = typer.Option(False, "--study", help="print the default study file instead (sessile study)"),
     ) -> None:
         """Print the configuration of a preset as TOML (default: the fitted default)."""
+        if study:
+            from ..study.spec import default_study_toml
+
+            typer.echo(default_study_toml(), nl=False)
+            return
         typer.echo(dump_toml(preset_config(preset)), nl=False)
 
     app.add_typer(group, name="config")
