@@ -1,17 +1,30 @@
-"""Engine benchmarks: particle-steps per second, list/force split, and growth wall time.
+"""Engine benchmarks: particle-steps per second, list/force split, growth, contention.
 
-    python benchmarks/bench_engine.py              # full sizes (1e3, 1e4, 1e5), 1 and 2 threads
+    python benchmarks/bench_engine.py              # full sizes (1e3, 1e4, 1e5), 1 and 2 threads, growth
     python benchmarks/bench_engine.py --smoke      # tiny sizes, seconds (run in CI by the tests)
-    python benchmarks/bench_engine.py --grow 10000 100000
+    python benchmarks/bench_engine.py --sizes 100000 --grow 100000   # the issue-8 comparison
+    python benchmarks/bench_engine.py --sizes --grow 10000 --contended   # idle vs one busy competitor
+    python benchmarks/bench_engine.py --backend cuda --sizes 10000 100000 1000000 --grow 1000000
 
 Dense colonies for the step benchmark are packed patches of aligned, touching rods
 (:func:`sessile.analysis.synthetic.planted_domains`), relaxed for a few steps; the
 step loop then runs the full engine (growth, forces, list upkeep, divisions).
+
+The growth benchmark grows 2 -> N cells with the chosen preset and reports particle-steps/s
+both per step of tau (``particle_steps_per_s``) and per sub-step (``..._substeps``, the
+figure comparable with the step benchmark at one sub-step), the share of the wall time in
+drift, list upkeep, forces, division and the scheduled re-sorts, and the mean sub-step
+count. Kernel loading (and a first compilation) happens before any timer starts.
+
+``--contended`` starts one busy-loop competitor process (bounded: it exits after
+``--competitor-s`` seconds at most, and is killed when the benchmark ends) and reports the
+growth run idle and under that load, for the default thread count and for one thread.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing as mp
 import platform
 import time
 
@@ -32,17 +45,26 @@ def dense_colony(n_cells: int, seed: int = 0, rate: float = 2 * np.log(2)):
     return Colony(x=c.x, u=c.u, length=c.length, v=v)  # l_split drawn by the simulation
 
 
-def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto", preset: str = "default") -> dict:
-    numba.set_num_threads(threads)
-    cfg = load_config(overrides={"run": {"threads": threads, "substeps": substeps}}, preset=preset)
+def _config(threads, preset, backend, **run):
+    over = {"run": {"backend": backend, **run}}
+    if threads:
+        over["run"]["threads"] = threads
+    return load_config(overrides=over, preset=preset)
+
+
+def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto", preset: str = "default",
+                backend: str = "cpu") -> dict:
+    cfg = _config(threads, preset, backend, substeps=substeps)
     sim = Simulation(cfg, colony=dense_colony(n_cells))
     sim.run(steps=20, progress=False)  # relax and warm up
     n0 = sim.n
+    b, s = sim.backend, sim.state
+    before = b.counters(s)
     t0 = time.perf_counter()
     sim.run(steps=steps, progress=False)
     wall = time.perf_counter() - t0
+    after = b.counters(s)
     # split: time one list build and one force evaluation on the final state
-    s, b = sim.state, sim.backend
     reps = 5
     t1 = time.perf_counter()
     for _ in range(reps):
@@ -53,25 +75,65 @@ def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto", preset:
         b.compute_forces(s)
     t_force = (time.perf_counter() - t1) / reps
     return {
-        "cells": int(n0), "threads": threads, "steps": steps, "wall_s": round(wall, 4),
+        "cells": int(n0), "threads": numba.get_num_threads(), "steps": steps, "wall_s": round(wall, 4),
         "particle_steps_per_s": sim.particle_steps / wall,
-        "rebuilds_per_step": b.rebuilds / max(sim.step, 1), "mean_substeps": round(sim.mean_substeps, 3),
+        "rebuilds_per_step": (after["rebuilds"] - before["rebuilds"]) / steps,
+        "mean_substeps": round(sim.mean_substeps, 3),
         "list_build_ms": 1e3 * t_list, "force_eval_ms": 1e3 * t_force,
-        "mean_neighbours": float(s.nbr_count[: s.n].mean()),
+        "mean_neighbours": after["mean_neighbours"],
     }
 
 
-def bench_grow(n_cells: int, threads: int | None = None, preset: str = "default") -> dict:
-    if threads:
-        numba.set_num_threads(threads)
-    cfg = load_config(overrides={"run": {"threads": threads}} if threads else None, preset=preset)
-    sim = Simulation(cfg)
+def bench_grow(n_cells: int, threads: int | None = None, preset: str = "default", backend: str = "cpu",
+               seed: int | None = None) -> dict:
+    extra = {} if seed is None else {"seed": seed}
+    sim = Simulation(_config(threads, preset, backend, **extra))
+    timings = sim.backend.profile(sim.state) if hasattr(sim.backend, "profile") else None
     t0 = time.perf_counter()
     sim.run(until_cells=n_cells, progress=False)
     wall = time.perf_counter() - t0
-    return {"target": n_cells, "cells": sim.n, "t": round(sim.t, 4), "steps": sim.step, "wall_s": round(wall, 3),
-            "particle_steps": sim.particle_steps, "particle_steps_per_s": sim.particle_steps / wall,
-            "mean_substeps": round(sim.mean_substeps, 3), "threads": numba.get_num_threads()}
+    out = {"target": n_cells, "cells": sim.n, "t": round(sim.t, 4), "steps": sim.step, "wall_s": round(wall, 3),
+           "particle_steps": sim.particle_steps, "particle_steps_per_s": sim.particle_steps / wall,
+           "particle_substeps_per_s": sim.particle_substeps / wall,
+           "mean_substeps": round(sim.mean_substeps, 3), "threads": numba.get_num_threads()}
+    if timings is not None:
+        total = max(wall, 1e-12)
+        out["share"] = {k: round(v / total, 3) for k, v in timings.items()}
+        out["share"]["other"] = round(1.0 - sum(timings.values()) / total, 3)
+    counters = sim.backend.counters(sim.state)
+    out["rebuilds"], out["refreshes"] = counters["rebuilds"], counters["refreshes"]
+    return out
+
+
+def _busy(seconds: float) -> None:  # the competitor: one core of pure-Python work
+    end = time.monotonic() + seconds
+    x = 0
+    while time.monotonic() < end:
+        x += 1
+
+
+def bench_contended(n_cells: int, preset: str, repeats: int, competitor_s: float, threads=None) -> list[dict]:
+    """Growth 2 -> n_cells idle and with one busy competitor, default threads and 1 thread."""
+    rows = []
+    for load in (False, True):
+        proc = None
+        if load:
+            proc = mp.get_context("spawn").Process(target=_busy, args=(competitor_s,), daemon=True)
+            proc.start()
+            time.sleep(0.5)
+        try:
+            for th in (threads, 1):
+                for r in range(repeats):
+                    g = bench_grow(n_cells, th, preset)
+                    rows.append({"bench": "contended", "competitor": load, "repeat": r, "threads": g["threads"],
+                                 "wall_s": g["wall_s"], "particle_steps_per_s": g["particle_steps_per_s"],
+                                 "cells": g["cells"]})
+                    print(json.dumps(rows[-1]), flush=True)
+        finally:
+            if proc is not None:
+                proc.terminate()
+                proc.join()
+    return rows
 
 
 def main(argv=None) -> list[dict]:
@@ -84,6 +146,11 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--substeps", default="1",
                     help="sub-steps for the step benchmark: 1 (default, cost of one step of dt) or 'auto'")
     ap.add_argument("--preset", default="default", help="config preset: default (fitted) or thesis (§2.3)")
+    ap.add_argument("--backend", default="cpu", help="cpu, cuda or auto")
+    ap.add_argument("--contended", action="store_true",
+                    help="growth to the first --grow target idle and with one busy competitor process")
+    ap.add_argument("--repeats", type=int, default=3, help="repeats of each --contended run")
+    ap.add_argument("--competitor-s", type=float, default=600.0, help="upper bound on the competitor's life [s]")
     args = ap.parse_args(argv)
     if args.smoke:
         sizes, threads, grow = [200], [1], [200]
@@ -91,19 +158,21 @@ def main(argv=None) -> list[dict]:
         sizes, threads = args.sizes, args.threads
         grow = args.grow if args.grow is not None else [10_000, 100_000]
     print(f"# {platform.processor() or platform.machine()}, {numba.config.NUMBA_NUM_THREADS} hardware threads, "
-          f"numba {numba.__version__}")
+          f"numba {numba.__version__}, backend {args.backend}")
     results = []
+    if args.contended:
+        return bench_contended(grow[0] if grow else 10_000, args.preset, args.repeats, args.competitor_s)
     for n in sizes:
         for th in threads:
             steps = args.steps or (20 if args.smoke else 200)  # the colony grows ~30 % in 200 steps
             r = bench_steps(n, th, steps, args.substeps if args.substeps == "auto" else int(args.substeps),
-                            preset=args.preset)
-            results.append({"bench": "steps", "preset": args.preset, **r})
-            print(json.dumps(results[-1]))
+                            preset=args.preset, backend=args.backend)
+            results.append({"bench": "steps", "preset": args.preset, "backend": args.backend, **r})
+            print(json.dumps(results[-1]), flush=True)
     for n in grow:
-        r = bench_grow(n, preset=args.preset)
-        results.append({"bench": "grow", "preset": args.preset, **r})
-        print(json.dumps(results[-1]))
+        r = bench_grow(n, preset=args.preset, backend=args.backend)
+        results.append({"bench": "grow", "preset": args.preset, "backend": args.backend, **r})
+        print(json.dumps(results[-1]), flush=True)
     return results
 
 

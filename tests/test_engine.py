@@ -20,16 +20,22 @@ def _sim(colony, **overrides):
 
 
 def _kinetic(sim):
-    s, n = sim.state, sim.state.n
+    s, n = sim.state.rods, sim.state.n
     return 0.5 * (s.mass[:n] * (s.vel[:n] ** 2).sum(1)).sum() + 0.5 * (s.inertia[:n] * s.omega[:n] ** 2).sum()
 
 
 def _list_pairs(state):
     pairs = set()
+    nl = state.nlist
     for i in range(state.n):
-        for j in state.nbr[i, : state.nbr_count[i]]:
+        for j in nl.nbr[i, : nl.count[i]]:
             pairs.add((min(i, int(j)), max(i, int(j))))
     return pairs
+
+
+def _contacts(state):
+    s, n = state.rods, state.n
+    return brute_force_pairs(s.pos[:n], s.axis[:n], s.half[:n], 1.0)
 
 
 def test_forces_obey_newtons_third_law():
@@ -40,7 +46,7 @@ def test_forces_obey_newtons_third_law():
     sim = _sim(Colony(x=x, u=u, length=length, v=v, omega=omega), physics={"drag": 0.0})
     max_overlap, _ = sim.backend.compute_forces(sim.state)
     assert max_overlap > 0.1  # plenty of contacts
-    s, n = sim.state, sim.state.n
+    s, n = sim.state.rods, sim.state.n
     f, tq, pos = s.force[:n], s.torque[:n], s.pos[:n]
     scale = np.abs(f).max()
     assert np.abs(f.sum(axis=0)).max() < 1e-12 * scale * n
@@ -52,10 +58,10 @@ def test_neighbour_list_equals_brute_force_on_dense_configuration():
     rng = np.random.default_rng(7)
     x, u, length = dense_random_rods(600, rng, density=0.45)
     sim = _sim(Colony(x=x, u=u, length=length))
-    s = sim.state
+    s, n = sim.state.rods, sim.state.n
     cutoff = 1.0 + sim.config.run.skin
-    expected = brute_force_pairs(s.pos[: s.n], s.axis[: s.n], s.half[: s.n], cutoff)
-    assert _list_pairs(s) == expected
+    expected = brute_force_pairs(s.pos[:n], s.axis[:n], s.half[:n], cutoff)
+    assert _list_pairs(sim.state) == expected
     assert len(expected) > 600
 
 
@@ -64,18 +70,16 @@ def test_verlet_list_never_misses_a_contact_while_growing_and_dividing():
     cfg = load_config(preset="thesis", overrides={"run": {"seed": 5}})
     sim = Simulation(cfg)
     sim.run(until_cells=60, progress=False)
-    rebuilds = sim.backend.rebuilds
+    rebuilds = sim.state.nlist.rebuilds
     for _ in range(400):
         sim._advance()
-        s = sim.state
-        contacts = brute_force_pairs(s.pos[: s.n], s.axis[: s.n], s.half[: s.n], 1.0)
-        assert contacts <= _list_pairs(s)
-    assert sim.n > 60 and sim.backend.rebuilds > rebuilds  # divisions and rebuilds happened
+        assert _contacts(sim.state) <= _list_pairs(sim.state)
+    assert sim.n > 60 and sim.state.nlist.rebuilds > rebuilds  # divisions and rebuilds happened
 
 
 def _mechanical_energy(sim):
     """Kinetic energy plus the Hertz elastic energy (2/5) k delta^(5/2) of the one contact."""
-    s = sim.state
+    s = sim.state.rods
     d = segment_distance_2d(*s.pos[0], *s.axis[0], s.half[0], *s.pos[1], *s.axis[1], s.half[1])
     overlap = max(0.0, 1.0 - d)
     return _kinetic(sim) + 0.4 * sim.config.physics.stiffness * overlap ** 2.5
@@ -98,7 +102,7 @@ def test_head_on_collision_loses_kinetic_energy_and_never_gains_it():
     assert ks.min() < 0.1 * k0  # the rods did collide (energy went into the spring)
     assert ks.max() < k0
     assert ks[-1] < 0.99 * k0
-    v = sim.state.vel[:2]
+    v = sim.state.rods.vel[:2]
     assert v[0, 0] < 0 < v[1, 0]  # they bounced back
 
 
@@ -205,7 +209,7 @@ def test_free_rotation_keeps_the_axis_on_theta():
     sim = _sim(col, physics={"drag": 0.0})
     for _ in range(3000):
         sim._advance()
-    s = sim.state
+    s = sim.state.rods
     th = s.theta[:2]
     np.testing.assert_allclose(th, [5.0 * 3.0, np.pi / 2 + 80.0 * 3.0], rtol=1e-12)
     np.testing.assert_allclose(s.axis[:2], np.column_stack([np.cos(th), np.sin(th)]), atol=1e-11)
@@ -217,8 +221,9 @@ def test_serial_twins_do_not_share_a_cache_key_with_the_parallel_kernels():
     # kernels load the serial build (a silent 2x slowdown on two cores)
     from sessile.engine.cpu import kernels, neighbours
 
-    for module, name in ((kernels, "drift"), (kernels, "forces"), (neighbours, "build_neighbours")):
-        parallel, serial = getattr(module, name), getattr(module, name + "_serial")
+    for module, name in ((kernels, "_drift_parallel"), (kernels, "_forces_parallel"),
+                         (neighbours, "_build_parallel")):
+        parallel, serial = getattr(module, name), getattr(module, name.replace("_parallel", "_serial"))
         assert parallel.targetoptions.get("parallel") is True
         assert not serial.targetoptions.get("parallel")
         assert parallel.py_func.__qualname__ != serial.py_func.__qualname__
@@ -229,15 +234,15 @@ def test_capacity_doubles_and_is_not_reallocated_every_division():
 
     s = EngineState.allocate(64)
     s.n = 10
-    s.pos[:10] = np.arange(20.0).reshape(10, 2)
+    s.rods.pos[:10] = np.arange(20.0).reshape(10, 2)
     s.reserve(65)
     assert s.capacity == 128
-    pos = s.pos
+    pos = s.rods.pos
     s.reserve(128)  # fits: no new allocation
-    assert s.pos is pos and s.capacity == 128
+    assert s.rods.pos is pos and s.capacity == 128
     s.reserve(300)
     assert s.capacity == 512
-    np.testing.assert_array_equal(s.pos[:10], np.arange(20.0).reshape(10, 2))  # live slots kept
+    np.testing.assert_array_equal(s.rods.pos[:10], np.arange(20.0).reshape(10, 2))  # live slots kept
     # a growing run reallocates only O(log N) times
     sim = Simulation(load_config(preset="thesis", overrides={"run": {"seed": 2}}))
     grown = []
@@ -250,7 +255,7 @@ def test_capacity_doubles_and_is_not_reallocated_every_division():
 
 def _assert_rows_symmetric_and_sorted(state):
     n = state.n
-    rows = [state.nbr[i, : state.nbr_count[i]] for i in range(n)]
+    rows = [state.nlist.nbr[i, : state.nlist.count[i]] for i in range(n)]
     for i, row in enumerate(rows):
         assert np.all(np.diff(row) > 0), f"row {i} not strictly ascending"
         for j in row:
@@ -268,12 +273,59 @@ def test_row_refreshes_never_miss_a_contact(monkeypatch):
     v = 0.5 * np.log(4) * (c.x - c.x.mean(axis=0))
     v[:3] = [[60.0, 5.0], [-40.0, 30.0], [0.0, -50.0]]
     sim = _sim(Colony(x=c.x, u=c.u, length=c.length, v=v), run={"substeps": 2})
-    rebuilds, refreshes = sim.backend.rebuilds, sim.backend.refreshes
+    nl = sim.state.nlist
+    rebuilds, refreshes = nl.rebuilds, nl.refreshes
     for _ in range(195):  # up to the next re-sort (SORT_EVERY), so the dilation grows to ~1.15
         sim._advance()
-        s = sim.state
-        contacts = brute_force_pairs(s.pos[: s.n], s.axis[: s.n], s.half[: s.n], 1.0)
-        assert contacts <= _list_pairs(s)
+        assert _contacts(sim.state) <= _list_pairs(sim.state)
     _assert_rows_symmetric_and_sorted(sim.state)
-    assert sim.backend.refreshes - refreshes > 10
-    assert sim.backend.rebuilds - rebuilds < sim.backend.refreshes - refreshes
+    assert nl.refreshes - refreshes > 10
+    assert nl.rebuilds - rebuilds < nl.refreshes - refreshes
+
+
+def test_parallel_kernels_equal_their_serial_twins_bit_for_bit():
+    # with the half kick (dt != 0): numba's parfors once dropped writes to arrays taken
+    # from the grouped (tuple) arguments, which an evaluation with dt = 0 does not see
+    from sessile.analysis.synthetic import planted_domains
+    from sessile.engine.cpu import kernels, neighbours
+
+    c, _ = planted_domains(n_side=11, seed=2)
+    v = 0.5 * np.log(4) * (c.x - c.x.mean(axis=0))
+    sim = _sim(Colony(x=c.x, u=c.u, length=c.length, v=v, omega=np.full((c.n, 1), 0.3)))
+    s, b = sim.state, sim.backend
+    assert s.n >= 2048 and b.nchunks >= 1
+
+    def copied():
+        return type(s.rods)(*(a.copy() for a in s.rods)), type(s.nlist.arrays)(*(a.copy() for a in s.nlist.arrays))
+
+    results = []
+    for drift, forces, build in ((kernels.drift, kernels.forces, neighbours.build_neighbours),
+                                 (kernels.drift_serial, kernels.forces_serial, neighbours.build_neighbours_serial)):
+        rods, lists = copied()
+        moves = np.zeros(s.capacity)
+        out = [drift(s.n, b.nchunks, 1e-3, 1.001, rods, b.body, lists.ref_ends, moves, (0.5, -0.5, 1.0))]
+        out.append(forces(s.n, b.nchunks, rods, lists, b.law, b.drag, np.zeros((b.nchunks, s.capacity, 3)), 1e-3))
+        out.append(build(s.n, rods, b.body[0], b.skin, lists))
+        results.append((out, rods, lists, moves))
+    (out_p, rods_p, lists_p, moves_p), (out_s, rods_s, lists_s, moves_s) = results
+    assert out_p == out_s
+    for name in rods_p._fields:
+        np.testing.assert_array_equal(getattr(rods_p, name), getattr(rods_s, name), err_msg=name)
+    for name in lists_p._fields:
+        np.testing.assert_array_equal(getattr(lists_p, name), getattr(lists_s, name), err_msg=name)
+    np.testing.assert_array_equal(moves_p, moves_s)
+    assert not np.array_equal(rods_p.omega, s.rods.omega)  # the kick did change the copies
+
+
+def test_the_driver_goes_through_the_backend_protocol():
+    # simulation.py never indexes engine arrays: every access is a Backend method
+    import inspect
+
+    from sessile import simulation
+    from sessile.engine.backend import Backend
+
+    source = inspect.getsource(simulation)
+    for name in ("pos", "vel", "axis", "nbr", "force", "rods", "lineage", "nlist"):
+        assert f"state.{name}" not in source and f"s.{name}[" not in source
+    for method in ("allocate", "load", "snapshot", "rebuild", "compute_forces", "step", "dividing", "divide"):
+        assert hasattr(Backend, method)

@@ -219,7 +219,7 @@ def test_resume_is_exact_with_parallel_kernels_and_row_refreshes(tmp_path):
         return sim
 
     full = run(tmp_path / "full.h5", 160)
-    assert full.backend.refreshes > 0
+    assert full.state.nlist.refreshes > 0
     run(tmp_path / "part.h5", 77)
     resumed = Simulation.resume(tmp_path / "part.h5")
     resumed.run(steps=160 - 77, progress=False)

@@ -26,9 +26,7 @@ from . import checks
 from .colony import Colony
 from .config import Config
 from .engine.backend import get_backend
-from .engine.state import EngineState
 from .errors import BlowUpError, InputError
-from .physics import bodies
 from .physics.geometry import segment_distance_2d
 
 __all__ = ["Simulation", "TrajectoryOutput", "STABILITY_TARGET"]
@@ -88,11 +86,10 @@ class TrajectoryOutput:
         self._writer.add_divisions(ids, time)
 
     def write(self, sim: "Simulation") -> None:
-        n = sim.state.n
+        arrays = sim.backend.snapshot(sim.state)
         self._writer.append_frame(
-            sim.colony(),
-            extra={"force": sim.state.force[:n].copy(), "torque": sim.state.torque[:n, None].copy(),
-                   "theta": sim.state.theta[:n].copy()},
+            sim.colony(arrays),
+            extra={"force": arrays["force"], "torque": arrays["torque"][:, None], "theta": arrays["theta"]},
             state=sim.resume_state(),
         )
 
@@ -158,34 +155,32 @@ class Simulation:
         self._last_substeps = 1
         self._warned_unstable = False
         self._write_every: tuple = ()  # frame intervals in steps of the attached writers (set by run)
-        self.wall_time = 0.0
-        self.particle_steps = 0
-        self.state = EngineState.allocate(64)
+        self.wall_time = 0.0  # wall time of the last run() [s], kernel compilation excluded
+        self.particle_steps = 0  # sum over the steps of the last run() of N
+        self.particle_substeps = 0  # the same, times the sub-steps of each step
+        self.state = self.backend.allocate(64)
         if _restore is not None:
-            self._load(_restore["colony"])
+            # the integrated angle itself, not atan2(u): theta is unwrapped, and
+            # cos/sin of a wrapped angle differ in the last bit; the axis is the frame's u
+            self._load(_restore["colony"], theta=_restore["theta"], force=_restore["force"],
+                       torque=_restore["torque"])
             self.step = int(_restore["state"]["step"])
             self.t0 = float(_restore["state"].get("t0", 0.0))
             self.rng.bit_generator.state = _restore["state"]["rng"]
             self.next_id = int(_restore["state"]["next_id"])
             self._rate2 = float(_restore["state"].get("rate2", 0.0))
-            n = self.state.n
-            self.state.force[:n] = _restore["force"]
-            self.state.torque[:n] = _restore["torque"].reshape(n)
-            # the integrated angle itself, not atan2(u): theta is unwrapped, and
-            # cos/sin of a wrapped angle differ in the last bit
-            self.state.theta[:n] = _restore["theta"]
-            self.state.axis[:n] = _restore["colony"].u  # bit-exact as integrated
             self.backend.rebuild(self.state, sort=False)  # keep the slot order of the frame
         else:
             if colony is None:
                 colony = self._seed_colony()
             self._load(colony)
-            self.next_id = int(self.state.ids[: self.state.n].max()) + 1 if self.state.n else 0
+            ids = colony.id
+            self.next_id = int(ids.max()) + 1 if colony.n else 0
             self.backend.rebuild(self.state)
             self._rate2 = self.backend.compute_forces(self.state)[1]
-        s = self.state
         # the blow-up bounds never go below the starting colony's own speed and size
-        self._reference = checks.state_extent(s.pos[: s.n], s.vel[: s.n], s.omega[: s.n], s.length[: s.n])
+        k = self._kinematics()
+        self._reference = checks.state_extent(k["x"], k["v"], k["omega"], k["length"])
         self._substeps()  # a starting state that already needs too many sub-steps fails here
 
     # ------------------------------------------------------------------ set-up
@@ -201,6 +196,10 @@ class Simulation:
     @property
     def n(self) -> int:
         return self.state.n
+
+    def _kinematics(self) -> dict:
+        """Views (or host copies) of x, v, omega, length for the blow-up checks."""
+        return self.backend.snapshot(self.state, ("x", "v", "omega", "length"), copy=False)
 
     def _draw_split(self, k: int) -> np.ndarray:
         """k division lengths from N(split_mean, split_std) truncated to [split_min, split_max]."""
@@ -243,36 +242,23 @@ class Simulation:
                       id=np.arange(k), parent=np.full(k, -1), l_split=self._draw_split(k),
                       birth_time=np.zeros(k), diameter=d)
 
-    def _load(self, colony: Colony) -> None:
+    def _load(self, colony: Colony, **stored) -> None:
+        """Hand ``colony`` to the backend, with missing split lengths drawn (in slot order)
+        and missing birth times set to the colony's time; ``stored``: theta, force, torque
+        of a frame (resume)."""
         if colony.dim != 2:
             raise InputError(f"colony: the engine is 2D, got a {colony.dim}D colony")
         colony.validate_finite()
-        p = self.config.physics
-        n = colony.n
-        s = self.state
-        s.reserve(max(n, 1))
-        s.n = n
-        s.pos[:n] = colony.x
-        s.theta[:n] = np.arctan2(colony.u[:, 1], colony.u[:, 0])
-        s.axis[:n] = np.column_stack([np.cos(s.theta[:n]), np.sin(s.theta[:n])])
-        s.length[:n] = colony.length
-        s.half[:n] = 0.5 * (colony.length - p.diameter)
-        s.vel[:n] = colony.v
-        s.omega[:n] = colony.omega[:, 0]
-        s.mass[:n] = bodies.mass(colony.length, p.diameter, p.density)
-        s.inertia[:n] = bodies.inertia_perp(colony.length, p.diameter, p.density)
         split = colony.l_split.copy()
         missing = ~np.isfinite(split)
         if missing.any():
             split[missing] = self._draw_split(int(missing.sum()))
-        s.l_split[:n] = split
-        s.ids[:n] = colony.id
-        s.parent[:n] = colony.parent
         birth = colony.birth_time.copy()
         birth[~np.isfinite(birth)] = colony.t
-        s.birth_time[:n] = birth
-        s.force[:n] = 0.0
-        s.torque[:n] = 0.0
+        full = Colony(x=colony.x, u=colony.u, length=colony.length, id=colony.id, parent=colony.parent,
+                      l_split=split, v=colony.v, omega=colony.omega, birth_time=birth, t=colony.t,
+                      step=colony.step, diameter=colony.diameter)
+        self.backend.load(self.state, full, **stored)
         self.step = 0
         self.t0 = float(colony.t)
 
@@ -313,14 +299,13 @@ class Simulation:
         """Add a writer (e.g. :class:`TrajectoryOutput`); it fires every ``writer.interval``."""
         self.writers.append(writer)
 
-    def colony(self) -> Colony:
-        """The current snapshot (copies of the live slots)."""
-        s = self.state
-        n = s.n
-        return Colony(x=s.pos[:n].copy(), u=s.axis[:n].copy(), length=s.length[:n].copy(), id=s.ids[:n].copy(),
-                      parent=s.parent[:n].copy(), l_split=s.l_split[:n].copy(), v=s.vel[:n].copy(),
-                      omega=s.omega[:n, None].copy(), birth_time=s.birth_time[:n].copy(), t=self.t,
-                      step=self.step, diameter=self.config.physics.diameter)
+    def colony(self, arrays: dict | None = None) -> Colony:
+        """The current snapshot (copies of the live slots); ``arrays``: a fresh
+        ``backend.snapshot`` of the current state to build it from."""
+        a = self.backend.snapshot(self.state) if arrays is None else arrays
+        return Colony(x=a["x"], u=a["u"], length=a["length"], id=a["id"], parent=a["parent"],
+                      l_split=a["l_split"], v=a["v"], omega=a["omega"][:, None], birth_time=a["birth_time"],
+                      t=self.t, step=self.step, diameter=self.config.physics.diameter)
 
     # ------------------------------------------------------------------ stepping
     def _substeps(self) -> int:
@@ -378,11 +363,9 @@ class Simulation:
     def _check_state(self) -> None:
         """Stop with :class:`BlowUpError` when rods fly apart or move far faster than growth
         can push them (bounds of :func:`sessile.checks.frame_bounds`)."""
-        s = self.state
-        n = s.n
+        k = self._kinematics()
         try:
-            checks.check_state(s.pos[:n], s.vel[:n], s.omega[:n], s.length[:n], self.config,
-                               reference=self._reference)
+            checks.check_state(k["x"], k["v"], k["omega"], k["length"], self.config, reference=self._reference)
         except BlowUpError as exc:
             self._blow_up(None, str(exc).split(": ", 1)[1])
 
@@ -399,9 +382,7 @@ class Simulation:
             f"No frame was written for this state.")
 
     def _divide(self):
-        s = self.state
-        n = s.n
-        mothers = np.flatnonzero(s.length[:n] >= s.l_split[:n])
+        mothers = self.backend.dividing(self.state)
         k = mothers.size
         if k == 0:
             return None
@@ -410,9 +391,7 @@ class Simulation:
         new_split = self._draw_split(2 * k)
         new_ids = np.arange(self.next_id, self.next_id + 2 * k, dtype=np.int64)
         self.next_id += 2 * k
-        mother_ids = s.ids[mothers].copy()
-        s.reserve(n + k)
-        self.backend.divide(s, mothers.astype(np.int64), fraction, new_split, new_ids, self.t)
+        mother_ids = self.backend.divide(self.state, mothers, fraction, new_split, new_ids, self.t)
         return new_ids, np.repeat(mother_ids, 2), mother_ids
 
     def _emit(self, events, writers) -> None:
@@ -472,8 +451,8 @@ class Simulation:
                 opened.append(w)
                 if not getattr(w, "resume", False):
                     fresh.append(w)
-                    s = self.state
-                    w.add_lineage(s.ids[: s.n], s.parent[: s.n], s.birth_time[: s.n])
+                    a = self.backend.snapshot(self.state, ("id", "parent", "birth_time"))
+                    w.add_lineage(a["id"], a["parent"], a["birth_time"])
             if fresh:
                 self._write(fresh)
             self._run_loop(stop_step, until_cells, every, progress)
@@ -497,11 +476,13 @@ class Simulation:
         previous = self._install_sigint()
         start_wall = _time.perf_counter()
         particle_steps = 0
+        particle_substeps = 0
         last_written = self.step
         try:
             while not self._done(stop_step, until_cells):
                 events = self._advance()
                 particle_steps += self.n
+                particle_substeps += self.n * self._last_substeps
                 self._emit(events, self.writers)
                 due = [w for w in self.writers if self.step % every[id(w)] == 0]
                 if due:
@@ -524,6 +505,7 @@ class Simulation:
             bar.close()
             self.wall_time = _time.perf_counter() - start_wall
             self.particle_steps = particle_steps
+            self.particle_substeps = particle_substeps
 
     def _done(self, stop_step, until_cells) -> bool:
         if stop_step is not None and self.step >= stop_step:

@@ -31,17 +31,45 @@ class StepReport:
 
 
 class Backend(Protocol):
+    """What the driver may ask of a backend. The driver never indexes the state's arrays:
+    it goes through these methods, so a backend may keep the state on a device.
+
+    A backend holds configuration only (physics parameters, skin, threads); everything
+    that changes lives in the :class:`~sessile.engine.state.EngineState` it allocates.
+    Random draws stay with the driver (one RNG stream on every backend).
+    """
+
     name: str
+
+    def allocate(self, capacity: int = 64) -> EngineState:
+        """An empty state with room for ``capacity`` rods."""
+
+    def load(self, state: EngineState, colony, *, theta=None, force=None, torque=None) -> None:
+        """Fill ``state`` from a :class:`~sessile.colony.Colony` with finite l_split and
+        birth_time; ``theta``/``force``/``torque``: the stored values of a frame (resume)."""
+
+    def snapshot(self, state: EngineState, names=None, *, copy: bool = True) -> dict:
+        """Host numpy arrays of the live slots (x, u, theta, length, v, omega, force, torque,
+        l_split, id, parent, birth_time, or those in ``names``)."""
+
+    def counters(self, state: EngineState) -> dict:
+        """Diagnostics: list rebuilds, row refreshes, mean neighbours per rod."""
 
     def rebuild(self, state: EngineState, *, sort: bool = True) -> None:
         """Rebuild the Verlet list (optionally re-sorting slots by cell for locality)."""
 
+    def compute_forces(self, state: EngineState) -> tuple[float, float]:
+        """Evaluate forces and torques without integrating; returns (max_overlap, max_rate2)."""
+
     def step(self, state: EngineState, dt: float, growth: float) -> StepReport:
         """One velocity-Verlet step of length dt with growth factor l -> growth * l."""
 
+    def dividing(self, state: EngineState) -> np.ndarray:
+        """Slots (ascending, int64, on the host) of the rods with l >= l_split."""
+
     def divide(self, state: EngineState, mothers: np.ndarray, fraction: np.ndarray,
-               new_split: np.ndarray, new_ids: np.ndarray, t: float) -> None:
-        """Divide the rods in ``mothers`` (slot indices); capacity must already be reserved."""
+               new_split: np.ndarray, new_ids: np.ndarray, t: float) -> np.ndarray:
+        """Divide the rods in ``mothers`` (reserving capacity as needed); returns their ids."""
 
 
 def get_backend(name: str, *, physics, skin: float, threads: int | None = None) -> Backend:

@@ -1,19 +1,45 @@
-"""The engine's dynamic state: preallocated slot arrays with spare capacity.
+"""The engine's dynamic state on the host: grouped slot arrays with spare capacity.
 
-Capacity grows by doubling, so division does not reallocate every step. Only
-the first ``n`` slots are live. See :mod:`sessile.engine.cpu.kernels` for the
-meaning and units of each array.
+The state is three groups of per-slot arrays and one neighbour-list record, all owned
+by :class:`EngineState`; a backend acts on it and keeps no state of its own.
+
+- :class:`Rods` (a namedtuple, passed to the kernels as one argument): the mechanics
+  of each rod. Shapes use ``cap`` for the allocated capacity; only the first ``n``
+  slots are live. Units are reduced: lengths in d, masses in rho d^3, time in
+  sqrt(d/g).
+
+  ===========  ==========  ===============================================
+  pos          (cap, 2)    centres [d]
+  theta        (cap,)      unwrapped axis angle [rad]
+  axis         (cap, 2)    unit axis u = (cos theta, sin theta)
+  length       (cap,)      end-to-end length l [d]
+  half         (cap,)      axis half-length (l - d)/2 [d]
+  vel          (cap, 2)    centre velocity [d / sqrt(d/g)]
+  omega        (cap,)      angular velocity [1 / sqrt(d/g)]
+  force        (cap, 2)    force of the last evaluation [rho d^3 g]
+  torque       (cap,)      torque of the last evaluation [rho d^4 g]
+  mass         (cap,)      m (eq 2.1) [rho d^3]
+  inertia      (cap,)      I_perp (eqs 2.2-2.3) [rho d^5]
+  ===========  ==========  ===============================================
+
+- :class:`Lineage` (namedtuple): ``l_split`` (cap,) division length [d], ``ids``
+  and ``parent`` (cap,) int64, ``birth_time`` (cap,) [sqrt(d/g)].
+- :class:`NeighbourList` (dataclass, jax-md style): the Verlet list and everything
+  its skin test and row refreshes need (docs/model.md, "Neighbour search").
+
+Capacity grows by doubling, so division does not reallocate every step.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from collections import namedtuple
+from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["EngineState"]
+__all__ = ["EngineState", "Rods", "Lineage", "NeighbourList", "ListArrays"]
 
-# per-slot arrays: name -> (trailing shape, dtype)
-_SLOT_ARRAYS = {
+#: per-slot mechanics: name -> (trailing shape, dtype)
+_ROD_ARRAYS = {
     "pos": ((2,), np.float64),
     "theta": ((), np.float64),
     "axis": ((2,), np.float64),
@@ -25,53 +51,101 @@ _SLOT_ARRAYS = {
     "torque": ((), np.float64),
     "mass": ((), np.float64),
     "inertia": ((), np.float64),
+}
+_LINEAGE_ARRAYS = {
     "l_split": ((), np.float64),
     "ids": ((), np.int64),
     "parent": ((), np.int64),
     "birth_time": ((), np.float64),
-    "ref_ends": ((5,), np.float64),
-    "nbr_count": ((), np.int32),
 }
+
+Rods = namedtuple("Rods", list(_ROD_ARRAYS))
+Rods.__doc__ = "Per-slot mechanics of the rods (see the module docstring for shapes and units)."
+Lineage = namedtuple("Lineage", list(_LINEAGE_ARRAYS))
+Lineage.__doc__ = "Per-slot division length, identity and birth time."
+#: The arrays of the Verlet list that the kernels read and write: ``nbr`` (cap, max_neighbours)
+#: int32 rows, ascending; ``count`` (cap,) int32 true row lengths (may exceed the row capacity
+#: after a build, which then must grow); ``ref_ends`` (cap, 5): the axis end points a, b of
+#: each rod at its last build or refresh, and 1/|b - a|^2 (0 for a sphere).
+ListArrays = namedtuple("ListArrays", ["nbr", "count", "ref_ends"])
+
+
+def _zeros(groups: dict, capacity: int) -> dict:
+    return {name: np.zeros((capacity,) + shape, dtype=dtype) for name, (shape, dtype) in groups.items()}
+
+
+def _grown(arr: np.ndarray, capacity: int, live: int) -> np.ndarray:
+    out = np.zeros((capacity,) + arr.shape[1:], dtype=arr.dtype)
+    out[:live] = arr[:live]
+    return out
+
+
+@dataclass
+class NeighbourList:
+    """The Verlet list with skin, and the state of its exact skin test.
+
+    ``nbr``/``count``/``ref_ends`` as in :data:`ListArrays`. ``moves`` (cap,): distance
+    of each rod's axis end from its dilated reference segment at the last step [d].
+    ``centre`` (2,): centre of the dilation (centroid at the last full build) [d];
+    ``lam_floor``: smallest admissible dilation, raised by row refreshes. ``grid``: the
+    cell list of the reference midpoints at the last full build, ``(geometry, start,
+    order)`` with ``geometry = (xmin, ymin, width, nx, ny)``, valid for slots below
+    ``n_build`` whose reference is not ``stale`` (cap,) bool. ``rebuilds`` and
+    ``refreshes`` count full builds and row refreshes.
+    """
+
+    nbr: np.ndarray
+    count: np.ndarray
+    ref_ends: np.ndarray
+    moves: np.ndarray
+    stale: np.ndarray
+    centre: tuple = (0.0, 0.0)
+    lam_floor: float = 1.0
+    grid: tuple | None = None
+    n_build: int = 0
+    rebuilds: int = 0
+    refreshes: int = 0
+
+    @classmethod
+    def allocate(cls, capacity: int, max_neighbours: int = 32) -> "NeighbourList":
+        return cls(nbr=np.zeros((capacity, max_neighbours), dtype=np.int32),
+                   count=np.zeros(capacity, dtype=np.int32), ref_ends=np.zeros((capacity, 5)),
+                   moves=np.zeros(capacity), stale=np.zeros(capacity, dtype=np.bool_))
+
+    @property
+    def arrays(self) -> ListArrays:
+        return ListArrays(self.nbr, self.count, self.ref_ends)
+
+    def reserve(self, capacity: int, live: int) -> None:
+        """Grow every per-slot array to ``capacity`` slots, keeping the first ``live``."""
+        for name in ("nbr", "count", "ref_ends", "moves", "stale"):
+            setattr(self, name, _grown(getattr(self, name), capacity, live))
+
+    def grow_rows(self, max_neighbours: int) -> None:
+        """Reallocate the rows with ``max_neighbours`` columns (their contents are rebuilt)."""
+        self.nbr = np.zeros((self.nbr.shape[0], max_neighbours), dtype=np.int32)
 
 
 @dataclass
 class EngineState:
-    """Slot arrays of a 2D colony plus the Verlet list (``nbr``, ``nbr_count``)."""
+    """A 2D colony in the engine: ``n`` live slots of :class:`Rods` and :class:`Lineage`,
+    and its :class:`NeighbourList`."""
 
     n: int
-    pos: np.ndarray
-    theta: np.ndarray
-    axis: np.ndarray
-    length: np.ndarray
-    half: np.ndarray
-    vel: np.ndarray
-    omega: np.ndarray
-    force: np.ndarray
-    torque: np.ndarray
-    mass: np.ndarray
-    inertia: np.ndarray
-    l_split: np.ndarray
-    ids: np.ndarray
-    parent: np.ndarray
-    birth_time: np.ndarray
-    ref_ends: np.ndarray
-    nbr_count: np.ndarray
-    nbr: np.ndarray
+    rods: Rods
+    lineage: Lineage
+    nlist: NeighbourList
+    extra: dict = field(default_factory=dict)  # backend scratch space (e.g. force buffers)
 
     @classmethod
     def allocate(cls, capacity: int, max_neighbours: int = 32) -> "EngineState":
-        arrays = {name: np.zeros((capacity,) + shape, dtype=dtype) for name, (shape, dtype) in _SLOT_ARRAYS.items()}
-        return cls(n=0, nbr=np.zeros((capacity, max_neighbours), dtype=np.int32), **arrays)
+        return cls(n=0, rods=Rods(**_zeros(_ROD_ARRAYS, capacity)),
+                   lineage=Lineage(**_zeros(_LINEAGE_ARRAYS, capacity)),
+                   nlist=NeighbourList.allocate(capacity, max_neighbours))
 
     @property
     def capacity(self) -> int:
-        return self.pos.shape[0]
-
-    def slot_arrays(self):
-        """(name, array) of every per-slot array, the neighbour rows included."""
-        for f in fields(self):
-            if f.name != "n":
-                yield f.name, getattr(self, f.name)
+        return self.rods.pos.shape[0]
 
     def reserve(self, needed: int) -> None:
         """Make room for ``needed`` live slots, doubling the capacity as often as required."""
@@ -80,19 +154,13 @@ class EngineState:
             return
         while cap < needed:
             cap *= 2
-        for name, arr in self.slot_arrays():
-            grown = np.zeros((cap,) + arr.shape[1:], dtype=arr.dtype)
-            grown[: self.n] = arr[: self.n]
-            setattr(self, name, grown)
-
-    def grow_neighbour_rows(self, max_neighbours: int) -> None:
-        """Reallocate the neighbour rows with ``max_neighbours`` columns (contents are rebuilt)."""
-        self.nbr = np.zeros((self.capacity, max_neighbours), dtype=np.int32)
+        n = self.n
+        self.rods = Rods(*(_grown(a, cap, n) for a in self.rods))
+        self.lineage = Lineage(*(_grown(a, cap, n) for a in self.lineage))
+        self.nlist.reserve(cap, n)
 
     def permute(self, order: np.ndarray) -> None:
         """Reorder the live slots (``order`` is a permutation of ``range(n)``); the list must be rebuilt."""
         n = self.n
-        for name, arr in self.slot_arrays():
-            if name in ("nbr", "nbr_count"):
-                continue
+        for arr in (*self.rods, *self.lineage):
             arr[:n] = arr[order]

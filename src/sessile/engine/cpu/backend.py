@@ -1,19 +1,24 @@
-"""CPU backend: numba kernels, parallel over rods."""
+"""CPU backend: numba kernels, parallel over rods, acting on a host :class:`EngineState`."""
 from __future__ import annotations
+
+import logging
+import threading
+import time
 
 import numba
 import numpy as np
 
 from ..backend import StepReport
 from ..state import EngineState
-from . import kernels, neighbours
+from . import division, kernels, neighbours
 
-__all__ = ["CPUBackend", "PARALLEL_MIN_CELLS"]
+__all__ = ["CPUBackend", "PARALLEL_MIN_CELLS", "warm_up"]
+
+log = logging.getLogger(__name__)
 
 #: Below this many cells the serial twins of the kernels run (same results, no
 #: thread-pool overhead, which dominates a step of a few hundred cells).
 PARALLEL_MIN_CELLS = 2048
-
 
 #: When at most this many rods have left their skin, only their list rows are
 #: rebuilt (:func:`neighbours.refresh_rows`); more trigger a full rebuild. In a
@@ -22,6 +27,17 @@ MAX_REFRESH = 64
 #: ... and only in colonies of at least this many cells.
 REFRESH_MIN_CELLS = 2048
 
+#: The "compiling kernels" line is logged when loading the kernels takes longer than this [s].
+COMPILE_NOTICE_AFTER = 1.0
+
+# snapshot name -> (group, field)
+_SNAPSHOT = {
+    "x": ("rods", "pos"), "u": ("rods", "axis"), "theta": ("rods", "theta"), "length": ("rods", "length"),
+    "v": ("rods", "vel"), "omega": ("rods", "omega"), "force": ("rods", "force"), "torque": ("rods", "torque"),
+    "l_split": ("lineage", "l_split"), "id": ("lineage", "ids"), "parent": ("lineage", "parent"),
+    "birth_time": ("lineage", "birth_time"),
+}
+
 
 def _kernels(n: int):
     if n >= PARALLEL_MIN_CELLS:
@@ -29,17 +45,78 @@ def _kernels(n: int):
     return kernels.drift_serial, kernels.forces_serial, neighbours.build_neighbours_serial
 
 
+_warm_lock = threading.Lock()
+_warm = False
+
+
+def warm_up() -> float:
+    """Load (or, on the first run after an install, compile) every kernel once per process,
+    on a tiny state with the engine's own types, so that no compilation falls inside a
+    timed run. Logs one line when that takes longer than :data:`COMPILE_NOTICE_AFTER`
+    (a compilation, ~10-20 s; loading from numba's disk cache takes well under 1 s).
+    Returns the seconds spent (0 when already warm)."""
+    global _warm
+    with _warm_lock:
+        if _warm:
+            return 0.0
+        t0 = time.perf_counter()
+        done = threading.Event()
+
+        def notice():
+            if not done.wait(COMPILE_NOTICE_AFTER):
+                log.warning("compiling kernels (first run only)...")
+
+        watcher = threading.Thread(target=notice, daemon=True)
+        watcher.start()
+        try:
+            from types import SimpleNamespace
+
+            physics = SimpleNamespace(diameter=1.0, density=1.0, stiffness=1e3, damping_normal=1.0,
+                                      damping_tangential=1.0, friction_cell=0.1, drag=0.1)
+            backend = CPUBackend(physics, skin=0.8, _warm=False)
+            s = backend.allocate(8)
+            s.n = 4
+            r = s.rods
+            r.pos[:4] = [[0.0, 0.0], [0.0, 1.0], [3.0, 0.0], [0.0, 2.0]]
+            r.axis[:4, 0] = 1.0
+            r.length[:4] = 3.0
+            r.half[:4] = 1.0
+            r.mass[:4] = 1.0
+            r.inertia[:4] = 1.0
+            s.lineage.l_split[:4] = 4.0
+            body, law, drag = backend.body, backend.law, backend.drag
+            for drift, forces, build in (_kernels(0), _kernels(PARALLEL_MIN_CELLS)):
+                build(s.n, r, body[0], backend.skin, s.nlist.arrays)
+                forces(s.n, backend.nchunks, r, s.nlist.arrays, law, drag, backend._scratch(s), 1e-4)
+                drift(s.n, backend.nchunks, 1e-4, 1.0, r, body, s.nlist.ref_ends, s.nlist.moves,
+                      (0.0, 0.0, 1.0))
+            backend.rebuild(s)
+            backend._refresh(s, 1.0, np.array([0], dtype=np.int64))
+            backend.divide(s, backend.dividing(s), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64), 0.0)
+            backend.divide(s, np.array([0], dtype=np.int64), np.array([0.5]), np.array([4.0, 4.0]),
+                           np.array([10, 11], dtype=np.int64), 0.0)
+        finally:
+            done.set()
+        _warm = True
+        spent = time.perf_counter() - t0
+        if spent > COMPILE_NOTICE_AFTER:
+            log.info("kernels ready after %.1f s", spent)
+        return spent
+
+
 class CPUBackend:
     """Runs the 2D engine with the numba kernels of :mod:`sessile.engine.cpu.kernels`.
 
     ``threads`` sets numba's thread count (default: numba's, i.e. all cores). The
     force kernel splits rows into one chunk per thread; results are bit-for-bit
-    reproducible for a fixed thread count.
+    reproducible for a fixed thread count. The backend holds only configuration
+    (parameters, chunk count); everything that changes lives in the
+    :class:`~sessile.engine.state.EngineState`.
     """
 
     name = "cpu"
 
-    def __init__(self, physics, *, skin: float, threads: int | None = None):
+    def __init__(self, physics, *, skin: float, threads: int | None = None, _warm: bool = True):
         if threads is not None:
             numba.set_num_threads(threads)
         self.nchunks = numba.get_num_threads()
@@ -48,104 +125,190 @@ class CPUBackend:
         self.law = (float(physics.diameter), float(physics.stiffness), float(physics.damping_normal),
                     float(physics.damping_tangential), float(physics.friction_cell))
         self.drag = float(physics.drag)
-        self._buffer = np.zeros((self.nchunks, 0, 3))
-        self._centre = (0.0, 0.0)  # centre of the dilation in the skin test (centroid at the last build)
-        self._lam_floor = 1.0      # smallest admissible dilation, raised by row refreshes
-        self._moves = np.zeros(0)  # per-rod distance from the dilated reference segment
-        self._stale = np.zeros(0, dtype=np.bool_)  # slots refreshed since the last full build
-        self._grid = None          # cell list of the reference midpoints at the last full build
-        self._n_build = 0
-        self.rebuilds = 0
-        self.refreshes = 0
+        if _warm:
+            warm_up()
+
+    # ------------------------------------------------------------------ state
+    def allocate(self, capacity: int = 64) -> EngineState:
+        """An empty state with room for ``capacity`` rods."""
+        return EngineState.allocate(capacity)
+
+    def load(self, state: EngineState, colony, *, theta=None, force=None, torque=None) -> None:
+        """Fill ``state`` with ``colony`` (its l_split and birth_time must be finite).
+
+        Without ``theta`` the angle is atan2(u) and the axis (cos, sin) of it; with the
+        stored, unwrapped ``theta`` of a frame (resume) the axis is the frame's u as it
+        was integrated, bit for bit. ``force`` (n, 2) and ``torque`` (n,) are the last
+        evaluation's (resume); otherwise zero. The neighbour list is not built.
+        """
+        diameter, density = self.body
+        from ...physics import bodies
+
+        n = colony.n
+        state.reserve(max(n, 1))
+        state.n = n
+        r, g = state.rods, state.lineage
+        if theta is None:
+            r.theta[:n] = np.arctan2(colony.u[:, 1], colony.u[:, 0])
+            r.axis[:n] = np.column_stack([np.cos(r.theta[:n]), np.sin(r.theta[:n])])
+        else:
+            r.theta[:n] = theta
+            r.axis[:n] = colony.u
+        r.pos[:n] = colony.x
+        r.length[:n] = colony.length
+        r.half[:n] = 0.5 * (colony.length - diameter)
+        r.vel[:n] = colony.v
+        r.omega[:n] = colony.omega[:, 0]
+        r.mass[:n] = bodies.mass(colony.length, diameter, density)
+        r.inertia[:n] = bodies.inertia_perp(colony.length, diameter, density)
+        r.force[:n] = 0.0 if force is None else force
+        r.torque[:n] = 0.0 if torque is None else np.reshape(torque, n)
+        g.l_split[:n] = colony.l_split
+        g.ids[:n] = colony.id
+        g.parent[:n] = colony.parent
+        g.birth_time[:n] = colony.birth_time
+
+    def snapshot(self, state: EngineState, names=None, *, copy: bool = True) -> dict:
+        """Host arrays of the live slots: ``names`` from x, u, theta, length, v, omega (n,),
+        force, torque, l_split, id, parent, birth_time (default: all). With ``copy=False``
+        they may be views into the state, valid until the next call that changes it."""
+        n = state.n
+        out = {}
+        for name in (names or _SNAPSHOT):
+            group, field = _SNAPSHOT[name]
+            arr = getattr(getattr(state, group), field)[:n]
+            out[name] = arr.copy() if copy else arr
+        return out
+
+    def counters(self, state: EngineState) -> dict:
+        """Full list builds and row refreshes so far, and the mean row length."""
+        nl = state.nlist
+        return {"rebuilds": nl.rebuilds, "refreshes": nl.refreshes,
+                "mean_neighbours": float(nl.count[: state.n].mean()) if state.n else 0.0}
 
     # ------------------------------------------------------------------ list
     def rebuild(self, state: EngineState, *, sort: bool = True) -> None:
+        """Rebuild the Verlet list in full (optionally re-sorting the slots by bin first)."""
         n = state.n
         if n == 0:
             return
+        r, nl = state.rods, state.nlist
+        timings = state.extra.get("timings")
+        t0 = time.perf_counter()
         if sort and n > 1:
-            width = 2.0 * float(state.half[:n].max()) + self.body[0] + self.skin
-            order = neighbours.locality_order(n, state.pos, width)
+            width = 2.0 * float(r.half[:n].max()) + self.body[0] + self.skin
+            order = neighbours.locality_order(n, r.pos, width)
             state.permute(order)
         build = _kernels(n)[2]
         while True:
-            largest = build(n, state.pos, state.axis, state.half, self.body[0], self.skin,
-                                               state.nbr, state.nbr_count, state.ref_ends)
-            if largest <= state.nbr.shape[1]:
+            largest = build(n, r, self.body[0], self.skin, nl.arrays)
+            if largest <= nl.nbr.shape[1]:
                 break
-            state.grow_neighbour_rows(int(largest * 1.25) + 1)
-        centre = state.pos[:n].mean(axis=0)
-        self._centre = (float(centre[0]), float(centre[1]))
-        self._lam_floor = 1.0
+            nl.grow_rows(int(largest * 1.25) + 1)
+        centre = r.pos[:n].mean(axis=0)
+        nl.centre = (float(centre[0]), float(centre[1]))
+        nl.lam_floor = 1.0
         # cell list of the reference midpoints (the centres now), for row refreshes
-        width = 0.5 * (2.0 * float(state.half[:n].max()) + self.body[0] + self.skin)
-        _, start, order, nx, ny, xmin, ymin = neighbours._grid(n, state.pos, width)
-        self._grid = ((float(xmin), float(ymin), float(width), float(nx), float(ny)), start, order)
-        self._n_build = n
-        if self._stale.shape[0] < state.capacity:
-            self._stale = np.zeros(state.capacity, dtype=np.bool_)
-        else:
-            self._stale[:] = False
-        self.rebuilds += 1
+        width = 0.5 * (2.0 * float(r.half[:n].max()) + self.body[0] + self.skin)
+        _, start, order, nx, ny, xmin, ymin = neighbours._grid(n, r.pos, width)
+        nl.grid = ((float(xmin), float(ymin), float(width), float(nx), float(ny)), start, order)
+        nl.n_build = n
+        nl.stale[:] = False
+        nl.rebuilds += 1
+        if timings is not None and sort:  # the scheduled re-sort with its full build
+            timings["sort"] += time.perf_counter() - t0
+
+    def _refresh(self, s: EngineState, lam: float, flagged=None) -> bool:
+        """Refresh only the rows of the rods that left their skin, when they are few."""
+        nl = s.nlist
+        if flagged is None:
+            if s.n < REFRESH_MIN_CELLS:  # a full rebuild of a small colony is cheaper
+                return False
+            flagged = np.flatnonzero(nl.moves[: s.n] > 0.5 * self.skin)
+            if flagged.size > MAX_REFRESH:
+                return False
+        ok = neighbours.refresh_rows(s.n, flagged, lam, nl.centre, nl.grid, nl.n_build, nl.stale, s.rods,
+                                     self.body[0] + self.skin, nl.arrays)
+        if ok:
+            nl.lam_floor = lam
+            nl.refreshes += 1
+        return ok
 
     # ------------------------------------------------------------------ step
     def _scratch(self, state: EngineState) -> np.ndarray:
-        if self._buffer.shape[1] < state.capacity:
-            self._buffer = np.zeros((self.nchunks, state.capacity, 3))
-        return self._buffer
+        buf = state.extra.get("force_buffer")
+        if buf is None or buf.shape[0] != self.nchunks or buf.shape[1] < state.capacity:
+            buf = np.zeros((self.nchunks, state.capacity, 3))
+            state.extra["force_buffer"] = buf
+        return buf
 
     def step(self, state: EngineState, dt: float, growth: float) -> StepReport:
+        """One velocity-Verlet step of length dt [sqrt(d/g)], lengths l -> growth * l."""
         s = state
         n = s.n
+        nl = s.nlist
         drift, forces, _ = _kernels(n)
-        if self._moves.shape[0] < s.capacity:
-            self._moves = np.zeros(s.capacity)
-        max_move, lam, finite = drift(n, self.nchunks, dt, growth, s.pos, s.theta, s.axis, s.vel, s.omega,
-                                      s.force, s.torque, s.mass, s.inertia, s.length, s.half, s.ref_ends,
-                                      self.body, self._centre, self._lam_floor, self._moves)
+        timings = s.extra.get("timings")  # {"drift", "list", "forces", "division"} [s], when profiling
+        if timings is not None:
+            t0 = time.perf_counter()
+        max_move, lam, finite = drift(n, self.nchunks, dt, growth, s.rods, self.body, nl.ref_ends, nl.moves,
+                                      (nl.centre[0], nl.centre[1], nl.lam_floor))
+        if timings is not None:
+            t1 = time.perf_counter()
+            timings["drift"] += t1 - t0
         rebuilt = False
         if finite and max_move > 0.5 * self.skin:
             if not self._refresh(s, lam):
                 self.rebuild(s, sort=False)
                 rebuilt = True
-        max_overlap, max_rate2 = forces(n, self.nchunks, s.pos, s.axis, s.half, s.vel, s.omega, s.mass,
-                                                s.inertia, s.nbr, s.nbr_count, self.law, self.drag,
-                                                self._scratch(s), s.force, s.torque, dt)
+        if timings is not None:
+            t2 = time.perf_counter()
+            timings["list"] += t2 - t1
+        max_overlap, max_rate2 = forces(n, self.nchunks, s.rods, nl.arrays, self.law, self.drag,
+                                        self._scratch(s), dt)
+        if timings is not None:
+            timings["forces"] += time.perf_counter() - t2
         return StepReport(max_overlap=max_overlap, max_rate2=max_rate2, finite=finite, rebuilt=rebuilt)
 
-    def _refresh(self, s: EngineState, lam: float) -> bool:
-        """Refresh only the rows of the rods that left their skin, when they are few."""
-        if s.n < REFRESH_MIN_CELLS:  # a full rebuild of a small colony is cheaper
-            return False
-        flagged = np.flatnonzero(self._moves[: s.n] > 0.5 * self.skin)
-        if flagged.size > MAX_REFRESH:
-            return False
-        if self._stale.shape[0] < s.capacity:
-            grown = np.zeros(s.capacity, dtype=np.bool_)
-            grown[: self._stale.shape[0]] = self._stale
-            self._stale = grown
-        geometry, start, order = self._grid
-        ok = neighbours.refresh_rows(s.n, flagged, lam, self._centre, geometry, start, order, self._n_build,
-                                     self._stale, s.pos, s.axis, s.half, self.body[0], self.skin,
-                                     s.nbr, s.nbr_count, s.ref_ends)
-        if ok:
-            self._lam_floor = lam
-            self.refreshes += 1
-        return ok
-
     def compute_forces(self, state: EngineState) -> tuple[float, float]:
-        """Evaluate forces and torques for the current state (no integration)."""
+        """Evaluate forces and torques for the current state (no integration); returns
+        (max_overlap [d], max_rate2 [g/d])."""
         s = state
-        return _kernels(s.n)[1](s.n, self.nchunks, s.pos, s.axis, s.half, s.vel, s.omega, s.mass, s.inertia,
-                              s.nbr, s.nbr_count, self.law, self.drag, self._scratch(s), s.force, s.torque, 0.0)
+        return _kernels(s.n)[1](s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, self.drag,
+                                self._scratch(s), 0.0)
 
     # ------------------------------------------------------------------ division
-    def divide(self, state, mothers, fraction, new_split, new_ids, t) -> None:
+    def dividing(self, state: EngineState) -> np.ndarray:
+        """Slots (ascending, int64) of the rods due to divide (l >= l_split)."""
+        return division.dividing(state.n, state.rods.length, state.lineage.l_split)
+
+    def divide(self, state, mothers, fraction, new_split, new_ids, t) -> np.ndarray:
+        """Divide the rods in ``mothers`` (see :func:`sessile.engine.cpu.division.divide`);
+        returns the mothers' ids."""
         s = state
-        n_new, list_ok = neighbours.divide(
-            s.n, mothers, fraction, new_split, new_ids, float(t), self.body,
-            s.pos, s.theta, s.axis, s.length, s.half, s.vel, s.omega, s.force, s.torque, s.mass, s.inertia,
-            s.l_split, s.ids, s.parent, s.birth_time, s.ref_ends, s.nbr, s.nbr_count)
+        k = len(mothers)
+        mother_ids = s.lineage.ids[mothers].copy()
+        if k == 0:
+            return mother_ids
+        timings = s.extra.get("timings")
+        t0 = time.perf_counter()
+        s.reserve(s.n + k)
+        n_new, list_ok = division.divide(s.n, mothers, (fraction, new_split, new_ids), float(t), self.body,
+                                         s.rods, s.lineage, s.nlist.arrays)
         s.n = n_new
+        if timings is not None:
+            t1 = time.perf_counter()
+            timings["division"] += t1 - t0
         if not list_ok:
             self.rebuild(s, sort=False)
+            if timings is not None:
+                timings["list"] += time.perf_counter() - t1
+        return mother_ids
+
+    def profile(self, state: EngineState) -> dict:
+        """Start accumulating the wall time [s] of drift, list upkeep (rebuilds and row
+        refreshes), forces, division and the scheduled re-sorts (with their full build) in
+        ``state``; returns the dict that fills up."""
+        timings = {"drift": 0.0, "list": 0.0, "forces": 0.0, "division": 0.0, "sort": 0.0}
+        state.extra["timings"] = timings
+        return timings

@@ -3,13 +3,11 @@
 Arrays are indexed by slot; only the first ``n`` slots are live. Shapes use
 ``cap`` for the allocated capacity:
 
-pos (cap, 2) centres [d]; theta (cap,) axis angle [rad]; axis (cap, 2) unit axes;
-length (cap,) end-to-end length [d]; half (cap,) axis half-length (l - d)/2;
-vel (cap, 2); omega (cap,); force (cap, 2); torque (cap,); mass (cap,);
-inertia (cap,) I_perp; ref_ends (cap, 5) axis end points at the last neighbour
-list build and 1/|b - a|^2 of that segment; nbr (cap, max_neighbours) int32
-neighbour rows; nbr_count (cap,) int32. The list itself is built in
-:mod:`sessile.engine.cpu.neighbours`.
+``rods`` is a :class:`sessile.engine.state.Rods` (pos, theta, axis, length, half,
+vel, omega, force, torque, mass, inertia: shapes and units there) and ``lists`` a
+:class:`sessile.engine.state.ListArrays` (nbr, count, ref_ends). The list itself is
+built in :mod:`sessile.engine.cpu.neighbours`; division is in
+:mod:`sessile.engine.cpu.division`.
 
 The force kernel evaluates each pair once (j > i) and scatters into one buffer per
 chunk of rows, then sums the chunks in a fixed order: no atomics. Rows are kept
@@ -40,8 +38,23 @@ def _distance_to_segment(px, py, ax, ay, ex, ey, inv_len2):
     return math.sqrt(dx * dx + dy * dy)
 
 
+@njit(cache=True)
+def drift(n, nchunks, dt, growth, rods, body, ref_ends, moves, reference):
+    """First half of a velocity-Verlet step, then growth (eq 3.11): see :func:`_drift_parallel`.
+
+    ``rods``: :class:`~sessile.engine.state.Rods`; ``body = (diameter, density)``;
+    ``ref_ends`` (cap, 5) and ``moves`` (cap,) of the
+    :class:`~sessile.engine.state.NeighbourList`; ``reference = (cx, cy, lam_floor)``,
+    its dilation centre and floor. Returns ``(max_move, lam, finite)``.
+    """
+    cx, cy, lam_floor = reference
+    return _drift_parallel(n, nchunks, dt, growth, rods.pos, rods.theta, rods.axis, rods.vel, rods.omega,
+                           rods.force, rods.torque, rods.mass, rods.inertia, rods.length, rods.half, ref_ends,
+                           body, (cx, cy), lam_floor, moves)
+
+
 @njit(parallel=True, cache=True)
-def drift(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, mass_, inertia, length, half,
+def _drift_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, mass_, inertia, length, half,
           ref_ends, body, centre, lam_floor, moves):
     """First half of a velocity-Verlet step, then growth (eq 3.11).
 
@@ -144,8 +157,22 @@ def drift(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, m
     return largest_move.max(), lam, finite
 
 
+@njit(cache=True)
+def forces(n, nchunks, rods, lists, law, drag, buffer, dt):
+    """Contact forces and torques plus drag, then the second half kick: see :func:`_forces_parallel`.
+
+    ``rods``: :class:`~sessile.engine.state.Rods`; ``lists``:
+    :class:`~sessile.engine.state.ListArrays`; ``law = (diameter, stiffness,
+    damping_normal, damping_tangential, friction)``; ``drag`` beta [sqrt(g/d)];
+    ``buffer`` (nchunks, cap, 3) scratch; ``dt = 0`` only evaluates. Returns
+    ``(max_overlap, max_rate2)``.
+    """
+    return _forces_parallel(n, nchunks, rods.pos, rods.axis, rods.half, rods.vel, rods.omega, rods.mass,
+                            rods.inertia, lists.nbr, lists.count, law, drag, buffer, rods.force, rods.torque, dt)
+
+
 @njit(parallel=True, cache=True)
-def forces(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_count, law, drag,
+def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_count, law, drag,
            buffer, force, torque, dt):
     """Contact forces and torques (eqs 2.5-2.7) plus Stokes drag, into ``force``/``torque``,
     then the second half kick of velocity Verlet, v += dt/2 F/m and omega += dt/2 T/I
@@ -242,5 +269,10 @@ def forces(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_cou
     return max_overlap, max_rate2
 
 
-drift_serial = serial_twin(drift, "drift_serial")
-forces_serial = serial_twin(forces, "forces_serial")
+# The parallel kernels take the arrays one by one: numba's parfors lose writes to an array
+# taken from a tuple argument inside a prange loop (numba 0.68), so the public kernels
+# (at most 9 arguments) unpack the grouped arrays and call them.
+_drift_serial = serial_twin(_drift_parallel, "_drift_serial")
+_forces_serial = serial_twin(_forces_parallel, "_forces_serial")
+drift_serial = serial_twin(drift, "drift_serial", replace={"_drift_parallel": _drift_serial})
+forces_serial = serial_twin(forces, "forces_serial", replace={"_forces_parallel": _forces_serial})

@@ -1,6 +1,7 @@
-"""numba CPU kernels of the neighbour list and of division: cell list, Verlet list, locality order.
+"""numba CPU kernels of the neighbour list: cell list, Verlet list, row refreshes, locality order.
 
-Arrays as in :mod:`sessile.engine.cpu.kernels`. The Verlet list is a full
+``rods`` is a :class:`sessile.engine.state.Rods`, ``lists`` a
+:class:`sessile.engine.state.ListArrays` (nbr, count, ref_ends). The Verlet list is a full
 (symmetric) list: row i of ``nbr`` holds every rod whose axis came within
 d + skin of rod i's axis when the list was built, in ascending order (sorted at
 build; division only appends the largest slot or inserts in order), so the
@@ -13,10 +14,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .device import inertia_perp, mass, segment_parameters
+from .device import segment_parameters
 from .twins import serial_twin
 
-__all__ = ["build_neighbours", "build_neighbours_serial", "refresh_rows", "locality_order", "divide"]
+__all__ = ["build_neighbours", "build_neighbours_serial", "refresh_rows", "locality_order"]
 
 
 @njit(cache=True)
@@ -71,8 +72,17 @@ def _sort_row(nbr, i, count):
         nbr[i, b + 1] = v
 
 
+@njit(cache=True)
+def build_neighbours(n, rods, diameter, skin, lists):
+    """Fill the Verlet list ``lists`` (:class:`~sessile.engine.state.ListArrays`) of the
+    :class:`~sessile.engine.state.Rods` ``rods`` for cutoff d + skin [d]: see
+    :func:`_build_parallel`. Returns the largest row count."""
+    return _build_parallel(n, rods.pos, rods.axis, rods.half, diameter, skin, lists.nbr, lists.count,
+                           lists.ref_ends)
+
+
 @njit(parallel=True, cache=True)
-def build_neighbours(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_ends):
+def _build_parallel(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_ends):
     """Fill the Verlet list from a cell list; record the reference axis segments.
 
     A pair enters the list when the closest-approach distance of the two axis
@@ -217,8 +227,7 @@ def _link(i, j, nbr, nbr_count):
 
 
 @njit(cache=True)
-def refresh_rows(n, flagged, lam, centre, grid, grid_start, grid_order, n_build, stale,
-                 pos, axis, half, diameter, skin, nbr, nbr_count, ref_ends):
+def refresh_rows(n, flagged, lam, centre, grid, n_build, stale, rods, cutoff, lists):
     """Rebuild the list rows of the few rods in ``flagged`` only; False if a row overflowed.
 
     The skin test measures motion against reference segments dilated by a common
@@ -229,17 +238,19 @@ def refresh_rows(n, flagged, lam, centre, grid, grid_start, grid_order, n_build,
     d + skin apart under any dilation >= lam, so the caller raises lam_floor to
     lam and the test stays exact.
 
-    Candidates: ``grid`` = (xmin, ymin, width, nx, ny) with ``grid_start`` and
-    ``grid_order`` is the cell list of the reference midpoints at the last full
+    ``cutoff`` = d + skin. Candidates: ``grid`` = ((xmin, ymin, width, nx, ny),
+    grid_start, grid_order) is the cell list of the reference midpoints at the last full
     build, valid for slots < ``n_build`` whose reference has not changed since.
     The other slots (``stale``, refreshed since, and those born since) are binned
     here into a second cell list on the same bins. ``stale`` (cap,) is updated.
     """
+    pos, axis, half = rods.pos, rods.axis, rods.half
+    nbr, nbr_count, ref_ends = lists.nbr, lists.count, lists.ref_ends
     cx, cy = centre
-    xmin, ymin, width, gnx, gny = grid
+    geometry, grid_start, grid_order = grid
+    xmin, ymin, width, gnx, gny = geometry
     nx = int(gnx)
     ny = int(gny)
-    cutoff = diameter + skin
     hmax = 0.0
     min_inv = np.inf
     for j in range(n):
@@ -321,108 +332,7 @@ def _in(values, count, value):
     return False
 
 
-@njit(cache=True)
-def _append(nbr, nbr_count, row, value):
-    k = nbr_count[row]
-    if k >= nbr.shape[1]:
-        return False
-    nbr[row, k] = value
-    nbr_count[row] = k + 1
-    return True
-
-
-@njit(cache=True)
-def divide(n, mothers, fraction, new_split, new_ids, t, body,
-           pos, theta, axis, length, half, vel, omega, force, torque, mass_, inertia,
-           l_split, ids, parent, birth_time, ref_ends, nbr, nbr_count):
-    """Divide the rods in ``mothers`` (slot indices, ascending); returns ``(n_new, list_ok)``.
-
-    Mother m of length l, axis u, centre x splits at fraction p into daughters of
-    lengths p l (kept in slot m, centre x - (1 - p)(l/2) u) and (1 - p) l (new slot,
-    centre x + p (l/2) u) that tile the mother exactly, caps touching. Each takes
-    the rigid-body velocity of its new centre, v + omega x (x_d - x), and the
-    mother's omega; the first half-kick of the next step uses the mother's linear
-    and angular acceleration (force scaled by m_d/m, torque by I_d/I).
-    ``new_split`` (2k,) holds the daughters' division lengths, ``new_ids`` (2k,)
-    their ids. The Verlet list is updated in place: both daughters inherit the
-    mother's row and each other (their axes lie on the mother's reference
-    segment, so the skin criterion stays valid); the new slot is the largest
-    index, so appending it keeps every row ascending. ``list_ok`` is False when a row
-    overflowed; the caller must then rebuild the list.
-    """
-    diameter, density = body
-    list_ok = True
-    k = mothers.shape[0]
-    for q in range(k):
-        m = mothers[q]
-        d2 = n + q
-        p = fraction[q]
-        ll = length[m]
-        ux = axis[m, 0]
-        uy = axis[m, 1]
-        x = pos[m, 0]
-        y = pos[m, 1]
-        w = omega[m]
-        m_mother = mass_[m]
-        i_mother = inertia[m]
-        mother_id = ids[m]
-        # daughter 2 (new slot) first, from the mother's state
-        off2 = p * 0.5 * ll
-        l2 = (1.0 - p) * ll
-        pos[d2, 0] = x + off2 * ux
-        pos[d2, 1] = y + off2 * uy
-        theta[d2] = theta[m]
-        axis[d2, 0] = ux
-        axis[d2, 1] = uy
-        length[d2] = l2
-        half[d2] = 0.5 * (l2 - diameter)
-        vel[d2, 0] = vel[m, 0] - w * off2 * uy
-        vel[d2, 1] = vel[m, 1] + w * off2 * ux
-        omega[d2] = w
-        mass_[d2] = mass(l2, diameter, density)
-        inertia[d2] = inertia_perp(l2, diameter, density)
-        force[d2, 0] = force[m, 0] * mass_[d2] / m_mother
-        force[d2, 1] = force[m, 1] * mass_[d2] / m_mother
-        torque[d2] = torque[m] * inertia[d2] / i_mother
-        l_split[d2] = new_split[2 * q + 1]
-        ids[d2] = new_ids[2 * q + 1]
-        parent[d2] = mother_id
-        birth_time[d2] = t
-        for c in range(5):
-            ref_ends[d2, c] = ref_ends[m, c]
-        # daughter 1 replaces the mother in slot m
-        off1 = -(1.0 - p) * 0.5 * ll
-        l1 = p * ll
-        pos[m, 0] = x + off1 * ux
-        pos[m, 1] = y + off1 * uy
-        length[m] = l1
-        half[m] = 0.5 * (l1 - diameter)
-        vel[m, 0] = vel[m, 0] - w * off1 * uy
-        vel[m, 1] = vel[m, 1] + w * off1 * ux
-        mass_[m] = mass(l1, diameter, density)
-        inertia[m] = inertia_perp(l1, diameter, density)
-        force[m, 0] = force[m, 0] * mass_[m] / m_mother
-        force[m, 1] = force[m, 1] * mass_[m] / m_mother
-        torque[m] = torque[m] * inertia[m] / i_mother
-        l_split[m] = new_split[2 * q]
-        ids[m] = new_ids[2 * q]
-        parent[m] = mother_id
-        birth_time[m] = t
-        # neighbour rows
-        count = min(nbr_count[m], nbr.shape[1])
-        nbr_count[d2] = 0
-        for r in range(count):
-            other = nbr[m, r]
-            list_ok &= _append(nbr, nbr_count, d2, other)
-            list_ok &= _append(nbr, nbr_count, other, d2)
-        if _append(nbr, nbr_count, d2, m):
-            _sort_row(nbr, d2, nbr_count[d2])
-        else:
-            list_ok = False
-        list_ok &= _append(nbr, nbr_count, m, d2)
-        if nbr_count[m] > nbr.shape[1]:
-            list_ok = False
-    return n + k, list_ok
-
-
-build_neighbours_serial = serial_twin(build_neighbours, "build_neighbours_serial")
+# the parallel kernel takes the arrays one by one (see sessile.engine.cpu.kernels)
+_build_serial = serial_twin(_build_parallel, "_build_serial")
+build_neighbours_serial = serial_twin(build_neighbours, "build_neighbours_serial",
+                                      replace={"_build_parallel": _build_serial})
