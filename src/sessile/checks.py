@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import BlowUpError, InputError
 
-__all__ = ["load_config_checked", "MAX_SUBSTEPS", "SPEED_FACTOR", "SPREAD_FACTOR", "REFERENCE_OVERLAP", "validate_physics",
+__all__ = ["load_config_checked", "MAX_COORDINATE", "check_magnitudes", "MAX_SUBSTEPS", "SPEED_FACTOR", "SPREAD_FACTOR", "REFERENCE_OVERLAP", "validate_physics",
            "estimated_substeps", "colony_scale", "frame_bounds", "check_state"]
 
 #: Most sub-steps per step a run may need ("auto") or ask for (an integer); beyond it a step
@@ -38,6 +38,27 @@ SPEED_FACTOR = 20.0
 #: Blow-up bound on positions: no centre may lie further than SPREAD_FACTOR * R_N from the
 #: colony's centroid (the loose default colony spans about 2 R_N).
 SPREAD_FACTOR = 20.0
+
+
+#: Largest |coordinate| and length [d] a colony read from a file (import, analysis) may have.
+#: 10^6 d is about a metre for micron-wide cells: a colony of 10^12 cells. Beyond it the input
+#: is in the wrong unit (pixels or nm, or a --diameter-px that is far too small), and k-d
+#: trees, Qhull and grids overflow or run out of memory (docs/model.md, "Robustness").
+MAX_COORDINATE = 1e6
+
+
+def check_magnitudes(x, length, where: str, hint: str = "") -> None:
+    """Raise :class:`InputError` (one line naming ``where``, the value and the bound) when a
+    centre coordinate or a length exceeds :data:`MAX_COORDINATE` in magnitude."""
+    x = np.asarray(x, dtype=np.float64)
+    length = np.asarray(length, dtype=np.float64)
+    with np.errstate(all="ignore"):
+        big_x = float(np.max(np.abs(x))) if x.size else 0.0
+        big_l = float(np.max(np.abs(length))) if length.size else 0.0
+    for what, value in (("a cell centre coordinate", big_x), ("a cell length", big_l)):
+        if value > MAX_COORDINATE:
+            raise InputError(f"{where}: {what} of {value:.3g} d is beyond the bound of {MAX_COORDINATE:g} d "
+                             f"(sessile.checks.MAX_COORDINATE){hint or '; are the values in cell diameters?'}")
 
 
 def colony_scale(n: int, split_max: float, diameter: float) -> float:

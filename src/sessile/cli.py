@@ -6,14 +6,36 @@ corrupt files) are printed as one line on stderr and exit with status 2.
 """
 from __future__ import annotations
 
-import importlib
-import logging
+import os
+import signal
 import sys
 
-import typer
 
-from .config import ConfigError
-from .errors import SessileError
+def _interrupted_while_starting(signum, frame):  # pragma: no cover - exercised in a subprocess
+    """Ctrl-C while the command modules are still importing: one line, status 130, no traceback."""
+    try:
+        sys.stderr.write("sessile: interrupted\n")
+        sys.stderr.flush()
+    finally:
+        os._exit(130)
+
+
+# Installed before the heavy imports below (typer, the command modules and what they pull in);
+# restored to Python's default at the end of this module, so that a command's own Ctrl-C
+# handling (a run writes its last frame) is unchanged and importing this module in another
+# program leaves its SIGINT handling as it was.
+try:
+    _PREVIOUS_SIGINT = signal.signal(signal.SIGINT, _interrupted_while_starting)
+except ValueError:  # not the main thread
+    _PREVIOUS_SIGINT = None
+
+import importlib  # noqa: E402
+import logging  # noqa: E402
+
+import typer  # noqa: E402
+
+from .config import ConfigError, format_validation_error  # noqa: E402
+from .errors import SessileError  # noqa: E402
 
 app = typer.Typer(
     name="sessile",
@@ -29,17 +51,56 @@ _COMMAND_MODULES = ["simulate", "info", "render", "export", "config", "import_",
 for _name in _COMMAND_MODULES:
     importlib.import_module(f"sessile.commands.{_name}").register(app)
 
+from pydantic import ValidationError  # noqa: E402
+
+if _PREVIOUS_SIGINT is not None:
+    signal.signal(signal.SIGINT, _PREVIOUS_SIGINT)
+
+
+#: Longest error line printed (characters); a message quoting a huge value is cut to it.
+MESSAGE_LIMIT = 1000
+
+#: Set by a command that has already told the user it was interrupted (``simulate``: "the
+#: file is intact ..."), so that :func:`main` does not add "sessile: interrupted".
+_interrupt_reported = False
+
+
+def interrupt_reported() -> None:
+    """A command has printed its own line about a Ctrl-C and exits with status 130."""
+    global _interrupt_reported
+    _interrupt_reported = True
+
 
 def _fail(message: str) -> None:
-    print(f"sessile: error: {message}", file=sys.stderr)
+    text = " ".join(str(message).split())
+    if len(text) > MESSAGE_LIMIT:
+        text = text[: MESSAGE_LIMIT - 3] + "..."
+    print(f"sessile: error: {text}", file=sys.stderr)
     sys.exit(2)
+
+
+class _StderrHandler(logging.StreamHandler):
+    """A StreamHandler writing to whatever ``sys.stderr`` is when a record is emitted, not
+    the stream of the first call (an in-process caller, e.g. pytest's capture, may replace
+    and close it between calls; a bound stream then gives "--- Logging error ---")."""
+
+    def __init__(self):
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):  # StreamHandler.__init__ and setStream assign it; always sys.stderr
+        pass
 
 
 def _setup_logging() -> None:
     """Library warnings reach the terminal as one line each, prefixed like errors."""
     root = logging.getLogger("sessile")
-    if not root.handlers:
-        handler = logging.StreamHandler()
+    if not any(isinstance(h, _StderrHandler) for h in root.handlers):
+        handler = _StderrHandler()
         handler.setFormatter(logging.Formatter("sessile: %(levelname)s: %(message)s"))
         root.addHandler(handler)
         root.setLevel(logging.WARNING)
@@ -52,11 +113,15 @@ def _is_usage_error(exc: BaseException) -> bool:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the console script; exit status 2 on user errors, each on one line."""
+    global _interrupt_reported
+    _interrupt_reported = False
     _setup_logging()
     try:
         status = app(args=argv, standalone_mode=False)
     except (SessileError, ConfigError) as exc:
         _fail(str(exc))
+    except ValidationError as exc:  # a config value set after loading (e.g. --threads on resume)
+        _fail(format_validation_error(exc, "config").replace("config: invalid configuration: ", "", 1))
     except FileNotFoundError as exc:
         _fail(f"{exc.filename or exc}: file not found")
     except OSError as exc:  # e.g. h5py on a corrupt file
@@ -74,4 +139,6 @@ def main(argv: list[str] | None = None) -> None:
         ctx = getattr(exc, "ctx", None)
         where = f"{ctx.command_path}: " if ctx is not None else ""
         _fail(where + " ".join(exc.format_message().split()))
+    if status == 130 and not _interrupt_reported:  # typer turns a KeyboardInterrupt into status 130
+        print("sessile: interrupted", file=sys.stderr)
     sys.exit(status if isinstance(status, int) else 0)

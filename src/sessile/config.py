@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 __all__ = [
     "PhysicsConfig", "GrowthConfig", "SeedConfig", "RunConfig", "AnalysisConfig", "Config",
@@ -64,12 +64,38 @@ PRESETS: dict[str, dict] = {
 }
 
 
+#: Largest seed (run.seed, analysis.seed + repeats - 1): seeds are stored as 64-bit integers.
+MAX_SEED = 2**63 - 1
+
+
 class ConfigError(ValueError):
     """A configuration problem, with a one-line message that names the field or file."""
 
 
+def _is_numeric(annotation) -> bool:
+    """Whether a field's type is (or contains) int or float: ``float``, ``int | None``,
+    ``int | Literal["auto"]``, ``list[float]``."""
+    if annotation in (int, float):
+        return True
+    return any(_is_numeric(a) for a in getattr(annotation, "__args__", ()) if a is not type(None))
+
+
+def _holds_bool(value) -> bool:
+    return isinstance(value, bool) or (isinstance(value, (list, tuple)) and any(isinstance(v, bool) for v in value))
+
+
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_bools_for_numbers(cls, value, info):
+        """Strict numbers: TOML's ``true``/``false`` is not 1.0/0.0 (``stiffness = true`` is an
+        error naming the field); integers are still accepted for float fields."""
+        field = cls.model_fields.get(info.field_name)
+        if field is not None and _holds_bool(value) and _is_numeric(field.annotation):
+            raise ValueError("expected a number, not a boolean")
+        return value
 
 
 class PhysicsConfig(_Section):
@@ -154,7 +180,7 @@ class RunConfig(_Section):
     substeps: int | Literal["auto"] = Field(
         "auto", description="integration sub-steps per step: an integer >= 1 (1 = the thesis's literal scheme), "
                             "or 'auto': split a step when dt * omega_max exceeds 1.5 (docs/model.md)")
-    seed: int = Field(0, ge=0, description="seed of the random number generator")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="seed of the random number generator (a 64-bit integer)")
     until_time: float | None = Field(None, gt=0, description="stop at this simulated time")
     until_cells: int | None = Field(4096, gt=0, description="stop when the colony has at least this many cells")
     max_steps: int | None = Field(None, gt=0, description="stop after this many steps")
@@ -183,13 +209,16 @@ class AnalysisConfig(_Section):
     sigmoid_steepness: float = Field(50.0, gt=0, description="steepness a of the sigmoid mapping (eq A.2)")
     bulk_margin: float | None = Field(
         None, ge=0, description="bulk particles lie this far inside the colony edge [d]; default 2 <l_split>")
-    seed: int = Field(0, ge=0, description="base seed; repeat r uses seed + r")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="base seed; repeat r uses seed + r (a 64-bit integer)")
     resamples: int = Field(
         0, ge=0, description="resampled-network test (thesis §5.6): number of angle permutations per mapping "
                              "and c_t, compared with a one-way ANOVA on domain sizes; 0 = off")
 
     @model_validator(mode="after")
     def _ct(self):
+        if self.seed + self.repeats - 1 > MAX_SEED:
+            raise ValueError(f"seed + repeats - 1 must be at most {MAX_SEED} (64-bit seeds), got seed = {self.seed} "
+                             f"with repeats = {self.repeats}")
         for c in self.ct:
             if not 0.0 <= c <= 1.0:
                 raise ValueError(f"ct values must lie in [0, 1], got {c}")
@@ -221,21 +250,35 @@ class Config(_Section):
 def format_validation_error(err: ValidationError, source: str = "config") -> str:
     """One line naming each offending field, e.g. ``physics.stiffness: Input should be greater than 0 (got -1)``."""
     parts = []
-    for e in err.errors():
+    errors = err.errors()
+    for e in errors[:3]:
         loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
         msg = e["msg"]
         if e["type"] == "extra_forbidden":
             msg = "unknown key"
+        elif e["type"] == "value_error" and msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
         got = e.get("input")
-        got_s = "" if isinstance(got, dict) else f" (got {got!r})"
+        got_s = "" if isinstance(got, dict) else f" (got {_clip(repr(got))})"
         parts.append(f"{loc}: {msg}{got_s}")
-    return f"{source}: invalid configuration: " + "; ".join(parts)
+    more = f" (and {len(errors) - 3} more)" if len(errors) > 3 else ""
+    return f"{source}: invalid configuration: " + "; ".join(parts) + more
+
+
+#: Longest value (characters) an error message quotes; longer ones are cut with "...".
+MESSAGE_VALUE_LIMIT = 80
+
+
+def _clip(value, limit: int = MESSAGE_VALUE_LIMIT) -> str:
+    """``value`` as one line of at most ``limit`` characters (a 10 MB string is never echoed)."""
+    text = " ".join(str(value).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def preset_overrides(name: str, source: str = "preset") -> dict:
     """A deep copy of the nested overrides of preset ``name``; :class:`ConfigError` if unknown."""
     if not isinstance(name, str) or name.strip().lower() not in PRESETS:
-        raise ConfigError(f"{source}: unknown preset {name!r}; valid presets: {', '.join(sorted(PRESETS))}")
+        raise ConfigError(f"{source}: unknown preset {_clip(repr(name))}; valid presets: {', '.join(sorted(PRESETS))}")
     return {k: dict(v) for k, v in PRESETS[name.strip().lower()].items()}
 
 
@@ -273,14 +316,23 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None,
         p = Path(path)
         source = str(p)
         try:
-            file_data = tomllib.loads(p.read_text())
+            text = p.read_bytes().decode("utf-8")
         except FileNotFoundError:
             raise ConfigError(f"{p}: config file not found") from None
+        except IsADirectoryError:
+            raise ConfigError(f"{p}: is a folder, not a TOML config file") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{p}: not a UTF-8 text (TOML) file (byte {exc.start}); "
+                              "give a sessile TOML config") from None
+        except OSError as exc:
+            raise ConfigError(f"{p}: cannot read the config file ({exc.strerror or exc})") from None
+        try:
+            file_data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+            raise ConfigError(f"{p}: not valid TOML: {_clip(exc)}") from None
     file_preset = file_data.pop("preset", None)
     if file_preset is not None and not isinstance(file_preset, str):
-        raise ConfigError(f"{source}: preset: expected a preset name, got {file_preset!r}")
+        raise ConfigError(f"{source}: preset: expected a preset name, got {_clip(repr(file_preset))}")
     name = preset if preset is not None else (file_preset if file_preset is not None else "default")
     data = preset_overrides(name, "preset" if preset is not None else f"{source}: preset")
     _merge(data, file_data, source)

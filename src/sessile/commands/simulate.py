@@ -20,13 +20,27 @@ def _int_option(name: str, value: str) -> int:
         raise InputError(f"{name}: expected an integer or 'auto', got {value!r}") from None
 
 
+def _check_threads(threads, where: str) -> None:
+    """numba runs at most NUMBA_NUM_THREADS threads (the cores it found); more, or fewer than
+    one, is one line here instead of numba's traceback at the first step."""
+    if threads is None:
+        return
+    import numba
+
+    limit = int(numba.config.NUMBA_NUM_THREADS)
+    if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= limit:
+        raise InputError(f"{where}: must be an integer from 1 to {limit} (the cores numba can use), got {threads!r}")
+
+
 def _check_mappings(cfg) -> None:
     """Unknown analysis mappings are reported before the run, not after it."""
     from ..analysis.mappings import MAPPINGS
 
     unknown = [m for m in cfg.analysis.mappings if str(m).strip().lower() not in MAPPINGS]
     if unknown:
-        raise InputError(f"analysis.mappings: unknown mapping {unknown[0]!r}; valid names: "
+        from ..config import _clip
+
+        raise InputError(f"analysis.mappings: unknown mapping {_clip(repr(unknown[0]))}; valid names: "
                          f"{', '.join(sorted(MAPPINGS))}")
 
 
@@ -69,6 +83,14 @@ def register(app: typer.Typer) -> None:
                 check_analysis_folder(analyze, overwrite=overwrite, inputs=[resume], what="--analyze")
             with WriterLock(resume):  # a file being written: say so before reading it
                 pass
+            if threads is not None:
+                _check_threads(threads, "--threads")
+            else:
+                from ..io.trajectory import Trajectory
+
+                with Trajectory(resume) as traj:
+                    stored = (traj.config.get("run") or {}).get("threads") if isinstance(traj.config, dict) else None
+                _check_threads(stored, f"{resume}: run.threads (stored; give --threads to change it)")
             sim = Simulation.resume(resume, threads=threads)
             path = resume
             run = sim.config.run
@@ -86,6 +108,7 @@ def register(app: typer.Typer) -> None:
             if until_cells is not None or until_time is not None or steps is not None:
                 overrides["run"].update(until_cells=until_cells, until_time=until_time, max_steps=steps)
             cfg = load_config_checked(config, overrides, preset=preset)
+            _check_threads(cfg.run.threads, "--threads" if threads is not None else "run.threads")
             seed_file = cfg.seed.file if cfg.seed.kind == "file" else None
             check_output(out, overwrite=overwrite, inputs=[config, seed_file])
             if analyze is not None:
@@ -106,7 +129,11 @@ def register(app: typer.Typer) -> None:
                    f"{sim.mean_substeps:.2f} sub-steps per step); "
                    f"{sim.particle_steps / max(sim.wall_time, 1e-9):.3g} particle-steps/s")
         if sim.interrupted:
-            typer.echo(f"interrupted; the file is intact. Continue with: sessile simulate --resume {path}", err=True)
+            from ..cli import interrupt_reported
+
+            typer.echo(f"sessile: interrupted; the file is intact. Continue with: sessile simulate --resume {path}",
+                       err=True)
+            interrupt_reported()
             raise typer.Exit(130)
         if analyze is not None:
             from .analyze import analyze_file

@@ -64,7 +64,7 @@ def numeric_column(table: pd.DataFrame, name: str, path, allow_nan: bool = False
     if bad_text.size:
         k = int(bad_text[0])
         raise InputError(
-            f"{os.fspath(path)}: column '{name}' has a non-numeric value {raw.iloc[k]!r} "
+            f"{os.fspath(path)}: column '{_clip(name)}' has a non-numeric value {_clip(repr(raw.iloc[k]))} "
             f"at line {line_of(table, k)}{_where(where, k)}"
         )
     if not allow_nan:
@@ -138,6 +138,15 @@ def select_frame(values: np.ndarray, frame, column: str, path) -> int:
         f"{os.fspath(path)}: frame {wanted} not found in column '{column}'; "
         f"available frames: {format_frames(available)}"
     )
+
+
+#: Longest value (characters) an error message quotes; a 10 MB cell is cut to this.
+VALUE_LIMIT = 80
+
+
+def _clip(value, limit: int = VALUE_LIMIT) -> str:
+    text = " ".join(str(value).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _where(where, k: int) -> str:

@@ -46,6 +46,7 @@ from functools import cached_property
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..checks import check_magnitudes
 from ..colony import Colony
 from ..errors import InputError
 from ..physics.geometry import segment_distance_2d
@@ -68,6 +69,10 @@ FERET_COLUMN = "AreaShape_MaxFeretDiameter"
 WIDTH_COLUMN = "AreaShape_MinFeretDiameter"
 CENTRE_COLUMNS = (("AreaShape_Center_X", "AreaShape_Center_Y"), ("Location_Center_X", "Location_Center_Y"))
 PARENT_PREFIXES = ("TrackObjects_ParentImageNumber", "TrackObjects_ParentObjectNumber")
+
+#: The cell diameter d [px] must lie within this factor of the median mask width
+#: (MinFeret); outside it the value is in another unit (docs/model.md, "Robustness").
+DIAMETER_RATIO_BOUND = 100.0
 
 
 # --------------------------------------------------------------------------- geometry
@@ -174,6 +179,7 @@ class CellProfilerFrame:
     width_px: np.ndarray
     parent_image: np.ndarray
     parent_object: np.ndarray
+    previous_objects: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -206,18 +212,49 @@ class CellProfilerFrame:
             logger.info("%s frame %d: cell diameter estimated as %.3f px", self.path, self.frame, d)
         else:
             d = _check_diameter(diameter_px)
+        self._check_scale(d, given=diameter_px is not None)
         self._warn_if_crossing(self.nearest_axis_distance_px)
-        x = np.column_stack([self.centre_px[:, 0], -self.centre_px[:, 1]]) / d
+        with np.errstate(all="ignore"):
+            x = np.column_stack([self.centre_px[:, 0], -self.centre_px[:, 1]]) / d
+            length = (2.0 * self.half_length_px + d) / d
+        option = "--diameter-px" if diameter_px is not None else "the estimated diameter"
+        check_magnitudes(x, length, f"{self.path} ImageNumber {self.frame}",
+                         hint=f" with {option} {d:.3g} px; give the cell diameter in pixels")
         u = np.column_stack([self.axis_px[:, 0], -self.axis_px[:, 1]])
-        length = (2.0 * self.half_length_px + d) / d
         ids = self.frame * ID_STRIDE + self.object_number
         linked = (self.parent_image == self.frame - 1) & (self.parent_object > 0)
         other = (self.parent_image != self.frame - 1) & (self.parent_object > 0)
         if np.any(other):
             logger.warning("%s frame %d: %d parent links point to a frame other than %d; set to -1",
                            self.path, self.frame, int(other.sum()), self.frame - 1)
+        if self.previous_objects is not None:
+            dangling = linked & ~np.isin(self.parent_object, self.previous_objects)
+            if np.any(dangling):
+                k = int(np.flatnonzero(dangling)[0])
+                logger.warning("%s frame %d: %d parent link(s) point to objects missing from ImageNumber %d "
+                               "(e.g. ObjectNumber %d -> parent %d); set to -1", self.path, self.frame,
+                               int(dangling.sum()), self.frame - 1, int(self.object_number[k]),
+                               int(self.parent_object[k]))
+                linked = linked & ~dangling
+        elif np.any(linked):
+            logger.info("%s frame %d: ImageNumber %d is not in the file; %d parent link(s) to it kept unchecked",
+                        self.path, self.frame, self.frame - 1, int(linked.sum()))
         parent = np.where(linked, self.parent_image * ID_STRIDE + self.parent_object, -1)
         return Colony(x=x, u=u, length=length, id=ids, parent=parent, t=0.0, step=0, diameter=1.0)
+
+    def _check_scale(self, d: float, given: bool) -> None:
+        """The diameter must be within a factor :data:`DIAMETER_RATIO_BOUND` of the median
+        mask width (MinFeret): masks are a little thinner than the cells (d is ~1.4 widths
+        on the K-12 frames), never a hundred times thinner or wider."""
+        if self.n == 0:
+            return
+        width = float(np.median(self.width_px))
+        ratio = d / width
+        if not (1.0 / DIAMETER_RATIO_BOUND <= ratio <= DIAMETER_RATIO_BOUND):
+            what = f"--diameter-px {d:.3g}" if given else f"the estimated cell diameter {d:.3g} px"
+            raise InputError(f"{self.path} ImageNumber {self.frame}: {what} is {ratio:.3g} times the median mask "
+                             f"width ({width:.3g} px, {WIDTH_COLUMN}); it must lie within a factor of "
+                             f"{DIAMETER_RATIO_BOUND:g} of it (give the cell diameter in pixels)")
 
     def _warn_if_crossing(self, nearest: np.ndarray) -> None:
         # Segmentation masks never overlap, so axes closer than half a mask width mean
@@ -290,10 +327,14 @@ def read_cellprofiler_frame(path, frame: int | None = None) -> CellProfilerFrame
     else:
         parent_image = integer_column(rows, parent_cols[0], path, missing=0, where=where)
         parent_object = integer_column(rows, parent_cols[1], path, missing=0, where=where)
+    previous = None
+    if parent_cols is not None and np.any(image == chosen - 1):
+        before = table.iloc[np.flatnonzero(image == chosen - 1)]
+        previous = integer_column(before, OBJECT_COLUMN, path, where=lambda k: f"ImageNumber {chosen - 1}")
     return CellProfilerFrame(
         path=path, frame=chosen, available_frames=tuple(int(f) for f in np.unique(image)),
         object_number=objects, centre_px=centre, axis_px=axis, feret_px=feret, width_px=width,
-        parent_image=parent_image, parent_object=parent_object,
+        parent_image=parent_image, parent_object=parent_object, previous_objects=previous,
     )
 
 

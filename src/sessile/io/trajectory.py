@@ -31,6 +31,7 @@ import numpy as np
 
 from .. import __version__
 from ..colony import Colony
+from ..checks import check_magnitudes
 from ..errors import InputError, OutputError
 from .safe import WriterLock, check_output
 
@@ -515,7 +516,27 @@ class Trajectory:
         missing = [name for name in required if name not in f]
         if missing:
             raise self._invalid(f"missing {missing[0]}")
+        self._check_objects(required)
         self.refresh()
+
+    def _check_objects(self, names) -> None:
+        """Open every object (its header is read and checksummed: flipped bytes there fail now,
+        not in the middle of a command) and check the per-cell datasets' shapes."""
+        f = self._file
+        for name in names:
+            try:
+                obj = f[name]
+                shape = obj.shape if isinstance(obj, h5py.Dataset) else None
+            except (KeyError, OSError, RuntimeError, ValueError, TypeError) as exc:
+                raise self._invalid(f"{name}: {exc}") from None
+            if shape is not None and name.startswith("cells/"):
+                field = name.split("/", 1)[1]
+                trailing = next(t(self.dim) for n, _, t in _CELL_FIELDS if n == field)
+                if shape[1:] != trailing:
+                    raise self._invalid(f"{name} has shape {shape}, expected (rows, {', '.join(map(str, trailing))})"
+                                        if trailing else f"{name} has shape {shape}, expected (rows,)")
+            elif shape is not None and len(shape) != 1:
+                raise self._invalid(f"{name} has shape {shape}, expected one dimension")
 
     def refresh(self) -> None:
         """Re-read the frame index (to see frames committed since opening, while a run goes on)."""
@@ -583,6 +604,7 @@ class Trajectory:
                             diameter=self.diameter)
         except InputError as exc:
             raise InputError(f"{self.path}: frame {k}: {exc}") from None
+        check_magnitudes(colony.x, colony.length, f"{self.path}: frame {k}")
         return colony
 
     def frames_info(self) -> list[dict]:
