@@ -16,6 +16,7 @@ from sessile.colony import Colony
 from sessile.commands.analyze import analyze_file, parse_ct, parse_mappings, resolve_config
 from sessile.config import AnalysisConfig, ConfigError
 from sessile.errors import InputError
+from sessile.analysis.report import read_domains_h5
 from sessile.io.experimental import example_k12_path
 from sessile.io.trajectory import read_colony, write_colony
 
@@ -79,7 +80,7 @@ def test_parse_mappings_and_config_layers(tmp_path):
 def test_analyze_k12_writes_long_form_domains_summary_and_figures(k12, tmp_path, capsys):
     out = tmp_path / "res"
     code, stdout, err = run_cli(capsys, "analyze", k12, "--mapping", "linear,heaviside", "--ct", "0.9,0.96",
-                                "--repeats", "2", "--out", out, "--quiet")
+                                "--repeats", "2", "--out", out, "--quiet", "--csv", "--pdf")
     assert code == 0, err
     assert stdout == ""
     n = read_colony(k12).n
@@ -98,7 +99,8 @@ def test_analyze_k12_writes_long_form_domains_summary_and_figures(k12, tmp_path,
     code, stdout, err = run_cli(capsys, "analyze", k12, "--config", out / "config.toml", "--out", again)
     assert code == 0, err
     assert "2 mapping(s) x 2 c_t x 2 repeats" in stdout
-    pd.testing.assert_frame_equal(pd.read_csv(again / "domains.csv"), domains)
+    assert not (again / "domains.csv").exists() and not list((again / "figures").glob("*.pdf"))
+    pd.testing.assert_frame_equal(read_domains_h5(again / "domains.h5"), domains, check_dtype=False)
 
 
 def test_analyze_file_is_the_python_entry_point(tmp_path):

@@ -292,7 +292,7 @@ def test_reused_analysis_folder_is_cleared_and_marked_complete(small_colony_file
     assert code == 0, err
     assert (out / MARKER).is_file() and (out / "figures" / "summary_S_sigma.png").is_file()
     listed = json.loads((out / MANIFEST).read_text())["files"]
-    assert "domains.csv" in listed and "figures/summary_S_sigma.png" in listed
+    assert "domains.h5" in listed and "figures/summary_S_sigma.png" in listed
     (out / "my_notes.txt").write_text("keep me")
     (out / "figures" / "my_plot.png").write_bytes(b"mine")
     code, _, err = run_cli(capsys, *args, "--ct", "0.9")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import itertools
 import json
 
+import h5py
 import numpy as np
 import pandas as pd
 import pytest
@@ -12,6 +13,7 @@ from reference.naive_measures import naive_enclosing_circle, naive_nematic_order
 from sessile.analysis import pipeline
 from sessile.analysis.communities import detect_communities
 from sessile.analysis.contacts import contact_network
+from sessile.analysis.report import read_domains_h5
 from sessile.analysis.pipeline import analyze_colony, representative_ct, write_outputs
 from sessile.analysis.report import consensus_image
 from sessile.analysis.similarity import consensus_matrix, consensus_order, nmi
@@ -178,8 +180,15 @@ def test_write_outputs_writes_tables_config_and_figures(small, tmp_path):
     colony, _, config, res = small
     paths = write_outputs(res, tmp_path / "out")
     out = tmp_path / "out"
-    domains = pd.read_csv(out / "domains.csv")
-    assert len(domains) == len(res.domains) and {"mapping", "ct", "repeat", "id", "domain"} <= set(domains)
+    assert not (out / "domains.csv").exists()          # only on request
+    with h5py.File(out / "domains.h5", "r") as f:      # (repeats, N) per (mapping, c_t), one line to read
+        assert f["linear/0.96"][()].shape == (3, colony.n) and f["linear/0.96"].dtype == np.int32
+        np.testing.assert_array_equal(f["id"][()], colony.id)
+        for (name, ct), parts in res.partitions.items():
+            np.testing.assert_array_equal(f[f"{name}/{ct:g}"][()], res.memberships(name, ct))
+            assert list(f[f"{name}/{ct:g}"].attrs["seed"]) == [p.seed for p in parts]
+    pd.testing.assert_frame_equal(read_domains_h5(out / "domains.h5"), res.domains.astype({"mapping": object}),
+                                  check_dtype=False)
     summary = pd.read_csv(out / "summary.csv")
     pd.testing.assert_frame_equal(summary, res.summary.reset_index(drop=True), check_dtype=False,
                                   check_categorical=False)
@@ -192,10 +201,35 @@ def test_write_outputs_writes_tables_config_and_figures(small, tmp_path):
     stems += [f"{kind}_{m}_ct0.96" for kind in ("colony_domains", "consensus")
               for m in ("heaviside", "signum", "linear")]
     for stem in stems:
-        assert {f"{stem}.png", f"{stem}.pdf"} <= figures, stem
+        assert f"{stem}.png" in figures and f"{stem}.pdf" not in figures, stem
         assert (out / "figures" / f"{stem}.png").stat().st_size > 1000
     run = json.loads((out / "run.json").read_text())
     assert run["representative_ct"] == 0.96 and "detection" in run["timings_s"]
+
+
+def test_write_outputs_csv_pdf_and_no_figures_on_request(small, tmp_path):
+    colony, _, config, res = small
+    config1 = res.config.model_copy(update={"mappings": ["linear"], "ct": [0.96]})
+    one = analyze_colony(colony, config1)
+    write_outputs(one, tmp_path / "a", csv=True, pdf=True)
+    domains = pd.read_csv(tmp_path / "a" / "domains.csv")
+    assert len(domains) == len(one.domains) and {"mapping", "ct", "repeat", "id", "domain"} <= set(domains)
+    assert (tmp_path / "a" / "figures" / "g_r.pdf").read_bytes()[:4] == b"%PDF"
+    paths = write_outputs(one, tmp_path / "b", figures=False)
+    assert not (tmp_path / "b" / "figures").exists() and (tmp_path / "b" / "COMPLETE").is_file()
+    assert {p.name for p in paths} == {"domains.h5", "repeats.csv", "summary.csv", "config.toml", "run.json"}
+
+
+def test_parallel_workers_give_the_same_partitions(small):
+    colony, _, config, res = small
+    par = analyze_colony(colony, res.config, workers=2)
+    assert par.partitions.keys() == res.partitions.keys()
+    for key, parts in res.partitions.items():
+        for a, b in zip(parts, par.partitions[key]):
+            np.testing.assert_array_equal(a.membership, b.membership)
+    pd.testing.assert_frame_equal(par.summary, res.summary)
+    with pytest.raises(InputError, match="workers"):
+        analyze_colony(colony, res.config, workers=0)
 
 
 def test_resampled_network_test_is_reported_per_mapping_and_ct():

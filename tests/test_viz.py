@@ -96,8 +96,11 @@ def test_three_dimensional_colony_is_drawn_in_projection():
 
 def test_save_figure_writes_png_and_pdf(tmp_path):
     fig = colony_figure(_random_colony())
-    paths = save_figure(fig, tmp_path / "sub" / "colony_ct0.96")
+    assert [p.name for p in save_figure(fig, tmp_path / "png" / "colony")] == ["colony.png"]
+    paths = save_figure(fig, tmp_path / "sub" / "colony_ct0.96", ("png", "pdf"))
     assert [p.name for p in paths] == ["colony_ct0.96.png", "colony_ct0.96.pdf"]
+    with pytest.raises(InputError, match="formats"):
+        save_figure(fig, tmp_path / "x", ("svg",))
     assert mpimg.imread(paths[0]).shape[0] > 100
     assert paths[1].read_bytes()[:4] == b"%PDF"
 

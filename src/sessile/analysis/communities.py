@@ -10,9 +10,15 @@ the edges with J > 0, so these are computed directly and deterministically
 ``components_if_nonnegative=False``. Otherwise ``algorithm=`` picks the optimiser:
 
 - ``"leiden"`` (default; ``"auto"`` is the same): igraph's
-  ``Graph.community_leiden(objective_function="CPM", resolution=0, n_iterations=-1)``
-  (accepts negative weights). igraph draws from Python's ``random`` module; it is seeded
-  with ``seed`` before the call and its state restored after.
+  ``Graph.community_leiden(objective_function="CPM", resolution=0, n_iterations=n)``
+  (accepts negative weights), with ``n = LEIDEN_ITERATIONS`` (2) unless
+  ``n_iterations=`` says otherwise; ``-1`` iterates to convergence as MODEL-NOTES first
+  asked. Two iterations were chosen by measured quality (docs/analysis.md, "Leiden
+  iterations"): on the planted colonies and on K-12 the mean normalised Q of 2-iteration
+  runs lies within 0.5 % of converged runs, and their NMI against converged runs within
+  0.01 of the NMI between converged runs (``tests/test_leiden_iterations.py``), for 1.5-5x
+  less time. igraph draws from Python's ``random`` module; it is seeded with ``seed``
+  before the call and its state restored after.
 - ``"louvain"``: :func:`sessile.analysis.louvain.louvain`, our own signed Louvain.
 - ``"components"``: only for J >= 0; refused for signed weights.
 
@@ -24,6 +30,7 @@ from __future__ import annotations
 
 import logging
 import random
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,12 +44,16 @@ from .mappings import Mapping, check_ct, get_mapping
 
 __all__ = [
     "Partition", "ALGORITHMS", "signed_quality", "normalised_quality", "connected_components",
-    "leiden", "optimise", "detect_communities",
+    "leiden", "optimise", "detect_communities", "LEIDEN_ITERATIONS",
 ]
 
 logger = logging.getLogger(__name__)
 
 ALGORITHMS = ("auto", "components", "leiden", "louvain")
+
+#: Leiden iterations per run (igraph ``n_iterations``; -1 = until the partition stops
+#: changing). Chosen by measured quality against converged runs (module docstring).
+LEIDEN_ITERATIONS = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,6 +125,21 @@ def connected_components(network: ContactNetwork, weights) -> np.ndarray:
     return relabel(labels)
 
 
+#: igraph Graph of all the edges of a network, built once and shared by every mapping and
+#: c_t whose weights are all nonzero (the weights are passed per call).
+_FULL_GRAPHS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _full_graph(network: ContactNetwork):
+    import igraph
+
+    g = _FULL_GRAPHS.get(network)
+    if g is None:
+        g = igraph.Graph(n=network.n, edges=np.column_stack([network.i, network.j]), directed=False)
+        _FULL_GRAPHS[network] = g
+    return g
+
+
 def _nonzero_graph(network: ContactNetwork, w: np.ndarray):
     import igraph
 
@@ -122,22 +148,42 @@ def _nonzero_graph(network: ContactNetwork, w: np.ndarray):
     return igraph.Graph(n=network.n, edges=edges, edge_attrs={"weight": w[keep]}, directed=False)
 
 
-def leiden(network: ContactNetwork, weights, seed: int = 0, graph=None) -> np.ndarray:
-    """(N,) labels from igraph's Leiden, CPM at resolution 0 on signed weights.
+def _leiden_run(graph, weights: list, seed: int, n_iterations: int) -> np.ndarray:
+    """One igraph Leiden run (CPM, resolution 0) on ``graph`` with edge ``weights`` (a list
+    in edge order), Python's ``random`` seeded with ``seed`` and restored after."""
+    from igraph import GraphBase
 
-    ``graph``, an igraph Graph of the nonzero-weight edges with attribute ``"weight"``, may
-    be passed to reuse it across repeats. The result is reproducible for a given ``seed``.
-    """
-    _, _, w = _edge_arrays(network, weights)
-    g = _nonzero_graph(network, w) if graph is None else graph
     state = random.getstate()
     try:
         random.seed(seed)
-        clusters = g.community_leiden(objective_function="CPM", weights="weight", resolution=0,
-                                      n_iterations=-1)
+        membership, _ = GraphBase.community_leiden(
+            graph, edge_weights=weights, node_weights=None, node_in_weights=None, resolution=0,
+            normalize_resolution=False, beta=0.01, initial_membership=None, n_iterations=n_iterations)
     finally:
         random.setstate(state)
-    return relabel(np.asarray(clusters.membership, dtype=np.int64))
+    return relabel(np.asarray(membership, dtype=np.int64))
+
+
+def leiden(network: ContactNetwork, weights, seed: int = 0, graph=None,
+           n_iterations: int | None = None) -> np.ndarray:
+    """(N,) labels from igraph's Leiden, CPM at resolution 0 on signed weights.
+
+    ``graph``, an igraph Graph of the nonzero-weight edges with attribute ``"weight"``, may
+    be passed to reuse it across repeats. ``n_iterations``: Leiden iterations (default
+    :data:`LEIDEN_ITERATIONS`; -1 = to convergence). The result is reproducible for a
+    given ``seed``.
+    """
+    n_iterations = _iterations(n_iterations)
+    _, _, w = _edge_arrays(network, weights)
+    g = _nonzero_graph(network, w) if graph is None else graph
+    return _leiden_run(g, g.es["weight"], seed, n_iterations)
+
+
+def _iterations(n_iterations) -> int:
+    n = LEIDEN_ITERATIONS if n_iterations is None else n_iterations
+    if int(n) != n or (n < 1 and n != -1):
+        raise InputError(f"n_iterations: expected a positive integer or -1 (to convergence), got {n_iterations!r}")
+    return int(n)
 
 
 def _resolve(algorithm: str, w: np.ndarray, components_if_nonnegative: bool) -> str:
@@ -156,11 +202,13 @@ def _resolve(algorithm: str, w: np.ndarray, components_if_nonnegative: bool) -> 
 
 
 def optimise(network: ContactNetwork, weights, repeats: int = 10, seed: int = 0, algorithm: str = "leiden",
-             components_if_nonnegative: bool = True) -> list[Partition]:
+             components_if_nonnegative: bool = True, n_iterations: int | None = None) -> list[Partition]:
     """``repeats`` partitions maximising Q for given edge ``weights`` (E,), seeds seed + r.
 
     ``algorithm`` and ``components_if_nonnegative`` as in the module docstring; pass
     ``components_if_nonnegative=False`` to run the general optimiser on J >= 0 too.
+    ``n_iterations``: Leiden iterations per run (default :data:`LEIDEN_ITERATIONS`,
+    -1 = to convergence); ignored by the other algorithms.
     """
     if int(repeats) != repeats or repeats < 1:
         raise InputError(f"repeats: must be a positive integer, got {repeats!r}")
@@ -168,16 +216,19 @@ def optimise(network: ContactNetwork, weights, repeats: int = 10, seed: int = 0,
         raise InputError(f"seed: must be a non-negative integer, got {seed!r}")
     _, _, w = _edge_arrays(network, weights)
     algo = _resolve(algorithm, w, components_if_nonnegative)
+    n_iterations = _iterations(n_iterations)
     results = []
     if algo == "components":
         membership = connected_components(network, w)
         quality = normalised_quality(network, w, membership)
         return [Partition(membership, quality, int(seed) + r, algo, r) for r in range(int(repeats))]
-    graph = _nonzero_graph(network, w) if algo == "leiden" else None
+    if algo == "leiden":  # one graph for every repeat (and every c_t when no weight is 0)
+        graph, wlist = (_full_graph(network), w.tolist()) if np.all(w != 0) else (_nonzero_graph(network, w), None)
+        wlist = graph.es["weight"] if wlist is None else wlist
     for r in range(int(repeats)):
         s = int(seed) + r
         if algo == "leiden":
-            membership = leiden(network, w, seed=s, graph=graph)
+            membership = _leiden_run(graph, wlist, s, n_iterations)
         else:
             membership = louvain(network.n, network.i, network.j, w, seed=s)
         results.append(Partition(membership, normalised_quality(network, w, membership), s, algo, r))
@@ -187,7 +238,8 @@ def optimise(network: ContactNetwork, weights, repeats: int = 10, seed: int = 0,
 
 def detect_communities(network: ContactNetwork, mapping: str | Mapping = "linear", ct: float = 0.96,
                        repeats: int = 10, seed: int = 0, algorithm: str = "leiden",
-                       components_if_nonnegative: bool = True, **mapping_params) -> list[Partition]:
+                       components_if_nonnegative: bool = True, n_iterations: int | None = None,
+                       **mapping_params) -> list[Partition]:
     """Microdomains of a contact network for one mapping and threshold c_t.
 
     Parameters
@@ -206,6 +258,9 @@ def detect_communities(network: ContactNetwork, mapping: str | Mapping = "linear
         Optimiser for signed weights: ``"leiden"`` (default) or ``"louvain"``.
     components_if_nonnegative : bool
         Use the exact connected components when all weights are >= 0 (default True).
+    n_iterations : int, optional
+        Leiden iterations per run (default :data:`LEIDEN_ITERATIONS` = 2; -1 iterates to
+        convergence).
 
     Returns
     -------
@@ -216,4 +271,4 @@ def detect_communities(network: ContactNetwork, mapping: str | Mapping = "linear
     m = mapping if isinstance(mapping, Mapping) else get_mapping(mapping, **mapping_params)
     weights = m(network.angle, check_ct(ct))
     return optimise(network, weights, repeats=repeats, seed=seed, algorithm=algorithm,
-                    components_if_nonnegative=components_if_nonnegative)
+                    components_if_nonnegative=components_if_nonnegative, n_iterations=n_iterations)

@@ -296,16 +296,28 @@ def _abs_dot_sums_2d(u, inv, k, qcell, qgroup):
     sn = np.concatenate([[0.0], np.cumsum(np.sin(alpha[order]))])
     starts = np.searchsorted(skey, np.arange(k) * 4.0, side="left")
     ends = np.searchsorted(skey, np.arange(k) * 4.0 + 3.999, side="right")
-    aq = alpha[qcell]
-    base = qgroup * 4.0
-    lo = np.searchsorted(skey, base + np.maximum(aq - np.pi / 2, 0.0), side="left")
-    hi = np.searchsorted(skey, base + np.minimum(aq + np.pi / 2, np.pi), side="right")
-    g0, g1 = starts[qgroup], ends[qgroup]
-    c_in = cs[hi] - cs[lo]
-    s_in = sn[hi] - sn[lo]
-    c_all = cs[g1] - cs[g0]
-    s_all = sn[g1] - sn[g0]
-    return np.cos(aq) * (2 * c_in - c_all) + np.sin(aq) * (2 * s_in - s_all)
+    return _prefix_queries(skey, cs, sn, starts, ends, alpha, qcell, qgroup)
+
+
+@numba.njit(cache=True)
+def _prefix_queries(skey, cs, sn, starts, ends, alpha, qcell, qgroup):
+    """The queries of :func:`_abs_dot_sums_2d`: a binary search inside each query's group."""
+    out = np.empty(qcell.shape[0])
+    half = np.pi / 2
+    for q in range(qcell.shape[0]):
+        g = qgroup[q]
+        aq = alpha[qcell[q]]
+        base = g * 4.0
+        g0 = starts[g]
+        g1 = ends[g]
+        lo = np.searchsorted(skey[g0:g1], base + max(aq - half, 0.0), side="left") + g0
+        hi = np.searchsorted(skey[g0:g1], base + min(aq + half, np.pi), side="right") + g0
+        c_in = cs[hi] - cs[lo]
+        s_in = sn[hi] - sn[lo]
+        c_all = cs[g1] - cs[g0]
+        s_all = sn[g1] - sn[g0]
+        out[q] = np.cos(aq) * (2 * c_in - c_all) + np.sin(aq) * (2 * s_in - s_all)
+    return out
 
 
 @numba.njit(cache=True)

@@ -34,6 +34,7 @@ from ..config import AnalysisConfig
 from ..errors import InputError
 from .communities import Partition, detect_communities
 from .contacts import ContactNetwork, contact_network
+from .growth import growth_rate as _trajectory_growth_rate, insert_generation
 from .mappings import Mapping, check_ct, get_mapping
 from .order import nematic_order, radial_nematic_order
 from .packing import PackingFraction, packing_fraction, radial_packing_fraction
@@ -45,8 +46,8 @@ from .structure import (
 )
 from .summary import PARTITION_COLUMNS, mean_pairwise_nmi, measure_partitions, summarise_repeats
 
-__all__ = ["ColonyMeasures", "AnalysisResult", "build_mappings", "representative_ct", "colony_measures",
-           "analyze_colony", "write_outputs"]
+__all__ = ["ColonyMeasures", "AnalysisResult", "TrajectoryAnalysis", "build_mappings", "representative_ct",
+           "colony_measures", "analyze_colony", "analyze_trajectory", "write_outputs"]
 
 log = logging.getLogger(__name__)
 
@@ -98,7 +99,10 @@ class AnalysisResult:
     colony, network : the snapshot and its contact network;
     config : the resolved AnalysisConfig (bulk_margin filled in, mapping names normalised);
     partitions : {(mapping, ct): [Partition per repeat]};
-    domains, repeats, summary : the tidy tables (module docstring);
+    repeats, summary : the tidy tables (module docstring);
+    domains : the long-form membership table, built from ``partitions`` when first read
+    (N x mappings x c_t x repeats rows: 2.4 M for a 4,000-cell sweep);
+    :meth:`memberships` gives the same as one (repeats, N) array per (mapping, c_t);
     measures : :class:`ColonyMeasures`;
     representative_ct : the c_t of the per-mapping figures;
     consensus : {mapping: ((N, N) sparse consensus matrix at representative_ct, (N,) RCM order)};
@@ -109,7 +113,6 @@ class AnalysisResult:
     network: ContactNetwork
     config: AnalysisConfig
     partitions: dict
-    domains: pd.DataFrame
     repeats: pd.DataFrame
     summary: pd.DataFrame
     measures: ColonyMeasures
@@ -117,6 +120,20 @@ class AnalysisResult:
     consensus: dict
     timings: dict = field(default_factory=dict)
     source: dict = field(default_factory=dict)
+    _domains: pd.DataFrame | None = field(default=None, repr=False)
+
+    @property
+    def domains(self) -> pd.DataFrame:
+        """One row per cell, mapping, c_t and repeat: ``mapping, ct, repeat, seed, id, domain``."""
+        if self._domains is None:
+            self._domains = _domains_table(self.colony, self.partitions)
+        return self._domains
+
+    def memberships(self, mapping: str, ct: float) -> np.ndarray:
+        """(repeats, N) int64 domain labels of every repeat at (``mapping``, ``ct``), rows in
+        repeat order, columns in the colony's cell order (ids: ``colony.id``)."""
+        parts = self.partitions[(mapping, ct)]
+        return np.stack([p.membership for p in parts]) if parts else np.empty((0, self.colony.n), np.int64)
 
     def best_partition(self, mapping: str, ct: float | None = None) -> Partition:
         """The repeat with the highest normalised quality (the first on ties)."""
@@ -179,7 +196,64 @@ def _domains_table(colony: Colony, partitions: dict) -> pd.DataFrame:
     })
 
 
-def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, progress: bool = False) -> AnalysisResult:
+#: With ``workers="auto"``, run in parallel only when cells x groups x repeats reaches this
+#: (a 4,000-cell sweep of 3 x 20 x 10 has 2.4e6; one frame at one c_t has 4e4).
+PARALLEL_MIN_WORK = 500_000
+
+_WORKER: dict = {}
+
+
+def _worker_count(workers, work: int, n_groups: int) -> int:
+    import os
+
+    if workers is None:
+        return 1
+    if workers == "auto":
+        if work < PARALLEL_MIN_WORK:
+            return 1
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if isinstance(workers, bool) or int(workers) != workers or workers < 1:
+        raise InputError(f"workers: expected a positive integer or 'auto', got {workers!r}")
+    return max(1, min(int(workers), n_groups))
+
+
+def _group(name: str, ct: float, colony, network, mappings, config, cache):
+    """Detection, partition measures and NMI of one (mapping, c_t)."""
+    t1 = time.perf_counter()
+    parts = detect_communities(network, mappings[name], ct, repeats=config.repeats, seed=config.seed,
+                               algorithm=config.algorithm)
+    t2 = time.perf_counter()
+    values = measure_partitions(colony, network, parts, cache)
+    nmi = mean_pairwise_nmi(parts)
+    return parts, values, nmi, t2 - t1, time.perf_counter() - t2
+
+
+def _worker_group(key):
+    w = _WORKER
+    return _group(*key, w["colony"], w["network"], w["mappings"], w["config"], w["cache"])
+
+
+def _run_groups(colony, network, mappings, config, groups, n_workers):
+    """Results of :func:`_group` for each of ``groups``, in order; on ``n_workers`` forked
+    processes when more than one (each group is seeded, so the results do not depend on it)."""
+    import multiprocessing
+
+    if n_workers <= 1 or "fork" not in multiprocessing.get_all_start_methods() \
+            or multiprocessing.current_process().daemon:
+        cache: dict = {}
+        for name, ct in groups:
+            yield _group(name, ct, colony, network, mappings, config, cache)
+        return
+    _WORKER.update(colony=colony, network=network, mappings=mappings, config=config, cache={})
+    try:
+        with multiprocessing.get_context("fork").Pool(n_workers) as pool:
+            yield from pool.imap(_worker_group, groups, chunksize=1)
+    finally:
+        _WORKER.clear()
+
+
+def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, progress: bool = False,
+                   workers=None, growth_rate: float | None = None) -> AnalysisResult:
     """Microdomains of ``colony`` for every mapping and c_t of ``config``, with all measures.
 
     Parameters
@@ -194,6 +268,17 @@ def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, prog
         ``AnalysisConfig()``.
     progress : bool
         Show a tqdm progress bar over (mapping, c_t) (only on a terminal).
+    workers : int, "auto" or None
+        Processes for the detection and partition measures of the (mapping, c_t) groups
+        (forked; POSIX only). None or 1: in this process (the default). "auto": as many
+        as the CPUs this process may use, when cells x groups x repeats is at least
+        :data:`PARALLEL_MIN_WORK` (``sessile analyze`` uses it). The partitions do not
+        depend on it (every repeat is seeded).
+    growth_rate : float, optional
+        The simulation's growth rate alpha [1/sqrt(d/g)]; when given, the summary gets the
+        column ``generation`` = t alpha / ln 2 after ``t`` (as ``sessile analyze`` writes it
+        for simulated colonies; :func:`sessile.analysis.growth.growth_rate` reads alpha
+        from a trajectory).
 
     Returns
     -------
@@ -220,36 +305,37 @@ def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, prog
 
     partitions, rows, nmi_by_group, resampling_rows = {}, [], {}, []
     detect_time = measure_time = resample_time = 0.0
-    cache: dict = {}
-    bar = tqdm(total=len(mappings) * len(cts), desc="microdomains", unit="c_t", disable=None if progress else True)
+    groups = [(name, ct) for name in mappings for ct in cts]
+    n_workers = _worker_count(workers, colony.n * len(groups) * config.repeats, len(groups))
+    bar = tqdm(total=len(groups), desc="microdomains", unit="c_t", disable=None if progress else True)
+    t_groups = time.perf_counter()
     try:
-        for name, mapping in mappings.items():
-            for ct in cts:
-                t1 = time.perf_counter()
-                parts = detect_communities(network, mapping, ct, repeats=config.repeats, seed=config.seed,
-                                           algorithm=config.algorithm)
-                t2 = time.perf_counter()
-                values = measure_partitions(colony, network, parts, cache)
-                nmi_by_group[(name, ct)] = mean_pairwise_nmi(parts)
-                measure_time += time.perf_counter() - t2
-                detect_time += t2 - t1
-                partitions[(name, ct)] = parts
-                if config.resamples:
-                    t3 = time.perf_counter()
-                    test = resampled_network_test(network, mapping, ct, n_resamples=config.resamples, repeats=1,
-                                                  seed=config.seed, algorithm=config.algorithm)
-                    resampling_rows.append({
-                        "mapping": name, "ct": ct, "resamples": config.resamples,
-                        "resample_observed_size_mean": test.observed_mean,
-                        "resample_permuted_size_mean": test.resampled_mean,
-                        "resample_F": test.statistic, "resample_p": test.pvalue})
-                    resample_time += time.perf_counter() - t3
-                for p, v in zip(parts, values):
-                    rows.append({"mapping": name, "ct": ct, "repeat": p.repeat, "seed": p.seed,
-                                 "algorithm": p.algorithm, "quality": p.quality, **v})
-                bar.update()
+        for (name, ct), (parts, values, nmi, t_detect, t_measure) in zip(
+                groups, _run_groups(colony, network, mappings, config, groups, n_workers)):
+            mapping = mappings[name]
+            detect_time += t_detect
+            measure_time += t_measure
+            nmi_by_group[(name, ct)] = nmi
+            partitions[(name, ct)] = parts
+            if config.resamples:
+                t3 = time.perf_counter()
+                test = resampled_network_test(network, mapping, ct, n_resamples=config.resamples, repeats=1,
+                                              seed=config.seed, algorithm=config.algorithm)
+                resampling_rows.append({
+                    "mapping": name, "ct": ct, "resamples": config.resamples,
+                    "resample_observed_size_mean": test.observed_mean,
+                    "resample_permuted_size_mean": test.resampled_mean,
+                    "resample_F": test.statistic, "resample_p": test.pvalue})
+                resample_time += time.perf_counter() - t3
+            for p, v in zip(parts, values):
+                rows.append({"mapping": name, "ct": ct, "repeat": p.repeat, "seed": p.seed,
+                             "algorithm": p.algorithm, "quality": p.quality, **v})
+            bar.update()
     finally:
         bar.close()
+    if n_workers > 1:  # detection and measures are then the workers' summed times
+        timings["workers"] = n_workers
+        timings["detection_and_measures_wall"] = time.perf_counter() - t_groups
     timings["detection"] = detect_time
     timings["partition_measures"] = measure_time
     if config.resamples:
@@ -263,7 +349,7 @@ def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, prog
         summary = summary.merge(pd.DataFrame(resampling_rows), on=["mapping", "ct"], how="left")
     for key, value in measures.row(colony, network).items():
         summary[key] = value
-    domains = _domains_table(colony, partitions)
+    insert_generation(summary, growth_rate)
     rep_ct = representative_ct(cts)
     consensus = {}
     for name in mappings:
@@ -276,14 +362,98 @@ def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, prog
     log.info("analysed %d cells, %d contacts: %d mappings x %d c_t x %d repeats in %.2f s",
              colony.n, network.n_edges, len(mappings), len(cts), config.repeats, sum(timings.values()))
     return AnalysisResult(colony=colony, network=network, config=resolved, partitions=partitions,
-                          domains=domains, repeats=repeats, summary=summary, measures=measures,
+                          repeats=repeats, summary=summary, measures=measures,
                           representative_ct=rep_ct, consensus=consensus, timings=timings)
 
 
-def write_outputs(result: AnalysisResult, out_dir) -> list:
-    """Write tables, resolved config and figures of ``result`` into ``out_dir``; see
+@dataclass(eq=False)
+class TrajectoryAnalysis:
+    """What :func:`analyze_trajectory` found, frame by frame.
+
+    frames : (F,) the trajectory frame indices analysed, in order;
+    summary : the per-frame ``summary`` tables stacked, with a first column ``frame``
+    (one row per frame, mapping and c_t; ``generation`` after ``t`` for simulations);
+    repeats : the per-frame ``repeats`` tables stacked, with a first column ``frame``;
+    results : {frame: AnalysisResult} when ``keep_results=True``, else empty;
+    timings : {frame: seconds for that frame}.
+    """
+
+    frames: list
+    summary: pd.DataFrame
+    repeats: pd.DataFrame
+    results: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+
+
+def analyze_trajectory(trajectory, config: AnalysisConfig | None = None, frames=slice(None), *,
+                       keep_results: bool = False, workers=None, progress: bool = False) -> TrajectoryAnalysis:
+    """:func:`analyze_colony` on several frames of a trajectory, tables stacked.
+
+    Parameters
+    ----------
+    trajectory : Trajectory or path
+        A sessile trajectory (an open :class:`~sessile.io.trajectory.Trajectory` or its file).
+    config : AnalysisConfig
+        The same analysis settings as :func:`analyze_colony` (default ``AnalysisConfig()``).
+    frames : slice, int or sequence of ints
+        Which frames (trajectory indices; negative counts from the end). Default: all.
+    keep_results : bool
+        Keep every frame's :class:`AnalysisResult` (memory grows with the frames).
+    workers, progress : as for :func:`analyze_colony`.
+
+    Returns
+    -------
+    TrajectoryAnalysis
+        ``summary`` and ``repeats`` have a ``frame`` column; the generation column is
+        filled from the trajectory's growth rate, so each frame's rows equal what
+        ``sessile analyze --frame k`` writes to summary.csv.
+    """
+    from ..io.trajectory import Trajectory
+
+    if not isinstance(trajectory, Trajectory):
+        with Trajectory(trajectory) as traj:
+            return analyze_trajectory(traj, config, frames, keep_results=keep_results, workers=workers,
+                                      progress=progress)
+    n = len(trajectory)
+    if isinstance(frames, slice):
+        indices = list(range(*frames.indices(n)))
+    elif isinstance(frames, (int, np.integer)) and not isinstance(frames, bool):
+        indices = [int(frames)]
+    else:
+        try:
+            indices = [int(k) for k in frames]
+        except (TypeError, ValueError):
+            raise InputError(f"frames: expected a slice, an int or a sequence of ints, got {frames!r}") from None
+    indices = [k % n if -n <= k < n else k for k in indices]
+    rate = _trajectory_growth_rate(trajectory)
+    summaries, repeats, results, timings = [], [], {}, {}
+    for k in indices:
+        t0 = time.perf_counter()
+        colony = trajectory.frame(k)
+        res = analyze_colony(colony, config, workers=workers, progress=progress, growth_rate=rate)
+        res.source = {"input": str(trajectory.path), "frame": int(k), "t": colony.t, "step": colony.step}
+        summaries.append(res.summary.assign(frame=k))
+        repeats.append(res.repeats.assign(frame=k))
+        if keep_results:
+            results[k] = res
+        timings[k] = time.perf_counter() - t0
+        log.info("frame %d: %d cells in %.2f s", k, colony.n, timings[k])
+
+    def stack(tables):
+        if not tables:
+            return pd.DataFrame({"frame": pd.Series(dtype=np.int64)})
+        out = pd.concat(tables, ignore_index=True)
+        return out[["frame", *[c for c in out.columns if c != "frame"]]]
+
+    return TrajectoryAnalysis(frames=indices, summary=stack(summaries), repeats=stack(repeats), results=results,
+                              timings=timings)
+
+
+def write_outputs(result: AnalysisResult, out_dir, **options) -> list:
+    """Write memberships, tables, resolved config and figures of ``result`` into ``out_dir``;
+    ``options`` (``csv``, ``pdf``, ``figures``, ``overwrite``) as in
     :func:`sessile.analysis.report.write_outputs`."""
     from .report import write_outputs as _write
 
-    return _write(result, out_dir)
+    return _write(result, out_dir, **options)
 

@@ -1,16 +1,19 @@
-"""Write an :class:`~sessile.analysis.pipeline.AnalysisResult` to a folder: tables,
-resolved configuration, and figures (PNG and PDF).
+"""Write an :class:`~sessile.analysis.pipeline.AnalysisResult` to a folder: domain
+memberships, tables, resolved configuration, and figures (PNG; PDF on request).
 
 Layout of ``out_dir``::
 
-    domains.csv    one row per cell, mapping, c_t and repeat
+    domains.h5     domain labels: one (repeats, N) int32 array per mapping and c_t,
+                   at ``/<mapping>/<c_t>``, and the cell ids at ``/id`` (docs/file-format.md)
+    domains.csv    only with ``csv=True`` (``--csv``): one row per cell, mapping, c_t and repeat
     repeats.csv    one row per partition (mapping, c_t, repeat) with its measures
     summary.csv    one row per mapping and c_t
     config.toml    the resolved [analysis] section; `sessile analyze --config` reads it back
     run.json       input file and frame, sessile version, timings, representative c_t
     figures/       colony_orientation, colony_domains_<mapping>_ct<c_t>,
                    consensus_<mapping>_ct<c_t>, g_r, c2_r, s_r, eta_r, contact_angle,
-                   and, with several c_t, summary_<measure> against c_t
+                   and, with several c_t, summary_<measure> against c_t; PNG, and PDF
+                   too with ``pdf=True`` (``--pdf``); none with ``figures=False``
     .sessile-manifest.json   every file this analysis writes (kept up to date as it goes)
     COMPLETE       written last: the folder holds one whole analysis
 
@@ -44,15 +47,19 @@ from ..viz.figures import (
 if TYPE_CHECKING:  # pragma: no cover
     from .pipeline import AnalysisResult
 
-__all__ = ["CONSENSUS_MAX_PIXELS", "MANIFEST", "MARKER", "consensus_image", "summary_figure", "write_outputs",
-           "previous_analysis", "check_analysis_folder"]
+__all__ = ["CONSENSUS_MAX_PIXELS", "MANIFEST", "MARKER", "DOMAINS_FORMAT", "consensus_image", "summary_figure",
+           "write_outputs", "write_domains_h5", "read_domains_h5", "previous_analysis", "check_analysis_folder"]
+
+#: ``format`` attribute of domains.h5, and its version.
+DOMAINS_FORMAT = "sessile-domains"
+DOMAINS_VERSION = 1
 
 #: The list of files an analysis folder holds, updated before each file is written.
 MANIFEST = ".sessile-manifest.json"
 #: Written last: an analysis folder without it is incomplete (a killed or failed analysis).
 MARKER = "COMPLETE"
 #: Files of an analysis folder written before manifests existed.
-_FIXED = ("domains.csv", "repeats.csv", "summary.csv", "config.toml", "run.json")
+_FIXED = ("domains.csv", "domains.h5", "repeats.csv", "summary.csv", "config.toml", "run.json")
 
 log = logging.getLogger(__name__)
 
@@ -203,9 +210,10 @@ class _FolderWriter:
     """Writes the files of one analysis into ``out``: each is listed in the manifest first,
     then written under a temporary name and renamed into place."""
 
-    def __init__(self, out: Path):
+    def __init__(self, out: Path, pdf: bool = False):
         self.out = out
         self.listed: list[str] = []
+        self.exts = (".png", ".pdf") if pdf else (".png",)
 
     def _list(self, *paths: Path) -> None:
         self.listed += [str(p.relative_to(self.out)) for p in paths]
@@ -223,11 +231,11 @@ class _FolderWriter:
     def figure(self, fig, stem: Path) -> list[Path]:
         stem.parent.mkdir(parents=True, exist_ok=True)
         tmp_stem = temp_name(stem)
-        finals = [stem.with_name(stem.name + ext) for ext in (".png", ".pdf")]
-        temps = [tmp_stem.with_name(tmp_stem.name + ext) for ext in (".png", ".pdf")]
+        finals = [stem.with_name(stem.name + ext) for ext in self.exts]
+        temps = [tmp_stem.with_name(tmp_stem.name + ext) for ext in self.exts]
         self._list(*finals, *temps)
         try:
-            written = save_figure(fig, tmp_stem)
+            written = save_figure(fig, tmp_stem) if len(self.exts) == 1 else save_figure(fig, tmp_stem, ("png", "pdf"))
             for src, dst in zip(written, finals):
                 os.replace(src, dst)
         finally:
@@ -255,24 +263,90 @@ def _clear(out: Path) -> None:
         log.info("%s: removed %d file(s) of an earlier analysis", out, len(old))
 
 
-def write_outputs(result: "AnalysisResult", out_dir, *, overwrite: bool = True) -> list[Path]:
-    """Write ``domains.csv``, ``repeats.csv``, ``summary.csv``, ``config.toml``,
-    ``run.json`` and the figures (PNG + PDF, in ``figures/``) into ``out_dir``
-    (created if missing), then ``COMPLETE``. Returns the paths written.
+def _ct_key(ct: float) -> str:
+    return f"{float(ct):g}"
 
+
+def write_domains_h5(result: "AnalysisResult", path) -> None:
+    """Write the domain labels of every partition of ``result`` to the HDF5 file ``path``.
+
+    Layout: ``/id`` (N,) int64 cell ids (the colony's ``id``, in its row order); for each
+    mapping and c_t a dataset ``/<mapping>/<c_t>`` (c_t as ``f"{ct:g}"``, e.g.
+    ``linear/0.96``) of shape (repeats, N), int32, row r = repeat r, labels 0..K-1 in
+    order of first appearance, with attributes ``ct``, ``seed`` (R,), ``quality`` (R,),
+    ``algorithm``. Root attributes ``format = "sessile-domains"``, ``version``, ``n_cells``,
+    ``datasets`` (the ``mapping/c_t`` names in analysis order).
+    Datasets are gzip-compressed (level 1, shuffled). Read one array with
+    ``h5py.File(path)["linear/0.96"][()]``.
+    """
+    import h5py
+
+    n = result.colony.n
+    with h5py.File(path, "w") as f:
+        f.attrs["format"] = DOMAINS_FORMAT
+        f.attrs["version"] = DOMAINS_VERSION
+        f.attrs["n_cells"] = n
+        f.create_dataset("id", data=np.asarray(result.colony.id, dtype=np.int64))
+        f.attrs["datasets"] = [f"{name}/{_ct_key(ct)}" for name, ct in result.partitions]
+        for (name, ct), parts in result.partitions.items():
+            data = np.stack([p.membership for p in parts]).astype(np.int32) if parts else np.empty((0, n), np.int32)
+            kw = {"compression": "gzip", "compression_opts": 1, "shuffle": True} if data.size else {}
+            ds = f.require_group(str(name)).create_dataset(_ct_key(ct), data=data, **kw)
+            ds.attrs["ct"] = float(ct)
+            ds.attrs["seed"] = np.array([p.seed for p in parts], dtype=np.int64)
+            ds.attrs["quality"] = np.array([p.quality for p in parts], dtype=np.float64)
+            ds.attrs["algorithm"] = parts[0].algorithm if parts else ""
+
+
+def read_domains_h5(path):
+    """The long-form domains table (``mapping, ct, repeat, seed, id, domain``, as
+    ``domains.csv``) from a ``domains.h5`` written by :func:`write_domains_h5`."""
+    import h5py
+    import pandas as pd
+
+    blocks = []
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != DOMAINS_FORMAT:
+            raise InputError(f"{path}: not a sessile domains file (format attribute missing)")
+        ids = f["id"][()]
+        for key in f.attrs["datasets"]:
+            name = str(key).rsplit("/", 1)[0]
+            ds = f[str(key)]
+            data = ds[()]
+            r, n = data.shape
+            blocks.append(pd.DataFrame({
+                "mapping": name, "ct": float(ds.attrs["ct"]), "repeat": np.repeat(np.arange(r), n),
+                "seed": np.repeat(ds.attrs["seed"], n), "id": np.tile(ids, r),
+                "domain": data.reshape(-1).astype(np.int64)}))
+    return pd.concat(blocks, ignore_index=True) if blocks else pd.DataFrame(
+        columns=["mapping", "ct", "repeat", "seed", "id", "domain"])
+
+
+def write_outputs(result: "AnalysisResult", out_dir, *, overwrite: bool = True, csv: bool = False,
+                  pdf: bool = False, figures: bool = True) -> list[Path]:
+    """Write ``domains.h5``, ``repeats.csv``, ``summary.csv``, ``config.toml``,
+    ``run.json`` and the figures (PNG, in ``figures/``) into ``out_dir`` (created if
+    missing), then ``COMPLETE``. Returns the paths written.
+
+    ``csv``: also write the long-form ``domains.csv`` (2.4 M rows for a 4,000-cell
+    sweep); ``pdf``: each figure also as PDF; ``figures=False``: no figures.
     A folder holding an earlier analysis is refused unless ``overwrite`` (the Python
     default); with it, the earlier analysis's files are removed first (only those).
     """
     out = check_analysis_folder(out_dir, overwrite=overwrite, what="out")
     out.mkdir(parents=True, exist_ok=True)
     _clear(out)
-    writer = _FolderWriter(out)
-    paths = []
-    for name, table in (("domains", result.domains), ("repeats", result.repeats), ("summary", result.summary)):
+    writer = _FolderWriter(out, pdf=pdf)
+    paths = [writer.file("domains.h5", lambda tmp: write_domains_h5(result, tmp))]
+    tables = [("repeats", result.repeats), ("summary", result.summary)]
+    if csv:
+        tables.insert(0, ("domains", result.domains))
+    for name, table in tables:
         paths.append(writer.file(f"{name}.csv", lambda tmp, table=table: table.to_csv(tmp, index=False)))
     toml_text = _config_toml(result)
     paths.append(writer.file("config.toml", lambda tmp: tmp.write_text(toml_text)))
-    paths.extend(_figures(result, out / "figures", writer))
+    if figures:
+        paths.extend(_figures(result, out / "figures", writer))
     run = {"sessile_version": __version__, "source": result.source, "representative_ct": result.representative_ct,
            "timings_s": result.timings, "files": [str(p.relative_to(out)) for p in paths]}
     run_text = json.dumps(run, indent=2, default=str) + "\n"

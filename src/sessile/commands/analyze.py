@@ -132,43 +132,56 @@ def _read(path: Path, frame: int):
 
 def _growth_rate(path: Path) -> float | None:
     """The growth rate alpha of the simulation that wrote ``path`` (None for imported colonies)."""
-    from ..io.trajectory import Trajectory
+    from ..analysis.growth import growth_rate
 
-    with Trajectory(path) as traj:
-        if traj.attrs.get("source"):
-            return None
-        rate = (traj.config or {}).get("growth", {}).get("rate")
-    return float(rate) if rate else None
+    return growth_rate(path)
 
 
 def analyze_file(path, out_dir, *, frame: int = -1, config: AnalysisConfig | None = None, quiet: bool = False,
-                 overwrite: bool = True):
+                 overwrite: bool = True, csv: bool = False, pdf: bool = False, figures: bool = True,
+                 workers=None):
     """Analyse frame ``frame`` of the sessile file ``path`` and write everything to ``out_dir``.
 
     ``config`` defaults to ``AnalysisConfig()``. Prints one line (unless ``quiet``) and
     returns the :class:`~sessile.analysis.pipeline.AnalysisResult`. Bad input raises
     :class:`InputError` with a one-line message. A folder holding an earlier analysis is
     refused unless ``overwrite`` (the command line's ``--overwrite``); it is checked before
-    the analysis starts.
+    the analysis starts. ``csv``, ``pdf``, ``figures``: as in
+    :func:`sessile.analysis.report.write_outputs` (domains.csv, PDF figures, any figures).
+    ``workers``: as in :func:`~sessile.analysis.pipeline.analyze_colony` (default: this
+    process only; on the shared 2-core machine two workers were no faster, see
+    docs/performance.md).
     """
     from ..analysis.pipeline import analyze_colony
     from ..analysis.report import check_analysis_folder, write_outputs
 
     out = check_analysis_folder(out_dir, overwrite=overwrite, inputs=[path])
     colony = _read(Path(path), frame)
-    result = analyze_colony(colony, config, progress=not quiet)
+    result = analyze_colony(colony, config, progress=not quiet, workers=workers,
+                            growth_rate=_growth_rate(Path(path)))  # generation next to N (MODEL-NOTES)
     result.source = {"input": str(path), "frame": int(frame), "t": colony.t, "step": colony.step}
-    rate = _growth_rate(Path(path))
-    if rate is not None:  # generation g = t alpha / ln 2, next to N (MODEL-NOTES)
-        result.summary.insert(int(result.summary.columns.get_loc("t")) + 1, "generation",
-                              colony.t * rate / math.log(2))
-    write_outputs(result, out, overwrite=overwrite)
+    write_outputs(result, out, overwrite=overwrite, csv=csv, pdf=pdf, figures=figures)
     if not quiet:
         cfg = result.config
+        written = ", ".join(["domains.h5", *(["domains.csv"] if csv else []), "summary.csv",
+                             *(["figures/"] if figures else [])])
         typer.echo(f"{out}: {colony.n} cells (t = {colony.t:g}), {result.network.n_edges} contacts; "
-                   f"{len(cfg.mappings)} mapping(s) x {len(cfg.ct)} c_t x {cfg.repeats} repeats; "
-                   f"domains.csv, summary.csv, figures/")
+                   f"{len(cfg.mappings)} mapping(s) x {len(cfg.ct)} c_t x {cfg.repeats} repeats; {written}")
     return result
+
+
+def _workers(text: str | None):
+    if text is None:
+        return None
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise InputError(f"--workers: expected a positive integer or auto, got {text!r}")
+    return value
 
 
 def register(app: typer.Typer) -> None:
@@ -195,6 +208,13 @@ def register(app: typer.Typer) -> None:
         quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no summary line"),
         overwrite: bool = typer.Option(False, "--overwrite",
                                        help="replace an earlier analysis in --out (only the files it wrote)"),
+        csv: bool = typer.Option(False, "--csv", help="also write domains.csv (long form, one row per cell, "
+                                                      "mapping, c_t and repeat; domains.h5 is always written)"),
+        pdf: bool = typer.Option(False, "--pdf", help="also write every figure as PDF (default: PNG only)"),
+        figures: bool = typer.Option(True, "--figures/--no-figures", help="draw the figures (default: yes)"),
+        workers: Optional[str] = typer.Option(
+            None, "--workers", help="processes for the (mapping, c_t) groups: a number, or auto (all CPUs for "
+                                    "large sweeps; default: 1); results do not depend on it"),
     ) -> None:
         """Find the microdomains of one colony frame and write tables and figures to --out."""
         if algorithm is not None and algorithm.strip().lower() not in ("leiden", "louvain"):
@@ -209,4 +229,5 @@ def register(app: typer.Typer) -> None:
             seed=seed,
             resamples=resamples,
         )
-        analyze_file(input, out, frame=frame, config=cfg, quiet=quiet, overwrite=overwrite)
+        analyze_file(input, out, frame=frame, config=cfg, quiet=quiet, overwrite=overwrite, csv=csv, pdf=pdf,
+                     figures=figures, workers=_workers(workers))

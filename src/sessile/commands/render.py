@@ -6,12 +6,12 @@ by :func:`sessile.viz.colony.plot_colony`.
 from __future__ import annotations
 
 import logging
-import math
 from pathlib import Path
 from typing import Optional
 
 import typer
 
+from ..analysis.growth import generation as generation_of, growth_rate
 from ..errors import InputError
 from ..io.safe import atomic_path, check_output
 from ..io.trajectory import Trajectory
@@ -38,15 +38,13 @@ def _draw(ax, colony, limits=None, rate=None):
     if limits is not None:
         ax.set_xlim(*limits[0])
         ax.set_ylim(*limits[1])
-    generation = f"   g = {colony.t * rate / math.log(2):.2f}" if rate else ""  # g = t alpha / ln 2
+    generation = f"   g = {generation_of(colony.t, rate):.2f}" if rate else ""  # g = t alpha / ln 2
     ax.set_title(f"t = {colony.t:.4g}{generation}   N = {colony.n}")
 
 
 def _growth_rate(traj):
     """The simulation's growth rate alpha, or None for imported colonies."""
-    if traj.attrs.get("source"):
-        return None
-    return (traj.config or {}).get("growth", {}).get("rate")
+    return growth_rate(traj)
 
 
 def _check_drawable(colony, path, frame) -> None:

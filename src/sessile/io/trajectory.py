@@ -607,6 +607,20 @@ class Trajectory:
         check_magnitudes(colony.x, colony.length, f"{self.path}: frame {k}")
         return colony
 
+    def __getitem__(self, key):
+        """``traj[k]``: the Colony at frame k (negative counts from the end); ``traj[a:b:s]``:
+        a list of the Colonies of those frames (Python slice rules)."""
+        if isinstance(key, slice):
+            return [self.frame(k) for k in range(*key.indices(self.n_frames))]
+        if isinstance(key, (bool, np.bool_)) or not isinstance(key, (int, np.integer)):
+            raise InputError(f"frame: expected an integer or a slice, got {type(key).__name__}")
+        return self.frame(int(key))
+
+    def __iter__(self):
+        """The Colony of every complete frame, in order (one frame read at a time)."""
+        for k in range(self.n_frames):
+            yield self.frame(k)
+
     def frames_info(self) -> list[dict]:
         """One ``{index, step, t, n}`` dict per complete frame."""
         idx = self._index

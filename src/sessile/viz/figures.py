@@ -1,4 +1,4 @@
-"""Analysis figures (thesis chapter 5), written as PNG and PDF with :func:`save_figure`.
+"""Analysis figures (thesis chapter 5), written as PNG (and PDF on request) with :func:`save_figure`.
 
 Every ``*_figure`` function takes plain arrays (so it works on results of any
 origin, e.g. ``res.r, res.g`` of :func:`sessile.analysis.structure.radial_distribution`),
@@ -18,22 +18,43 @@ from ..errors import InputError
 from .colony import plot_colony
 
 __all__ = [
-    "save_figure", "colony_figure", "consensus_matrix_figure", "radial_distribution_figure",
+    "PNG_DPI", "save_figure", "colony_figure", "consensus_matrix_figure", "radial_distribution_figure",
     "pair_correlation_figure", "radial_order_figure", "packing_figure", "contact_angle_figure",
 ]
 
 
-def save_figure(fig: Figure, stem) -> list[Path]:
-    """Write ``stem.png`` (150 dpi) and ``stem.pdf``; parent folders are created.
+#: Resolution of PNG figures [dots per inch].
+PNG_DPI = 150
+
+
+def save_figure(fig: Figure, stem, formats=("png",)) -> list[Path]:
+    """Write ``stem.png`` (150 dpi) and, when ``formats`` has it, ``stem.pdf``; parent
+    folders are created.
 
     ``stem`` is a path without extension; a dot in it (``c2_ct0.96``) is kept.
-    Returns the two paths.
+    ``formats``: a sequence of ``"png"`` and ``"pdf"`` (default PNG only: a PDF of a
+    colony costs more than its PNG). The figures use constrained layout, so they are
+    saved as laid out (no second "tight" drawing pass). Returns the paths, in
+    ``formats`` order.
     """
     stem = Path(stem)
+    formats = [str(f).lower().lstrip(".") for f in ([formats] if isinstance(formats, str) else formats)]
+    bad = [f for f in formats if f not in ("png", "pdf")]
+    if bad or not formats:
+        raise InputError(f"formats: expected png and/or pdf, got {formats!r}")
     stem.parent.mkdir(parents=True, exist_ok=True)
-    paths = [stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".pdf")]
-    fig.savefig(paths[0], dpi=150, bbox_inches="tight")
-    fig.savefig(paths[1], bbox_inches="tight")
+    if fig.get_layout_engine() is not None and type(fig.get_layout_engine()).__name__ != "PlaceHolderLayoutEngine":
+        # lay out once, then freeze: otherwise every savefig lays out twice (a dry draw, then the real one)
+        fig.draw_without_rendering()
+        fig.set_layout_engine("none")
+    paths = []
+    for ext in dict.fromkeys(formats):
+        path = stem.with_name(f"{stem.name}.{ext}")
+        if ext == "png":  # zlib level 1: a third of the encoding time, files ~20 % larger
+            fig.savefig(path, dpi=PNG_DPI, pil_kwargs={"compress_level": 1})
+        else:
+            fig.savefig(path)
+        paths.append(path)
     return paths
 
 

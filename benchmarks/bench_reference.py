@@ -1,0 +1,116 @@
+"""Benchmark: `sessile analyze` against a bare reference pipeline, in the same run.
+
+    python benchmarks/bench_reference.py             # 4,374-cell colony, 3 mappings x 20 c_t x 10 repeats
+    python benchmarks/bench_reference.py --cells 100000 --skip-reference
+    python benchmarks/bench_reference.py --smoke     # tiny size, for the test suite
+
+The **bare reference** is the least a user would write by hand for the same community
+detection: build the contact network (sessile's, its time excluded), then for every
+mapping (heaviside, signum, linear) and c_t = 0.5 .. 0.99 (20 values) run 10 repeats of
+igraph's ``community_leiden(objective_function="CPM", resolution=0, n_iterations=-1)``
+on the edges with J != 0 (a new Graph per c_t), or scipy's connected components of the
+edges with J > 0 for heaviside (once per repeat, as a naive loop would). No measures, no
+outputs.
+
+**sessile analyze** is the full command (:func:`sessile.commands.analyze.analyze_file`,
+in-process and warm): reading the file, contact network, all colony measures, detection,
+every partition's measures, NMI, tables, and the default outputs written to a folder.
+
+The ratio ``analyze / reference`` is the number to quote (issue 10: at most 1): the
+machine is shared, so absolute times drift, but both run back to back in one process.
+The colony is :func:`sessile.analysis.synthetic.planted_domains` (aligned patches with
+0.15 rad orientation noise).
+"""
+from __future__ import annotations
+
+import argparse
+import random
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+CTS = [round(float(c), 4) for c in np.linspace(0.5, 0.99, 20)]
+MAPPINGS = ("heaviside", "signum", "linear")
+
+
+def reference(network, cts, repeats: int) -> float:
+    """Seconds for the bare pipeline on ``network`` (a ContactNetwork)."""
+    import igraph
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    c = network.angle
+    edges = np.column_stack([network.i, network.j])
+    t0 = time.perf_counter()
+    for mapping in MAPPINGS:
+        for ct in cts:
+            if mapping == "heaviside":
+                keep = c >= ct
+                for _ in range(repeats):
+                    adj = sparse.coo_array((np.ones(int(keep.sum())), (network.i[keep], network.j[keep])),
+                                           shape=(network.n, network.n)).tocsr()
+                    csgraph.connected_components(adj, directed=False)
+                continue
+            w = np.where(c >= ct, 1.0, -1.0) if mapping == "signum" else c - ct
+            keep = w != 0
+            g = igraph.Graph(n=network.n, edges=edges[keep], edge_attrs={"weight": w[keep]})
+            for r in range(repeats):
+                random.seed(r)
+                g.community_leiden(objective_function="CPM", weights="weight", resolution=0, n_iterations=-1)
+    return time.perf_counter() - t0
+
+
+def run(n_cells: int, cts, repeats: int, skip_reference: bool = False) -> dict:
+    from sessile.analysis.contacts import contact_network
+    from sessile.analysis.synthetic import patches_for_cells, planted_domains
+    from sessile.commands.analyze import analyze_file
+    from sessile.config import AnalysisConfig
+    from sessile.io.trajectory import write_colony
+
+    config = AnalysisConfig(mappings=list(MAPPINGS), ct=list(cts), repeats=repeats)
+    colony, _ = planted_domains(n_side=patches_for_cells(n_cells), patch_size=8.0, angle_noise=0.15, seed=0)
+    small, _ = planted_domains(n_side=2, patch_size=8.0, angle_noise=0.15, seed=1)
+    out = {"N": colony.n}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        write_colony(tmp / "small.h5", small)
+        write_colony(tmp / "colony.h5", colony)
+        analyze_file(tmp / "small.h5", tmp / "warm", config=config.model_copy(update={"ct": list(cts)[:2],
+                                                                                      "repeats": 2}), quiet=True)
+        net = contact_network(colony)
+        if not skip_reference:
+            out["reference"] = reference(net, cts, repeats)
+        t0 = time.perf_counter()
+        result = analyze_file(tmp / "colony.h5", tmp / "out", config=config, quiet=True)
+        out["analyze"] = time.perf_counter() - t0
+        out["files"] = sum(1 for p in (tmp / "out").rglob("*") if p.is_file())
+        out["bytes"] = sum(p.stat().st_size for p in (tmp / "out").rglob("*") if p.is_file())
+    print(f"N = {colony.n}, contacts = {net.n_edges}, {len(MAPPINGS)} mappings x {len(cts)} c_t x {repeats} repeats")
+    if "reference" in out:
+        print(f"  bare reference (igraph Leiden n_iterations=-1 + scipy components) {out['reference']:7.2f} s")
+    print(f"  sessile analyze (all measures, outputs written)                    {out['analyze']:7.2f} s")
+    for stage, seconds in result.timings.items():
+        print(f"      {stage:20s} {seconds:7.2f} s")
+    print(f"  output folder: {out['files']} files, {out['bytes'] / 1e6:.2f} MB")
+    if "reference" in out:
+        out["ratio"] = out["analyze"] / out["reference"]
+        print(f"  ratio analyze / reference = {out['ratio']:.2f}")
+    return out
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--smoke", action="store_true", help="tiny size")
+    parser.add_argument("--cells", type=int, default=4374)
+    parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--skip-reference", action="store_true")
+    args = parser.parse_args(argv)
+    if args.smoke:
+        return run(200, CTS[::7], 2)
+    return run(args.cells, CTS, args.repeats, args.skip_reference)
+
+
+if __name__ == "__main__":
+    main()
