@@ -41,7 +41,7 @@ from ..errors import InputError
 from ..io.safe import atomic_path, check_output_folder, same_file, temp_name
 from ..viz.figures import (
     colony_figure, consensus_matrix_figure, contact_angle_figure, pair_correlation_figure, packing_figure,
-    radial_distribution_figure, radial_order_figure, save_figure,
+    fixed_axes, radial_distribution_figure, radial_order_figure, save_figure,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -65,7 +65,8 @@ log = logging.getLogger(__name__)
 
 #: The consensus figure shows at most this many rows and columns; larger colonies are
 #: shown as block means (a 1e4-cell matrix has 1e8 entries, more than any screen or PDF).
-CONSENSUS_MAX_PIXELS = 1000
+#: 600 is about the width of its axes in the 150-dpi PNG, so no pixel is lost there.
+CONSENSUS_MAX_PIXELS = 600
 
 #: Summary measures drawn against c_t: column stem, axis label.
 SUMMARY_PLOTS = (
@@ -104,8 +105,8 @@ def consensus_image(matrix, order, max_size: int = CONSENSUS_MAX_PIXELS) -> np.n
 
 def summary_figure(summary, column: str, ylabel: str) -> Figure:
     """``<column>_mean`` against c_t, one line per mapping, error bars ``<column>_std``."""
-    fig = Figure(figsize=(5, 3.6), layout="constrained")
-    ax = fig.add_subplot()
+    ax = fixed_axes((5, 3.6))
+    fig = ax.figure
     for name, rows in summary.groupby("mapping", sort=False):
         rows = rows.sort_values("ct")
         ax.errorbar(rows["ct"], rows[f"{column}_mean"], yerr=rows[f"{column}_std"], marker="o", ms=3,

@@ -43,10 +43,12 @@ def save_figure(fig: Figure, stem, formats=("png",)) -> list[Path]:
     if bad or not formats:
         raise InputError(f"formats: expected png and/or pdf, got {formats!r}")
     stem.parent.mkdir(parents=True, exist_ok=True)
-    if fig.get_layout_engine() is not None and type(fig.get_layout_engine()).__name__ != "PlaceHolderLayoutEngine":
-        # lay out once, then freeze: otherwise every savefig lays out twice (a dry draw, then the real one)
-        fig.draw_without_rendering()
-        fig.set_layout_engine("none")
+    engine = fig.get_layout_engine()
+    if engine is not None and type(engine).__name__ != "PlaceHolderLayoutEngine" and hasattr(fig, "_layout_engine"):
+        # lay out once and freeze the positions: savefig would otherwise draw twice (a dry
+        # draw for the layout, then the real one) and lay out on each draw
+        engine.execute(fig)
+        fig._layout_engine = None
     paths = []
     for ext in dict.fromkeys(formats):
         path = stem.with_name(f"{stem.name}.{ext}")
@@ -58,8 +60,22 @@ def save_figure(fig: Figure, stem, formats=("png",)) -> list[Path]:
     return paths
 
 
+#: Fixed margins [inches] (left, bottom, right, top) of the analysis figures. A fixed
+#: layout instead of matplotlib's constrained layout: laying out cost as much as drawing.
+MARGINS = (0.8, 0.6, 0.2, 0.35)
+
+
+def fixed_axes(figsize=(5, 3.6), margins=MARGINS) -> Axes:
+    """Axes in a new Figure of ``figsize`` [in] with fixed ``margins`` [in] (left, bottom,
+    right, top), room for tick labels, axis labels and a title."""
+    w, h = figsize
+    left, bottom, right, top = margins
+    fig = Figure(figsize=figsize)
+    return fig.add_axes((left / w, bottom / h, 1 - (left + right) / w, 1 - (bottom + top) / h))
+
+
 def _axes(ax: Axes | None, figsize=(5, 3.6)) -> Axes:
-    return Figure(figsize=figsize, layout="constrained").add_subplot() if ax is None else ax
+    return fixed_axes(figsize) if ax is None else ax
 
 
 def _curve(r, y, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -74,11 +90,13 @@ def colony_figure(colony, *, color_by: str = "orientation", labels=None, edges=N
                   title: str | None = None, colorbar: bool = True, **kwargs) -> Figure:
     """The colony as capsules (Fig 5.1 by orientation, Fig 5.7 by domain), with an
     orientation colour bar in radians when coloured by orientation."""
-    fig = Figure(figsize=(6.4, 6), layout="constrained")
-    ax = fig.add_subplot()
+    bar = color_by == "orientation" and colorbar
+    ax = fixed_axes((6.4, 6), (0.8, 0.6, 1.3 if bar else 0.25, 0.4))
+    fig = ax.figure
     plot_colony(colony, color_by=color_by, labels=labels, edges=edges, ax=ax, cmap=cmap, **kwargs)
-    if color_by == "orientation" and colorbar:
-        cb = fig.colorbar(ax.collections[-1], ax=ax, shrink=0.8, ticks=[0, np.pi / 2, np.pi])
+    if bar:
+        cax = fig.add_axes((1 - 1.05 / 6.4, 0.6 / 6 + 0.1 * (5.0 / 6), 0.18 / 6.4, 0.8 * 5.0 / 6))
+        cb = fig.colorbar(ax.collections[-1], cax=cax, ticks=[0, np.pi / 2, np.pi])
         cb.ax.set_yticklabels(["0", "π/2", "π"])
         cb.set_label("θ mod π")
     if title:
