@@ -2,14 +2,15 @@
 
     python benchmarks/bench_analyze.py                       # Leiden (default), 4096 cells
     python benchmarks/bench_analyze.py --algorithm louvain   # our signed Louvain
-    python benchmarks/bench_analyze.py --write               # also time write_outputs (CSV + figures)
+    python benchmarks/bench_analyze.py --write               # also time write_outputs (domains.h5, tables, PNGs)
     python benchmarks/bench_analyze.py --smoke               # tiny size, for the test suite
 
 The colony is :func:`sessile.analysis.synthetic.planted_domains` (aligned patches with
 15 degree orientation noise). ``analyze_colony`` is timed as a whole: contact network,
 colony measures (g, C2, S_r, eta, contacts), detection for heaviside, signum and linear at
 c_t = 0.5 .. 0.99, every partition's measures, the mean pairwise NMI, tables and
-consensus matrices. Issue 3's target for the sweep: under 15 s on the 2-core machine.
+consensus matrices. Issue 3's target for the sweep: under 15 s on the 2-core machine; issue
+10's: no slower than a bare igraph + scipy pipeline (``bench_reference.py`` times both).
 A warm-up on a small colony loads the numba caches first.
 """
 from __future__ import annotations
@@ -45,7 +46,8 @@ def run(n_cells: int, n_ct: int, repeats: int, algorithm: str, write: bool) -> d
             t0 = time.perf_counter()
             write_outputs(result, tmp)
             timings["write_outputs"] = time.perf_counter() - t0
-        print(f"  write_outputs        {timings['write_outputs']:7.2f} s  ({len(result.domains)} rows in domains.csv)")
+        n_labels = sum(len(p) for p in result.partitions.values()) * result.colony.n
+        print(f"  write_outputs        {timings['write_outputs']:7.2f} s  ({n_labels} labels in domains.h5)")
     return timings
 
 

@@ -6,7 +6,8 @@
 
 Mappings heaviside (connected components), signum and linear; c_t = 0.5 .. 0.99. The
 contact network is built once; its time is included. Each (mapping, c_t) also computes
-the normalised quality of every repeat (part of detection).
+the normalised quality of every repeat (part of detection). Leiden runs
+``sessile.analysis.communities.LEIDEN_ITERATIONS`` iterations (``--converged``: -1).
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from sessile.analysis.contacts import contact_network
 from sessile.analysis.synthetic import patches_for_cells, planted_domains
 
 
-def run(n_cells, n_ct, repeats, algorithm):
+def run(n_cells, n_ct, repeats, algorithm, n_iterations=None):
     colony, _ = planted_domains(n_side=patches_for_cells(n_cells), patch_size=8.0, angle_noise=0.15, seed=0)
     warm = contact_network(colony)
     detect_communities(warm, "linear", 0.9, repeats=1, algorithm="louvain")  # load numba caches
@@ -31,7 +32,9 @@ def run(n_cells, n_ct, repeats, algorithm):
     for mapping in ("heaviside", "signum", "linear"):
         t1 = time.perf_counter()
         n_domains = [np.mean([p.n_domains for p in detect_communities(net, mapping, ct, repeats=repeats,
-                                                                        algorithm=algorithm)]) for ct in cts]
+                                                                        algorithm=algorithm,
+                                                                        n_iterations=n_iterations)])
+                     for ct in cts]
         per_mapping[mapping] = (time.perf_counter() - t1, n_domains)
     total = time.perf_counter() - t0
     print(f"N = {colony.n}, contacts = {net.n_edges}, {n_ct} c_t x {repeats} repeats, algorithm = {algorithm}")
@@ -45,10 +48,13 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--smoke", action="store_true", help="tiny size")
     parser.add_argument("--algorithm", default="leiden", choices=["leiden", "louvain"])
+    parser.add_argument("--converged", action="store_true", help="Leiden to convergence (n_iterations=-1)")
+    parser.add_argument("--cells", type=int, default=4096)
     args = parser.parse_args(argv)
+    iterations = -1 if args.converged else None
     if args.smoke:
-        return run(200, 3, 2, args.algorithm)
-    return run(4096, 20, 10, args.algorithm)
+        return run(200, 3, 2, args.algorithm, iterations)
+    return run(args.cells, 20, 10, args.algorithm, iterations)
 
 
 if __name__ == "__main__":

@@ -17,3 +17,12 @@ def test_bench_analyze_smoke(algorithm, capsys):
     assert all(t >= 0 for t in timings.values()) and timings["analyze_colony"] > 0
     out = capsys.readouterr().out
     assert f"algorithm = {algorithm}" in out and "analyze_colony total" in out
+
+
+def test_bench_reference_smoke(capsys):
+    spec = importlib.util.spec_from_file_location("bench_reference", BENCHMARKS / "bench_reference.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = module.main(["--smoke"])
+    assert out["reference"] > 0 and out["analyze"] > 0 and out["ratio"] > 0 and out["files"] > 5
+    assert "ratio analyze / reference" in capsys.readouterr().out
