@@ -18,7 +18,8 @@ import numpy as np
 
 from .errors import BlowUpError, InputError
 
-__all__ = ["load_config_checked", "MAX_COORDINATE", "check_magnitudes", "MAX_SUBSTEPS", "SPEED_FACTOR", "SPREAD_FACTOR", "REFERENCE_OVERLAP", "validate_physics",
+__all__ = ["load_config_checked", "MAX_COORDINATE", "check_magnitudes", "check_start_spread",
+           "MAX_SUBSTEPS", "SPEED_FACTOR", "SPREAD_FACTOR", "REFERENCE_OVERLAP", "validate_physics",
            "estimated_substeps", "colony_scale", "frame_bounds", "check_state"]
 
 #: Most sub-steps per step a run may need ("auto") or ask for (an integer); beyond it a step
@@ -141,6 +142,22 @@ def frame_bounds(n: int, config, reference: tuple[float, float] = (0.0, 0.0)) ->
     speed = SPEED_FACTOR * max(config.growth.rate * scale, reference[0]) + contact_speed(config)
     spread = SPREAD_FACTOR * max(scale, reference[1])
     return speed, spread
+
+
+def check_start_spread(colony, config, where: str) -> None:
+    """Raise :class:`InputError` when a starting colony (``seed.kind = "file"``) spreads
+    further than SPREAD_FACTOR * R_N from its centroid: a stray cell far away, or a colony in
+    the wrong unit. The neighbour grid covers the whole spread, so such a start would cost
+    memory and time set by the spread, not by N (a K-12 colony x 1000: 4 GiB for 20 steps)."""
+    if colony.n == 0:
+        return
+    x = np.asarray(colony.x, dtype=np.float64)[:, :2]
+    spread = float(np.max(np.hypot(*(x - x.mean(axis=0)).T)))
+    scale = colony_scale(colony.n, config.growth.split_max, config.physics.diameter)
+    if not spread <= SPREAD_FACTOR * scale:
+        raise InputError(f"{where}: a cell lies {spread:.3g} d from the colony's centre, beyond the bound "
+                         f"{SPREAD_FACTOR * scale:.3g} d = {SPREAD_FACTOR:g} R_N for N = {colony.n} "
+                         f"(sessile.checks.SPREAD_FACTOR); remove stray cells or check the units")
 
 
 def state_extent(pos, vel, omega, length) -> tuple[float, float]:

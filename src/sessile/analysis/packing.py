@@ -16,8 +16,19 @@ union of the discs about all axis points, i.e. the colony outline (capsules of
 radius d/2) grown by d/2, up to a scalloping below 0.01 d for 10 points per cell.
 Cells in the bulk are smaller than that disc and are not changed; cells at the
 edge or next to a hole end d/2 outside the cell surface. To make every Voronoi
-cell finite, a ring of ghost points is placed 3 d outside the colony; ghosts
-farther than 2 clip_radius from every point cannot change a clipped cell.
+cell finite, ghost points surround every group of points: on a grid of squares of
+side clip_radius, one ghost at the centre of each square exactly three squares
+(Chebyshev distance) away from the nearest square holding a point. A ghost is then
+at least 2.5 clip_radius from every point, and ghosts farther than 2 clip_radius
+from every point cannot change a clipped cell. The shell follows the points, so
+its size (and the cost of the tessellation) is bounded by the number of points
+(at most ~50 ghosts per point, far fewer in a colony), whatever their spread: a
+stray cell 10^5 d away adds a few dozen ghosts around it, not a ring of 10^5 /
+clip_radius ghosts around the whole. Before that, empty bands wider than 8
+clip_radius in the x and y projections are narrowed (whole bands translated; points
+within 2 clip_radius of each other move together, so no clipped cell changes): the
+tessellated points then span at most ~9 clip_radius per point, and a far stray cell
+costs neither memory nor Qhull's precision (docs/model.md, "Robustness").
 
 Lengths in d, areas in d^2; 2D (3D colonies: xy projection of centres and axes).
 """
@@ -32,13 +43,13 @@ from scipy.spatial import Delaunay
 
 from ..colony import Colony
 from ..errors import InputError
-from .domains import smallest_enclosing_circle
 from .structure import RadialProfile, cell_area, centre_of_mass, checked_colony, radial_profile
 
 __all__ = ["PackingFraction", "axis_points", "packing_fraction", "radial_packing_fraction"]
 
-#: Ghost ring distance outside the points' enclosing circle, in units of clip_radius.
-_GHOST_OFFSET = 3.0
+#: Ghosts sit in the grid squares (side clip_radius) at this Chebyshev distance from the
+#: nearest square holding a point: at least (_GHOST_SQUARES - 0.5) clip_radius from it.
+_GHOST_SQUARES = 3
 
 
 def axis_points(colony: Colony, points_per_cell: int = 10) -> tuple[np.ndarray, np.ndarray]:
@@ -152,6 +163,62 @@ def _clipped_areas(points, simplices, radius, n_real):
     return out
 
 
+#: Gaps in the projections of the points wider than this many clip radii are narrowed to it.
+_GAP_SQUARES = 8
+
+
+def _close_gaps(points: np.ndarray, radius: float) -> np.ndarray:
+    """The points with every empty band wider than ``_GAP_SQUARES`` squares (side ``radius``)
+    of their x and of their y projection narrowed to that width, by translating whole bands.
+
+    Points within 2 radius of each other lie in the same bands, so they move together and
+    their clipped Voronoi cells are unchanged; points of different bands stay at least
+    (_GAP_SQUARES - 1) radius apart, beyond any clipped cell and ghost. The result spans at
+    most ~9 radius per point, so a stray cell 10^5 d away (or a colony in the wrong unit)
+    neither costs ghosts nor Qhull's precision (it would, relative to the largest coordinate).
+    """
+    out = np.array(points, dtype=np.float64, copy=True)
+    for axis in range(2):
+        v = out[:, axis]
+        square = np.floor((v - v.min()) / radius).astype(np.int64)
+        occupied = np.unique(square)
+        excess = np.maximum(np.diff(occupied) - _GAP_SQUARES, 0)
+        if not excess.any():
+            continue
+        shift = np.concatenate([[0], np.cumsum(excess)])[np.searchsorted(occupied, square)]
+        out[:, axis] = v - shift * radius
+    return out
+
+
+def _ghost_shell(points: np.ndarray, radius: float) -> np.ndarray:
+    """(G, 2) ghost points around ``points`` (see the module notes): the centres of the grid
+    squares of side ``radius`` at Chebyshev distance exactly ``_GHOST_SQUARES`` from the
+    nearest square holding a point. G is O(P) whatever the spread of the points."""
+    margin = _GHOST_SQUARES + 1
+    origin = points.min(axis=0)
+    with np.errstate(all="ignore"):
+        span = (points.max(axis=0) - origin) / radius
+    if not np.all(np.isfinite(span)) or float(np.prod(span + 2 * margin + 1)) > 2.0**62:
+        raise InputError(f"packing fraction: points spread over {float(np.max(span)) * radius:.3g} d, too wide "
+                         f"for clip_radius = {radius:g} d (the ghost grid would overflow)")
+    ij = np.floor((points - origin) / radius).astype(np.int64) + margin
+    width = int(ij[:, 1].max()) + margin + 1
+    keys = np.unique(ij[:, 0] * width + ij[:, 1])
+    steps = (np.array([-1, 0, 1], dtype=np.int64), np.array([-width, 0, width], dtype=np.int64))
+
+    def dilate(k):  # by one square in each of the 8 directions
+        for step in steps:
+            k = np.unique((k[:, None] + step[None, :]).ravel())
+        return k
+
+    inner = keys
+    for _ in range(_GHOST_SQUARES - 1):
+        inner = dilate(inner)
+    shell = np.setdiff1d(dilate(inner), inner, assume_unique=True)
+    i, j = np.divmod(shell, width)
+    return origin + (np.column_stack([i, j]).astype(np.float64) - margin + 0.5) * radius
+
+
 def _clipped_voronoi_areas(points: np.ndarray, radius: float) -> np.ndarray:
     """(P,) area of each point's Voronoi cell clipped to the disc of ``radius`` about it.
 
@@ -162,11 +229,9 @@ def _clipped_voronoi_areas(points: np.ndarray, radius: float) -> np.ndarray:
     uniq, inverse, counts = np.unique(points, axis=0, return_inverse=True, return_counts=True)
     if len(uniq) < len(points):
         return (_clipped_voronoi_areas(uniq, radius) / counts)[inverse.reshape(-1)]
-    circle = smallest_enclosing_circle(points)
-    ring_r = circle.radius + _GHOST_OFFSET * radius
-    n_ghost = max(16, int(np.ceil(2 * np.pi * ring_r / radius)))
-    phi = 2 * np.pi * np.arange(n_ghost) / n_ghost
-    ghosts = np.column_stack([circle.x + ring_r * np.cos(phi), circle.y + ring_r * np.sin(phi)])
+    points = _close_gaps(points, radius)
+    points = points - np.median(points, axis=0)
+    ghosts = _ghost_shell(points, radius)
     tri = Delaunay(np.vstack([points, ghosts]))
     return _clipped_areas(tri.points, tri.simplices.astype(np.int64), float(radius), len(points))
 

@@ -114,6 +114,11 @@ def register(app: typer.Typer) -> None:
             if analyze is not None:
                 check_analysis_folder(analyze, overwrite=overwrite, inputs=[out], what="--analyze")
             _check_mappings(cfg)
+            if seed_file is not None and Path(seed_file).is_file():
+                from ..checks import check_start_spread
+                from ..io.trajectory import read_colony
+
+                check_start_spread(read_colony(seed_file), cfg, f"seed.file {seed_file}")
             sim = Simulation(cfg)
             path = out
             run = cfg.run
