@@ -24,8 +24,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
 import platform
+import subprocess
+import sys
 import time
 
 import numba
@@ -105,11 +106,8 @@ def bench_grow(n_cells: int, threads: int | None = None, preset: str = "default"
     return out
 
 
-def _busy(seconds: float) -> None:  # the competitor: one core of pure-Python work
-    end = time.monotonic() + seconds
-    x = 0
-    while time.monotonic() < end:
-        x += 1
+#: The competitor: one core of pure-Python work that ends by itself after its time limit.
+_BUSY = "import sys, time\nend = time.monotonic() + float(sys.argv[1])\nx = 0\nwhile time.monotonic() < end:\n    x += 1\n"
 
 
 def bench_contended(n_cells: int, preset: str, repeats: int, competitor_s: float, threads=None) -> list[dict]:
@@ -118,21 +116,21 @@ def bench_contended(n_cells: int, preset: str, repeats: int, competitor_s: float
     for load in (False, True):
         proc = None
         if load:
-            proc = mp.get_context("spawn").Process(target=_busy, args=(competitor_s,), daemon=True)
-            proc.start()
+            proc = subprocess.Popen([sys.executable, "-c", _BUSY, str(competitor_s)])
             time.sleep(0.5)
         try:
             for th in (threads, 1):
                 for r in range(repeats):
                     g = bench_grow(n_cells, th, preset)
-                    rows.append({"bench": "contended", "competitor": load, "repeat": r, "threads": g["threads"],
+                    rows.append({"bench": "contended", "competitor": load, "repeat": r,
+                                 "setting": "default" if th is None else th, "threads_at_end": g["threads"],
                                  "wall_s": g["wall_s"], "particle_steps_per_s": g["particle_steps_per_s"],
                                  "cells": g["cells"]})
                     print(json.dumps(rows[-1]), flush=True)
         finally:
             if proc is not None:
                 proc.terminate()
-                proc.join()
+                proc.wait()
     return rows
 
 

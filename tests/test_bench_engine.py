@@ -16,4 +16,17 @@ def test_bench_engine_smoke(capsys):
     assert steps[0]["cells"] > 100 and steps[0]["particle_steps_per_s"] > 0
     assert steps[0]["list_build_ms"] > 0 and steps[0]["force_eval_ms"] > 0
     assert grow[0]["cells"] >= grow[0]["target"]
+    assert grow[0]["particle_substeps_per_s"] >= grow[0]["particle_steps_per_s"] > 0
+    assert set(grow[0]["share"]) >= {"drift", "list", "forces", "division", "other"}
+    assert grow[0]["mean_substeps"] >= 1
     assert "particle_steps_per_s" in capsys.readouterr().out
+
+
+def test_bench_engine_contended_smoke():
+    spec = importlib.util.spec_from_file_location("bench_engine", BENCHMARKS / "bench_engine.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    rows = module.main(["--smoke", "--contended", "--repeats", "1", "--competitor-s", "20"])
+    assert sorted((r["competitor"], str(r["setting"])) for r in rows) == [
+        (False, "1"), (False, "default"), (True, "1"), (True, "default")]
+    assert all(r["cells"] >= 200 and r["wall_s"] > 0 for r in rows)

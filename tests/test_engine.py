@@ -329,3 +329,77 @@ def test_the_driver_goes_through_the_backend_protocol():
         assert f"state.{name}" not in source and f"s.{name}[" not in source
     for method in ("allocate", "load", "snapshot", "rebuild", "compute_forces", "step", "dividing", "divide"):
         assert hasattr(Backend, method)
+
+
+def test_kernels_are_ready_before_the_timed_run(monkeypatch, caplog):
+    # every kernel is loaded (or compiled, with one log line) when the Simulation is built,
+    # so run() times no compilation; the line appears only when loading is slow
+    import logging
+
+    from sessile.engine.cpu import backend, division, kernels, neighbours
+
+    monkeypatch.setattr(backend, "_warm", False)
+    monkeypatch.setattr(backend, "COMPILE_NOTICE_AFTER", 0.0)
+    with caplog.at_level(logging.WARNING, logger="sessile"):
+        backend.warm_up()
+    assert [r.getMessage() for r in caplog.records].count("compiling kernels (first run only)...") == 1
+    for kernel in (kernels.drift, kernels.drift_serial, kernels.forces, kernels.forces_serial,
+                   neighbours.build_neighbours, neighbours.build_neighbours_serial, neighbours.refresh_rows,
+                   neighbours.locality_order, division.divide, division.dividing):
+        assert kernel.signatures, kernel
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="sessile"):
+        assert backend.warm_up() == 0.0  # once per process
+    assert not caplog.records
+
+
+def test_thread_governor_runs_on_the_free_cores(monkeypatch):
+    from sessile.engine.cpu import threads
+
+    clock = {"wall": 0.0, "busy": 0.0, "own": 0.0}
+    monkeypatch.setattr(threads.time, "perf_counter", lambda: clock["wall"])
+    monkeypatch.setattr(threads, "_cpu_busy", lambda: clock["busy"])
+    monkeypatch.setattr(threads, "_own_cpu", lambda: clock["own"])
+    monkeypatch.setattr(threads.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(threads.numba, "set_num_threads", lambda k: None)
+    gov = threads.ThreadGovernor(2)
+    seen = []
+    for others in (0.0, 1.0, 1.0, 0.1, 0.7):  # cores used by other processes in each interval
+        clock["wall"] += 1.0
+        clock["own"] += 1.5
+        clock["busy"] += 1.5 + others
+        seen.append(gov.tick())
+    assert seen == [2, 1, 1, 2, 1]
+    assert threads.ThreadGovernor(2, adaptive=False).tick() == 2
+
+
+def test_results_do_not_depend_on_the_active_thread_count(monkeypatch):
+    # the governor may change the threads at any step: the chunks, hence the bits, stay
+    import numba
+
+    from sessile.analysis.synthetic import planted_domains
+    from sessile.engine.cpu import threads
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 threads")
+    c, _ = planted_domains(n_side=11, seed=2)
+    start = Colony(x=c.x, u=c.u, length=c.length, v=0.5 * np.log(4) * (c.x - c.x.mean(axis=0)))
+    cfg = load_config(preset="thesis", overrides={"run": {"seed": 1, "threads": 2}})
+    fixed = Simulation(cfg, colony=start)
+    fixed.run(steps=40, progress=False)
+    flip = iter(range(10**6))
+
+    def alternate(self):
+        self.threads = 1 + next(flip) % 2
+        numba.set_num_threads(self.threads)
+        return self.threads
+
+    monkeypatch.setattr(threads.ThreadGovernor, "tick", alternate)
+    varied = Simulation(cfg, colony=start)
+    varied.backend.governor.adaptive = True
+    varied.run(steps=40, progress=False)
+    numba.set_num_threads(2)
+    a, b = fixed.colony(), varied.colony()
+    assert next(flip) > 40
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.v, b.v)

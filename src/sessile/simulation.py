@@ -45,6 +45,18 @@ STABILITY_TARGET = 1.5
 #: step that is a multiple of this; a fixed schedule keeps resumed runs exact.
 SORT_EVERY = 200
 
+#: ... and at the end of every step whose divisions took N across a power of
+#: (1 + SORT_GROWTH): daughters take new slots at the end of the arrays, far in memory
+#: from their neighbours, and in a growing colony ~30 % of the rods are such daughters
+#: after SORT_EVERY steps. Only from SORT_MIN_CELLS on (a smaller colony fits in the
+#: caches). The rule depends on N alone, so resumed runs stay exact.
+SORT_GROWTH = 0.1
+SORT_MIN_CELLS = 2048
+
+
+def _sort_bucket(n: int) -> int:
+    return int(math.log(max(n, 1)) / math.log1p(SORT_GROWTH))
+
 #: The state is checked against the speed and spread bounds of :mod:`sessile.checks` every
 #: this many steps, and before every frame is written.
 CHECK_EVERY = 10
@@ -355,8 +367,10 @@ class Simulation:
         if following % CHECK_EVERY == 0 or any(following % e == 0 for e in self._write_every):
             self._check_state()  # before the step counts: a blow-up leaves step at the last good one
         self.step += 1
+        n_before = self.n
         events = self._divide()
-        if self.step % SORT_EVERY == 0:
+        if self.step % SORT_EVERY == 0 or (SORT_GROWTH and self.n >= SORT_MIN_CELLS
+                                            and _sort_bucket(self.n) > _sort_bucket(n_before)):
             self.backend.rebuild(self.state, sort=True)
         return events
 
@@ -422,7 +436,8 @@ class Simulation:
            overlap above ``run.max_overlap``;
         4. second half kick;
         5. divide every cell with l >= l_split;
-        6. every SORT_EVERY steps, re-sort the slots by bin and rebuild the list;
+        6. every SORT_EVERY steps, and whenever divisions took N across a power of
+           1 + SORT_GROWTH, re-sort the slots by bin and rebuild the list;
         7. fire writers whose interval has elapsed.
 
         The final state is always written as the last frame. Ctrl-C stops at the

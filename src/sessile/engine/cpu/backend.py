@@ -11,6 +11,7 @@ import numpy as np
 from ..backend import StepReport
 from ..state import EngineState
 from . import division, kernels, neighbours
+from .threads import ThreadGovernor
 
 __all__ = ["CPUBackend", "PARALLEL_MIN_CELLS", "warm_up"]
 
@@ -107,19 +108,24 @@ def warm_up() -> float:
 class CPUBackend:
     """Runs the 2D engine with the numba kernels of :mod:`sessile.engine.cpu.kernels`.
 
-    ``threads`` sets numba's thread count (default: numba's, i.e. all cores). The
-    force kernel splits rows into one chunk per thread; results are bit-for-bit
-    reproducible for a fixed thread count. The backend holds only configuration
-    (parameters, chunk count); everything that changes lives in the
+    ``threads`` sets the chunk count of the kernels (default: numba's thread count, i.e.
+    all cores). The kernels split the rows into that many chunks and sum them in a fixed
+    order, so results are bit-for-bit reproducible for a given chunk count. With the
+    default (``threads=None``) the kernels run on the cores that other processes leave
+    free (:class:`~sessile.engine.cpu.threads.ThreadGovernor`), which changes the speed
+    but not the results; an explicit count always runs that many threads. The backend
+    holds only configuration; everything that changes lives in the
     :class:`~sessile.engine.state.EngineState`.
     """
 
     name = "cpu"
 
     def __init__(self, physics, *, skin: float, threads: int | None = None, _warm: bool = True):
-        if threads is not None:
-            numba.set_num_threads(threads)
+        # the chunk count fixes the results; a thread count left behind by an earlier
+        # governor in this process must not change it
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if threads is None else threads)
         self.nchunks = numba.get_num_threads()
+        self.governor = ThreadGovernor(self.nchunks, adaptive=threads is None and _warm)
         self.skin = float(skin)
         self.body = (float(physics.diameter), float(physics.density))
         self.law = (float(physics.diameter), float(physics.stiffness), float(physics.damping_normal),
@@ -181,9 +187,11 @@ class CPUBackend:
         return out
 
     def counters(self, state: EngineState) -> dict:
-        """Full list builds and row refreshes so far, and the mean row length."""
+        """Full list builds and row refreshes so far, the active thread count and how often it
+        changed, and the mean row length."""
         nl = state.nlist
-        return {"rebuilds": nl.rebuilds, "refreshes": nl.refreshes,
+        return {"rebuilds": nl.rebuilds, "refreshes": nl.refreshes, "threads": self.governor.threads,
+                "thread_changes": self.governor.changes,
                 "mean_neighbours": float(nl.count[: state.n].mean()) if state.n else 0.0}
 
     # ------------------------------------------------------------------ list
@@ -248,6 +256,8 @@ class CPUBackend:
         n = s.n
         nl = s.nlist
         drift, forces, _ = _kernels(n)
+        if n >= PARALLEL_MIN_CELLS:
+            self.governor.tick()
         timings = s.extra.get("timings")  # {"drift", "list", "forces", "division"} [s], when profiling
         if timings is not None:
             t0 = time.perf_counter()
