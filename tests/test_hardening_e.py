@@ -102,12 +102,12 @@ def test_analyze_of_a_spread_out_colony_is_bounded(colony, tmp_path, capsys, kin
 @pytest.mark.parametrize("kind", ["stray", "units"])
 def test_a_run_from_a_spread_out_seed_file_is_refused_before_it_starts(colony, tmp_path, capsys, kind):
     seed = tmp_path / "seed.h5"
-    write_colony(seed, _with_stray(colony, 1e4) if kind == "stray" else _scaled(colony, 1000.0))
+    write_colony(seed, _with_stray(colony, 2e4) if kind == "stray" else _scaled(colony, 3000.0))
     cfg = tmp_path / "c.toml"
     cfg.write_text(f'[seed]\nkind = "file"\nfile = "{seed}"\n')
     t0 = time.monotonic()
     code, _, err = run_cli(capsys, "simulate", cfg, "--out", tmp_path / "r.h5", "--steps", "5", "-q")
-    _one_line(code, err, "seed.file", "from the colony's centre, beyond the bound", "SPREAD_FACTOR")
+    _one_line(code, err, "seed.file", "from the colony's centre, beyond the bound", "MAX_SPREAD")
     assert time.monotonic() - t0 < 20.0 and not (tmp_path / "r.h5").exists()
 
 
@@ -147,3 +147,27 @@ def test_a_last_frame_with_negative_n_is_refused(tmp_path, capsys):
         code, _, err = run_cli(capsys, *args)
         _one_line(code, err, "t.h5: not a valid sessile trajectory (frame 1 has n = -4)")
         assert time.monotonic() - t0 < 10.0
+
+
+@pytest.mark.parametrize("kind", ["stray", "units"])
+def test_an_import_spread_absurdly_for_its_n_is_refused(colony, tmp_path, capsys, kind):
+    import pandas as pd
+
+    col = _with_stray(colony, 2e4) if kind == "stray" else _scaled(colony, 3000.0)
+    csv = tmp_path / "c.csv"
+    pd.DataFrame({"x": col.x[:, 0], "y": col.x[:, 1], "length": col.length, "ux": col.u[:, 0],
+                  "uy": col.u[:, 1]}).to_csv(csv, index=False)
+    code, _, err = run_cli(capsys, "import", "csv", csv, "--out", tmp_path / "c.h5")
+    _one_line(code, err, "c.csv: a cell lies", "from the colony's centre", "MAX_SPREAD = 10000 d",
+              f"N = {col.n}")
+    assert not (tmp_path / "c.h5").exists()
+
+
+def test_a_compact_colony_far_from_the_origin_imports(colony, tmp_path, capsys):
+    import pandas as pd
+
+    csv = tmp_path / "c.csv"
+    pd.DataFrame({"x": colony.x[:, 0] + 5e5, "y": colony.x[:, 1] - 5e5, "length": colony.length,
+                  "ux": colony.u[:, 0], "uy": colony.u[:, 1]}).to_csv(csv, index=False)
+    code, _, err = run_cli(capsys, "import", "csv", csv, "--out", tmp_path / "c.h5")
+    assert code == 0, err

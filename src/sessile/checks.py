@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import BlowUpError, InputError
 
-__all__ = ["load_config_checked", "MAX_COORDINATE", "check_magnitudes", "check_start_spread",
+__all__ = ["load_config_checked", "MAX_COORDINATE", "check_magnitudes", "MAX_SPREAD", "check_spread", "check_start_spread",
            "MAX_SUBSTEPS", "SPEED_FACTOR", "SPREAD_FACTOR", "REFERENCE_OVERLAP", "validate_physics",
            "estimated_substeps", "colony_scale", "frame_bounds", "check_state"]
 
@@ -144,20 +144,39 @@ def frame_bounds(n: int, config, reference: tuple[float, float] = (0.0, 0.0)) ->
     return speed, spread
 
 
-def check_start_spread(colony, config, where: str) -> None:
-    """Raise :class:`InputError` when a starting colony (``seed.kind = "file"``) spreads
-    further than SPREAD_FACTOR * R_N from its centroid: a stray cell far away, or a colony in
-    the wrong unit. The neighbour grid covers the whole spread, so such a start would cost
-    memory and time set by the spread, not by N (a K-12 colony x 1000: 4 GiB for 20 steps)."""
-    if colony.n == 0:
+#: Floor of the spread bound of a colony read from a file [d]: no cell may lie further than
+#: max(MAX_SPREAD, SPREAD_FACTOR * R_N) from the centroid (:func:`check_spread`). 10^4 d is
+#: a centimetre of micron-wide cells, beyond any microscope field; a colony of 10^6 cells
+#: (R_N ~ 1700 d) gets 20 R_N instead.
+MAX_SPREAD = 1e4
+
+
+def check_spread(x, length, where: str, split_max: float | None = None, diameter: float = 1.0) -> None:
+    """Raise :class:`InputError` when a colony read from a file (an import, a seed file) has a
+    cell further than max(:data:`MAX_SPREAD`, SPREAD_FACTOR * R_N) from its centroid: a stray
+    cell far away, or a colony in the wrong unit. Grids over the colony (a run's neighbour
+    grid, the pair counts of g(r)) cover the whole spread, so such an input would cost memory
+    and time set by its spread, not by N (the K-12 colony x 1000: 4 GiB for 20 steps).
+    R_N is :func:`colony_scale` with l_max = ``split_max`` (default: the longest cell)."""
+    x = np.asarray(x, dtype=np.float64)
+    n = len(x)
+    if n == 0:
         return
-    x = np.asarray(colony.x, dtype=np.float64)[:, :2]
-    spread = float(np.max(np.hypot(*(x - x.mean(axis=0)).T)))
-    scale = colony_scale(colony.n, config.growth.split_max, config.physics.diameter)
-    if not spread <= SPREAD_FACTOR * scale:
-        raise InputError(f"{where}: a cell lies {spread:.3g} d from the colony's centre, beyond the bound "
-                         f"{SPREAD_FACTOR * scale:.3g} d = {SPREAD_FACTOR:g} R_N for N = {colony.n} "
-                         f"(sessile.checks.SPREAD_FACTOR); remove stray cells or check the units")
+    x = x[:, :2]
+    with np.errstate(all="ignore"):
+        spread = float(np.max(np.hypot(*(x - x.mean(axis=0)).T)))
+    l_max = float(np.max(length)) if split_max is None else float(split_max)
+    scale = colony_scale(n, max(l_max, diameter), diameter)
+    bound = max(MAX_SPREAD, SPREAD_FACTOR * scale)
+    if not spread <= bound:
+        raise InputError(f"{where}: a cell lies {spread:.3g} d from the colony's centre, beyond the bound of "
+                         f"{bound:.3g} d for N = {n} (max(sessile.checks.MAX_SPREAD = {MAX_SPREAD:g} d, "
+                         f"{SPREAD_FACTOR:g} R_N)); remove stray cells or check the units")
+
+
+def check_start_spread(colony, config, where: str) -> None:
+    """:func:`check_spread` of a starting colony (``seed.kind = "file"``) with the run's R_N."""
+    check_spread(colony.x, colony.length, where, config.growth.split_max, config.physics.diameter)
 
 
 def state_extent(pos, vel, omega, length) -> tuple[float, float]:

@@ -46,7 +46,7 @@ from functools import cached_property
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..checks import check_magnitudes
+from ..checks import check_magnitudes, check_spread
 from ..colony import Colony
 from ..errors import InputError
 from ..physics.geometry import segment_distance_2d
@@ -220,6 +220,7 @@ class CellProfilerFrame:
         option = "--diameter-px" if diameter_px is not None else "the estimated diameter"
         check_magnitudes(x, length, f"{self.path} ImageNumber {self.frame}",
                          hint=f" with {option} {d:.3g} px; give the cell diameter in pixels")
+        check_spread(x, length, f"{self.path} ImageNumber {self.frame}")
         u = np.column_stack([self.axis_px[:, 0], -self.axis_px[:, 1]])
         ids = self.frame * ID_STRIDE + self.object_number
         linked = (self.parent_image == self.frame - 1) & (self.parent_object > 0)

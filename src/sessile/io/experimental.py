@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..checks import check_magnitudes
+from ..checks import check_magnitudes, check_spread
 from ..colony import Colony
 from ..errors import InputError
 from ._tables import integer_column, numeric_column, read_table, require_columns, select_frame
@@ -94,6 +94,7 @@ def read_csv_colony(path, frame: int | None = None) -> Colony:
         k = int(np.flatnonzero(length <= 0)[0])
         raise InputError(f"{path}: column 'length' must be positive, got {length[k]} at line {int(table.index[k]) + 2}")
     check_magnitudes(x, length, str(path))
+    check_spread(x, length, str(path))
     if np.unique(ids).size != ids.size:
         dup = _first_duplicate(ids)
         raise InputError(f"{path}: column 'id' repeats the value {dup} within one frame")
