@@ -21,6 +21,8 @@ Tables (pandas DataFrames):
 """
 from __future__ import annotations
 
+import contextlib
+import gc
 import logging
 import math
 import time
@@ -196,6 +198,23 @@ def _domains_table(colony: Colony, partitions: dict) -> pd.DataFrame:
     })
 
 
+@contextlib.contextmanager
+def gc_frozen():
+    """Leave the objects alive at the start out of Python's cyclic garbage collection while
+    the block runs (``gc.freeze``), and put them back after. A full collection over the
+    ~2x10^5 objects of a loaded session costs 0.25 s, and the thousands of small objects a
+    sweep or its figures make triggered several. Nothing is frozen when the caller already
+    froze objects (``gc.get_freeze_count() > 0``)."""
+    if gc.get_freeze_count():
+        yield
+        return
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
 #: With ``workers="auto"``, run in parallel only when cells x groups x repeats reaches this
 #: (a 4,000-cell sweep of 3 x 20 x 10 has 2.4e6; one frame at one c_t has 4e4).
 PARALLEL_MIN_WORK = 500_000
@@ -284,6 +303,11 @@ def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, prog
     -------
     AnalysisResult
     """
+    with gc_frozen():
+        return _analyze_colony(colony, config, progress, workers, growth_rate)
+
+
+def _analyze_colony(colony, config, progress, workers, growth_rate) -> AnalysisResult:
     from tqdm.auto import tqdm
 
     config = AnalysisConfig() if config is None else config

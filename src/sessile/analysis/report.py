@@ -334,6 +334,13 @@ def write_outputs(result: "AnalysisResult", out_dir, *, overwrite: bool = True, 
     A folder holding an earlier analysis is refused unless ``overwrite`` (the Python
     default); with it, the earlier analysis's files are removed first (only those).
     """
+    from .pipeline import gc_frozen
+
+    with gc_frozen():
+        return _write_outputs(result, out_dir, overwrite=overwrite, csv=csv, pdf=pdf, figures=figures)
+
+
+def _write_outputs(result, out_dir, *, overwrite, csv, pdf, figures) -> list[Path]:
     out = check_analysis_folder(out_dir, overwrite=overwrite, what="out")
     out.mkdir(parents=True, exist_ok=True)
     _clear(out)
