@@ -403,3 +403,14 @@ def test_results_do_not_depend_on_the_active_thread_count(monkeypatch):
     assert next(flip) > 40
     np.testing.assert_array_equal(a.x, b.x)
     np.testing.assert_array_equal(a.v, b.v)
+
+
+def test_an_explicit_thread_count_is_kept_after_the_warm_up(monkeypatch):
+    import numba
+
+    from sessile.engine.cpu import backend
+
+    monkeypatch.setattr(backend, "_warm", False)  # warm up again inside this Simulation
+    sim = Simulation(load_config(preset="thesis", overrides={"run": {"threads": 1}}))
+    assert numba.get_num_threads() == 1 and sim.backend.nchunks == 1 and not sim.backend.governor.adaptive
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)

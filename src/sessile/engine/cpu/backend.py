@@ -74,7 +74,7 @@ def warm_up() -> float:
 
             physics = SimpleNamespace(diameter=1.0, density=1.0, stiffness=1e3, damping_normal=1.0,
                                       damping_tangential=1.0, friction_cell=0.1, drag=0.1)
-            backend = CPUBackend(physics, skin=0.8, _warm=False)
+            backend = CPUBackend(physics, skin=0.8, threads=numba.get_num_threads(), _warm=False)
             s = backend.allocate(8)
             s.n = 4
             r = s.rods
@@ -121,6 +121,8 @@ class CPUBackend:
     name = "cpu"
 
     def __init__(self, physics, *, skin: float, threads: int | None = None, _warm: bool = True):
+        if _warm:
+            warm_up()  # first: it must not leave its own thread count behind
         # the chunk count fixes the results; a thread count left behind by an earlier
         # governor in this process must not change it
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if threads is None else threads)
@@ -131,8 +133,6 @@ class CPUBackend:
         self.law = (float(physics.diameter), float(physics.stiffness), float(physics.damping_normal),
                     float(physics.damping_tangential), float(physics.friction_cell))
         self.drag = float(physics.drag)
-        if _warm:
-            warm_up()
 
     # ------------------------------------------------------------------ state
     def allocate(self, capacity: int = 64) -> EngineState:
