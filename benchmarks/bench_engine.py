@@ -145,6 +145,8 @@ def main(argv=None) -> list[dict]:
                     help="sub-steps for the step benchmark: 1 (default, cost of one step of dt) or 'auto'")
     ap.add_argument("--preset", default="default", help="config preset: default (fitted) or thesis (§2.3)")
     ap.add_argument("--backend", default="cpu", help="cpu, cuda or auto")
+    ap.add_argument("--grow-threads", type=int, default=None,
+                    help="threads of the growth runs (default: the default setting, governed by the load)")
     ap.add_argument("--contended", action="store_true",
                     help="growth to the first --grow target idle and with one busy competitor process")
     ap.add_argument("--repeats", type=int, default=3, help="repeats of each --contended run")
@@ -168,7 +170,7 @@ def main(argv=None) -> list[dict]:
             results.append({"bench": "steps", "preset": args.preset, "backend": args.backend, **r})
             print(json.dumps(results[-1]), flush=True)
     for n in grow:
-        r = bench_grow(n, preset=args.preset, backend=args.backend)
+        r = bench_grow(n, args.grow_threads, preset=args.preset, backend=args.backend)
         results.append({"bench": "grow", "preset": args.preset, "backend": args.backend, **r})
         print(json.dumps(results[-1]), flush=True)
     return results
