@@ -18,6 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from sessile.checks import load_config_checked
+from sessile.commands.info import check_trajectory
 from sessile.config import ConfigError
 from sessile.errors import SessileError
 from sessile.io.experimental import read_csv_colony
@@ -197,6 +198,12 @@ def _check_damaged(src, damage):
             return  # h5py could not apply this damage
         try:
             _read_all(path)
+        except SessileError as exc:
+            assert "\n" not in str(exc)
+        try:  # `sessile info --check`: a report (JSON-able) or one line, never anything else
+            report = check_trajectory(path)
+            json.dumps(report)
+            assert report["ok"] == (len(report["recoverable"]) == report["n_frames"] and report["lineage"]["ok"])
         except SessileError as exc:
             assert "\n" not in str(exc)
 

@@ -407,3 +407,13 @@ def test_in_process_cli_warnings_reach_the_captured_stderr(tmp_path, capsys):
         assert code == 0 and "Logging error" not in err
     logging.getLogger("sessile.test").warning("after")
     assert "sessile: WARNING: after" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("stored, fragment", [({"run": {"dt": -1}}, "config_json: run.dt"),
+                                              ([1, 2], "config_json: (top level)")])
+def test_resume_of_a_stored_config_that_is_json_but_not_a_config(good_run, tmp_path, capsys, stored, fragment):
+    path = _copy(good_run, tmp_path)
+    with h5py.File(path, "r+") as f:
+        f.attrs["config_json"] = json.dumps(stored)
+    code, _, err = run_cli(capsys, "simulate", "--resume", path, "--steps", "2", "-q")
+    _one_line(code, err, "bad.h5: not a valid sessile trajectory (", fragment)

@@ -32,6 +32,23 @@ def _check_threads(threads, where: str) -> None:
         raise InputError(f"{where}: must be an integer from 1 to {limit} (the cores numba can use), got {threads!r}")
 
 
+def _stored_config(path):
+    """The configuration a resume continues with; one line naming the file if it is not valid."""
+    from pydantic import ValidationError
+
+    from ..config import Config, format_validation_error
+    from ..io.trajectory import Trajectory
+
+    with Trajectory(path) as traj:
+        stored = traj.config
+    try:
+        return Config.model_validate(stored)
+    except ValidationError as exc:
+        what = format_validation_error(exc, "config_json").replace("config_json: invalid configuration: ",
+                                                                     "config_json: ", 1)
+        raise InputError(f"{path}: not a valid sessile trajectory ({what})") from None
+
+
 def _check_mappings(cfg) -> None:
     """Unknown analysis mappings are reported before the run, not after it."""
     from ..analysis.mappings import MAPPINGS
@@ -83,14 +100,11 @@ def register(app: typer.Typer) -> None:
                 check_analysis_folder(analyze, overwrite=overwrite, inputs=[resume], what="--analyze")
             with WriterLock(resume):  # a file being written: say so before reading it
                 pass
+            stored = _stored_config(resume)
             if threads is not None:
                 _check_threads(threads, "--threads")
             else:
-                from ..io.trajectory import Trajectory
-
-                with Trajectory(resume) as traj:
-                    stored = (traj.config.get("run") or {}).get("threads") if isinstance(traj.config, dict) else None
-                _check_threads(stored, f"{resume}: run.threads (stored; give --threads to change it)")
+                _check_threads(stored.run.threads, f"{resume}: run.threads (stored; give --threads to change it)")
             sim = Simulation.resume(resume, threads=threads)
             path = resume
             run = sim.config.run
