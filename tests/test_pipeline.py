@@ -250,3 +250,11 @@ def test_resampled_network_test_is_reported_per_mapping_and_ct():
     assert row["resample_p"] == pytest.approx(direct.pvalue, nan_ok=True)
     # planted patches are orientationally ordered: permuting the angles breaks the domains up
     assert row["resample_observed_size_mean"] > row["resample_permuted_size_mean"]
+
+
+def test_domains_h5_names_close_ct_values_apart(tmp_path):
+    colony, _ = planted_domains(n_side=2, patch_size=6.0, seed=1)
+    res = analyze_colony(colony, AnalysisConfig(mappings=["heaviside"], ct=[0.9, 0.9000001], repeats=1))
+    write_outputs(res, tmp_path / "out", figures=False)
+    with h5py.File(tmp_path / "out" / "domains.h5", "r") as f:
+        assert list(f.attrs["datasets"]) == ["heaviside/0.9", "heaviside/0.9000001"]

@@ -48,7 +48,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .pipeline import AnalysisResult
 
 __all__ = ["CONSENSUS_MAX_PIXELS", "MANIFEST", "MARKER", "DOMAINS_FORMAT", "consensus_image", "summary_figure",
-           "write_outputs", "write_domains_h5", "read_domains_h5", "previous_analysis", "check_analysis_folder"]
+           "write_outputs", "write_domains_h5", "read_domains_h5", "ct_key", "previous_analysis", "check_analysis_folder"]
 
 #: ``format`` attribute of domains.h5, and its version.
 DOMAINS_FORMAT = "sessile-domains"
@@ -264,15 +264,17 @@ def _clear(out: Path) -> None:
         log.info("%s: removed %d file(s) of an earlier analysis", out, len(old))
 
 
-def _ct_key(ct: float) -> str:
-    return f"{float(ct):g}"
+def ct_key(ct: float) -> str:
+    """The name of c_t in domains.h5: up to 10 significant digits (``0.96`` -> ``"0.96"``;
+    ``--ct`` values are rounded to 10 decimals, so two analysed c_t never share a name)."""
+    return f"{float(ct):.10g}"
 
 
 def write_domains_h5(result: "AnalysisResult", path) -> None:
     """Write the domain labels of every partition of ``result`` to the HDF5 file ``path``.
 
     Layout: ``/id`` (N,) int64 cell ids (the colony's ``id``, in its row order); for each
-    mapping and c_t a dataset ``/<mapping>/<c_t>`` (c_t as ``f"{ct:g}"``, e.g.
+    mapping and c_t a dataset ``/<mapping>/<c_t>`` (c_t as :func:`ct_key`, e.g.
     ``linear/0.96``) of shape (repeats, N), int32, row r = repeat r, labels 0..K-1 in
     order of first appearance, with attributes ``ct``, ``seed`` (R,), ``quality`` (R,),
     ``algorithm``. Root attributes ``format = "sessile-domains"``, ``version``, ``n_cells``,
@@ -288,11 +290,11 @@ def write_domains_h5(result: "AnalysisResult", path) -> None:
         f.attrs["version"] = DOMAINS_VERSION
         f.attrs["n_cells"] = n
         f.create_dataset("id", data=np.asarray(result.colony.id, dtype=np.int64))
-        f.attrs["datasets"] = [f"{name}/{_ct_key(ct)}" for name, ct in result.partitions]
+        f.attrs["datasets"] = [f"{name}/{ct_key(ct)}" for name, ct in result.partitions]
         for (name, ct), parts in result.partitions.items():
             data = np.stack([p.membership for p in parts]).astype(np.int32) if parts else np.empty((0, n), np.int32)
             kw = {"compression": "gzip", "compression_opts": 1, "shuffle": True} if data.size else {}
-            ds = f.require_group(str(name)).create_dataset(_ct_key(ct), data=data, **kw)
+            ds = f.require_group(str(name)).create_dataset(ct_key(ct), data=data, **kw)
             ds.attrs["ct"] = float(ct)
             ds.attrs["seed"] = np.array([p.seed for p in parts], dtype=np.int64)
             ds.attrs["quality"] = np.array([p.quality for p in parts], dtype=np.float64)

@@ -275,7 +275,9 @@ def analysis_domains(analysis_dir, mapping: str | None = None, ct: float | None 
         names = [str(n) for n in f.attrs["datasets"]]
         mapping = mapping or names[0].rsplit("/", 1)[0]
         ct = info.get("representative_ct") if ct is None else ct
-        key = f"{mapping}/{float(ct):g}"
+        from ..analysis.report import ct_key
+
+        key = f"{mapping}/{ct_key(ct)}"
         if key not in f:
             raise InputError(f"--domains: no partition {key!r} in {h5}; it has {', '.join(names)}")
         data = f[key]
