@@ -176,6 +176,10 @@ def _labels(labels, n: int, name: str = "labels") -> tuple[np.ndarray, np.ndarra
             lab = lab.astype(np.int64)
         else:
             raise InputError(f"{name}: domain labels must be integers, got dtype {lab.dtype}")
+    if n and lab.dtype.kind in "iu":  # compact labels 0..K-1 (every Partition's): no sort needed
+        lo, hi = int(lab.min()), int(lab.max())
+        if lo == 0 and hi < 2 * n and np.all(np.bincount(lab, minlength=hi + 1)):
+            return np.arange(hi + 1, dtype=lab.dtype), lab.astype(np.int64, copy=False)
     uniq, inv = np.unique(lab, return_inverse=True)
     return uniq, inv.astype(np.int64).reshape(n)
 

@@ -50,7 +50,8 @@ def partition_measures(colony: Colony, network: ContactNetwork, membership) -> d
     ``r_sigma`` [d] (eq 4.20); ``S_sigma`` (eq 4.11); ``silhouette`` C (eq 4.18).
     """
     m = np.asarray(membership)
-    k = int(np.unique(m).size)
+    k = int(np.count_nonzero(np.bincount(m))) if m.size and m.dtype.kind in "iu" and m.min() >= 0 \
+        else int(np.unique(m).size)
     radii = enclosing_radius(colony, m)
     order = domain_nematic_order(colony.u, m)
     sil = silhouette(colony.u, m, network.i, network.j)
