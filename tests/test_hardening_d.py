@@ -417,3 +417,13 @@ def test_resume_of_a_stored_config_that_is_json_but_not_a_config(good_run, tmp_p
         f.attrs["config_json"] = json.dumps(stored)
     code, _, err = run_cli(capsys, "simulate", "--resume", path, "--steps", "2", "-q")
     _one_line(code, err, "bad.h5: not a valid sessile trajectory (", fragment)
+
+
+@pytest.mark.parametrize("command", ["info", "check", "export", "resume", "analyze"])
+def test_a_truncated_trajectory_is_one_line_everywhere(good_run, tmp_path, capsys, command):
+    import os
+
+    path = _copy(good_run, tmp_path)
+    os.truncate(path, os.path.getsize(path) // 2)
+    code, _, err = run_cli(capsys, *_COMMANDS[command](path, tmp_path))
+    _one_line(code, err, "bad.h5: not a valid sessile trajectory (cannot open the HDF5 file")

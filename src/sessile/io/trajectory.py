@@ -475,11 +475,11 @@ class Trajectory:
             self._file = h5py.File(self.path, "r")
         except OSError as exc:
             if "already open for" not in str(exc):
-                raise InputError(f"{self.path}: cannot open HDF5 file ({exc})") from None
+                raise self._invalid(f"cannot open the HDF5 file: {exc}") from None
             try:
                 self._file = _open_swmr_read(self.path)
             except (OSError, KeyError) as exc2:
-                raise InputError(f"{self.path}: cannot open HDF5 file ({exc2})") from None
+                raise self._invalid(f"cannot open the HDF5 file: {exc2}") from None
         try:
             self._load_header()
         except InputError:
@@ -505,7 +505,7 @@ class Trajectory:
         self.config_json = str(self.attrs["config_json"])
         self.diameter = float(self.attrs.get("diameter", 1.0))
         if "frames" not in f:
-            raise InputError(f"{self.path}: trajectory has no frame datasets (writer killed before its first frame?)")
+            raise self._invalid("no frame datasets; was the writer killed before its first frame?")
         try:
             json.loads(self.config_json)
         except ValueError:
@@ -547,7 +547,7 @@ class Trajectory:
         n = int(f["frames/committed"][0])
         self._index = {name: f[f"frames/{name}"][:n] for name, _ in _FRAME_FIELDS}
         if any(len(v) != n for v in self._index.values()):
-            raise InputError(f"{self.path}: corrupt frame index ({n} frames committed, fewer indexed)")
+            raise self._invalid(f"corrupt frame index: {n} frames committed, fewer indexed")
         for name in ("n", "cell_offset", "lineage_rows", "division_rows", "state_offset", "state_size"):
             if n and np.any(self._index[name] < 0):
                 k = int(np.flatnonzero(self._index[name] < 0)[0])
@@ -556,7 +556,7 @@ class Trajectory:
         if n:
             end = int(self._index["cell_offset"][-1] + self._index["n"][-1])
             if end > f["cells/id"].shape[0]:
-                raise InputError(f"{self.path}: corrupt trajectory (frame {n - 1} points past the cell data)")
+                raise self._invalid(f"frame {n - 1} points past the cell data")
 
     # ------------------------------------------------------------------ frames
     @property
