@@ -69,7 +69,7 @@ def test_extxyz_blocks_hold_pos_orientation_shape_and_ids(tmp_path, dim):
         assert header.startswith("Properties=species:S:1:pos:R:3:orientation:R:4:aspherical_shape:R:3:theta:R:1"
                                  ":velo:R:3:omega:R:3:id:I:1:parent_id:I:1 ")
         assert f"Time={col.t!r}" in header and f"step={col.step}" in header
-        assert 'units="length:d,time:sqrt(d/g),' in header
+        assert 'units="length:d,time:sqrt(d/g),' in header and f"dimension={dim} " in header
         pos = rows[:, :3]
         np.testing.assert_array_equal(pos[:, :dim], col.x)
         if dim == 2:
@@ -148,7 +148,8 @@ def _vtp_arrays(path):
     assert root.get("compressor") == "vtkZLibDataCompressor" and root.get("header_type") == "UInt64"
     piece = root.find("PolyData/Piece")
     out = {"n": int(piece.get("NumberOfPoints")), "nlines": int(piece.get("NumberOfLines"))}
-    out["TimeValue"] = float(_decode(root.find("PolyData/FieldData/DataArray"))[0])
+    field = {a.get("Name"): _decode(a)[0] for a in root.find("PolyData/FieldData").iter("DataArray")}
+    out["TimeValue"], out["Dimension"] = float(field["TimeValue"]), int(field["Dimension"])
     for arr in piece.iter("DataArray"):
         comps = int(arr.get("NumberOfComponents", "1"))
         values = _decode(arr)
@@ -161,6 +162,7 @@ def test_vtp_is_one_line_segment_per_cell_along_its_axis(tmp_path, dim):
     col = synthetic_colony(11, dim=dim, seed=2, t=1.25)
     arrays = _vtp_arrays(write_vtp(col, tmp_path / "c.vtp", domains=np.arange(11) % 3))
     assert arrays["n"] == 2 * col.n and arrays["nlines"] == col.n and arrays["TimeValue"] == 1.25
+    assert arrays["Dimension"] == dim
     p = arrays["Points"]
     p0, p1 = p[0::2, :dim], p[1::2, :dim]
     np.testing.assert_allclose(0.5 * (p0 + p1), col.x, atol=1e-12)               # centred on the cell

@@ -112,7 +112,8 @@ def write_extxyz(frames: Frames, path, *, domains: dict | None = None) -> Path:
     (theta mod pi [rad]), ``velo`` [d/sqrt(d/g)] (3), ``omega`` [1/sqrt(d/g)] (3; about z in
     2D), ``id``, ``parent_id``, and with ``domains`` ({frame: (N,) int domain labels in
     the frame's cell order}) ``domain`` (-1 in frames without labels). The comment line
-    carries ``Time``, ``step``, ``frame`` and ``units``. OVITO draws ellipsoids from
+    carries ``Time``, ``step``, ``frame``, ``dimension`` (2 for a colony on the plane z = 0)
+    and ``units``. OVITO draws ellipsoids from
     ``aspherical_shape`` until the Particles visual element's shape is set to
     Spherocylinder (docs/file-format.md, "View in OVITO").
     """
@@ -131,8 +132,8 @@ def write_extxyz(frames: Frames, path, *, domains: dict | None = None) -> Path:
             if domains is not None:
                 labels = domains.get(k)
                 table["domain"] = np.full(colony.n, -1, np.int64) if labels is None else np.asarray(labels, np.int64)
-            fh.write(f"{colony.n}\n{props} Time={colony.t!r} step={colony.step} frame={k} units=\"{units}\" "
-                     f"pbc=\"F F F\"\n")
+            fh.write(f"{colony.n}\n{props} Time={colony.t!r} step={colony.step} frame={k} dimension={colony.dim} "
+                     f"units=\"{units}\" pbc=\"F F F\"\n")
             table.to_csv(fh, sep=" ", header=False, index=False, float_format=_FLOAT)
     return path
 
@@ -168,7 +169,7 @@ def write_vtp(colony: Colony, path, *, domains=None) -> Path:
     l [d], ``theta`` (theta mod pi [rad]), ``orientation`` (3-vector axis), ``velocity``
     [d/sqrt(d/g)], ``omega`` [1/sqrt(d/g)] (3), and ``domain`` when ``domains`` ((N,) int)
     is given. Point data: ``radius`` and ``diameter`` [d]. Field data: ``TimeValue``
-    [sqrt(d/g)]. Arrays are binary and zlib-compressed (VTK's vtkZLibDataCompressor).
+    [sqrt(d/g)] and ``Dimension`` (2: a colony on the plane z = 0). Arrays are binary and zlib-compressed (VTK's vtkZLibDataCompressor).
 
     The XML is written by hand: the format is small and documented, and the vtk package is
     not a dependency of sessile.
@@ -196,6 +197,7 @@ def write_vtp(colony: Colony, path, *, domains=None) -> Path:
 <PolyData>
 <FieldData>
 {_data_array(np.array([colony.t]), "TimeValue", "Float64").replace("<DataArray ", '<DataArray NumberOfTuples="1" ', 1)}
+{_data_array(np.array([colony.dim]), "Dimension", "Int64").replace("<DataArray ", '<DataArray NumberOfTuples="1" ', 1)}
 </FieldData>
 <Piece NumberOfPoints="{2 * n}" NumberOfVerts="0" NumberOfLines="{n}" NumberOfStrips="0" NumberOfPolys="0">
 <PointData Scalars="radius">
