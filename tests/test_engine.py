@@ -331,26 +331,40 @@ def test_the_driver_goes_through_the_backend_protocol():
         assert hasattr(Backend, method)
 
 
-def test_kernels_are_ready_before_the_timed_run(monkeypatch, caplog):
+def test_kernels_are_ready_before_the_timed_run(monkeypatch):
     # every kernel is loaded (or compiled, with one log line) when the Simulation is built,
     # so run() times no compilation; the line appears only when loading is slow
     import logging
 
     from sessile.engine.cpu import backend, division, kernels, neighbours
 
-    monkeypatch.setattr(backend, "_warm", False)
-    monkeypatch.setattr(backend, "COMPILE_NOTICE_AFTER", 0.0)
-    with caplog.at_level(logging.WARNING, logger="sessile"):
+    messages = []
+    handler = logging.Handler(logging.WARNING)
+    handler.emit = lambda record: messages.append(record.getMessage())
+    backend.log.addHandler(handler)  # the CLI tests may have stopped "sessile" propagating
+    try:
+        monkeypatch.setattr(backend, "_warm", False)
+        monkeypatch.setattr(backend, "COMPILE_NOTICE_AFTER", 0.05)
+        allocate = backend.CPUBackend.allocate
+
+        def slow_allocate(self, capacity=64):  # as slow as a compilation, for the notice
+            import time
+
+            time.sleep(0.3)
+            return allocate(self, capacity)
+
+        monkeypatch.setattr(backend.CPUBackend, "allocate", slow_allocate)
         backend.warm_up()
-    assert [r.getMessage() for r in caplog.records].count("compiling kernels (first run only)...") == 1
-    for kernel in (kernels.drift, kernels.drift_serial, kernels.forces, kernels.forces_serial,
-                   neighbours.build_neighbours, neighbours.build_neighbours_serial, neighbours.refresh_rows,
-                   neighbours.locality_order, division.divide, division.dividing):
-        assert kernel.signatures, kernel
-    caplog.clear()
-    with caplog.at_level(logging.WARNING, logger="sessile"):
+        assert messages.count("compiling kernels (first run only)...") == 1
+        for kernel in (kernels.drift, kernels.drift_serial, kernels.forces, kernels.forces_serial,
+                       neighbours.build_neighbours, neighbours.build_neighbours_serial, neighbours.refresh_rows,
+                       neighbours.locality_order, division.divide, division.dividing):
+            assert kernel.signatures, kernel
+        messages.clear()
         assert backend.warm_up() == 0.0  # once per process
-    assert not caplog.records
+        assert not messages
+    finally:
+        backend.log.removeHandler(handler)
 
 
 def test_thread_governor_runs_on_the_free_cores(monkeypatch):

@@ -98,6 +98,7 @@ def warm_up() -> float:
                            np.array([10, 11], dtype=np.int64), 0.0)
         finally:
             done.set()
+            watcher.join()
         _warm = True
         spent = time.perf_counter() - t0
         if spent > COMPILE_NOTICE_AFTER:
