@@ -45,12 +45,12 @@ STABILITY_TARGET = 1.5
 #: step that is a multiple of this; a fixed schedule keeps resumed runs exact.
 SORT_EVERY = 200
 
-#: ... and at the end of every step whose divisions took N across a power of
-#: (1 + SORT_GROWTH): daughters take new slots at the end of the arrays, far in memory
-#: from their neighbours, and in a growing colony ~30 % of the rods are such daughters
-#: after SORT_EVERY steps. Only from SORT_MIN_CELLS on (a smaller colony fits in the
-#: caches). The rule depends on N alone, so resumed runs stay exact.
-SORT_GROWTH = 0.1
+#: With SORT_GROWTH > 0, also at the end of every step whose divisions took N across a
+#: power of (1 + SORT_GROWTH), from SORT_MIN_CELLS on (daughters take new slots at the
+#: end of the arrays, far in memory from their neighbours). The rule depends on N alone,
+#: so resumed runs stay exact. Off (0): at 0.1 it made no measurable difference to growth
+#: 2 -> 3x10^4 (docs/performance.md, issue 8), and it costs 2-3 % in extra full rebuilds.
+SORT_GROWTH = 0.0
 SORT_MIN_CELLS = 2048
 
 
@@ -436,8 +436,8 @@ class Simulation:
            overlap above ``run.max_overlap``;
         4. second half kick;
         5. divide every cell with l >= l_split;
-        6. every SORT_EVERY steps, and whenever divisions took N across a power of
-           1 + SORT_GROWTH, re-sort the slots by bin and rebuild the list;
+        6. every SORT_EVERY steps (and, if SORT_GROWTH > 0, whenever divisions took N
+           across a power of 1 + SORT_GROWTH), re-sort the slots by bin and rebuild the list;
         7. fire writers whose interval has elapsed.
 
         The final state is always written as the last frame. Ctrl-C stops at the
