@@ -196,3 +196,34 @@ def test_structure_bad_input_names_the_field():
     bad = Colony(x=[[0.0, np.nan]], u=[[1.0, 0]], length=[2.0])
     with pytest.raises(InputError, match="Colony.x"):
         polar_pair_correlation(bad)
+
+
+def test_pair_search_memory_does_not_grow_with_a_stray_cell():
+    """A stray cell 9e5 d away (a file written through the API, not import) used to make the
+    pair grid nx * ny cells large; the occupied-cells search keeps g(r) and C2(r) O(N) and
+    equal to the compact colony's shells."""
+    import time
+
+    from sessile.analysis.synthetic import patches_for_cells, planted_domains
+    from sessile.analysis.structure import polar_pair_correlation, radial_distribution
+    from sessile.colony import Colony
+
+    col, _ = planted_domains(n_side=patches_for_cells(400), patch_size=8.0, angle_noise=0.2, seed=1)
+    far = Colony(x=np.vstack([col.x, [[9e5, 9e5]]]), u=np.vstack([col.u, [[1.0, 0.0]]]),
+                 length=np.append(col.length, 3.0), diameter=col.diameter)
+    edges = np.arange(0.0, 8.25, 0.25)
+    centres_margin = 0.0
+    t0 = time.perf_counter()
+    c2_far = polar_pair_correlation(far, bins=edges, margin=centres_margin)
+    g_far = radial_distribution(far, bins=edges, margin=centres_margin)
+    assert time.perf_counter() - t0 < 30
+    # against a brute-force count over the same centres (O(N^2) NumPy)
+    from sessile.analysis.structure import bulk_mask
+
+    centres = np.flatnonzero(bulk_mask(far, centres_margin))
+    d = np.hypot(*(far.x[centres, None, :2] - far.x[None, :, :2]).transpose(2, 0, 1))
+    d[np.arange(centres.size), centres] = -1.0  # no self pairs
+    k = np.searchsorted(edges, d[d > 0], side="left") - 1
+    want = np.bincount(k[(k >= 0) & (k < edges.size - 1)], minlength=edges.size - 1)
+    np.testing.assert_array_equal(c2_far.count, want)
+    assert np.isfinite(g_far.g).any()

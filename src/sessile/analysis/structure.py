@@ -181,21 +181,15 @@ def _shell_pairs_kernel(x, u, centres, edges, dim, with_c2):
     h = rmax
     nx = int((x[:, 0].max() - x0) / h) + 1
     ny = int((x[:, 1].max() - y0) / h) + 1
+    # occupied grid cells only, as sorted keys (memory O(N) however wide the colony is:
+    # a dense nx * ny array would not fit for one stray cell far away)
     cell = np.empty(n, dtype=np.int64)
     for a in range(n):
         cx = min(int((x[a, 0] - x0) / h), nx - 1)
         cy = min(int((x[a, 1] - y0) / h), ny - 1)
         cell[a] = cx * ny + cy
-    start = np.zeros(nx * ny + 1, dtype=np.int64)
-    for a in range(n):
-        start[cell[a] + 1] += 1
-    for c in range(nx * ny):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    members = np.empty(n, dtype=np.int64)
-    for a in range(n):
-        members[fill[cell[a]]] = a
-        fill[cell[a]] += 1
+    members = np.argsort(cell, kind="mergesort")
+    keys = cell[members]
     r2max = rmax * rmax
     for q in range(centres.shape[0]):
         i = centres[q]
@@ -204,7 +198,9 @@ def _shell_pairs_kernel(x, u, centres, edges, dim, with_c2):
         for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
             for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
                 c = gx * ny + gy
-                for m in range(start[c], start[c + 1]):
+                lo = np.searchsorted(keys, c)
+                hi = np.searchsorted(keys, c, side="right")
+                for m in range(lo, hi):
                     j = members[m]
                     if j == i:
                         continue
@@ -225,8 +221,17 @@ def _shell_pairs_kernel(x, u, centres, edges, dim, with_c2):
     return count, total
 
 
+#: Most grid cells per axis of the pair search (keys nx * ny must fit in int64).
+_MAX_GRID_SIDE = 2 ** 30
+
+
 def _shell_pairs(colony: Colony, centres: np.ndarray, edges: np.ndarray, with_c2: bool):
     x = np.ascontiguousarray(colony.x[:, :2], dtype=np.float64)
+    if x.shape[0] and edges[-1] > 0:
+        span = float(np.max(np.ptp(x, axis=0)))
+        if span / float(edges[-1]) > _MAX_GRID_SIDE:
+            raise InputError(f"colony: spans {span:.3g} d, over {_MAX_GRID_SIDE:.3g} shells of "
+                             f"{float(edges[-1]):.3g} d; check the units of the coordinates")
     u = np.ascontiguousarray(colony.u, dtype=np.float64)
     return _shell_pairs_kernel(x, u, np.ascontiguousarray(centres, dtype=np.int64),
                                np.ascontiguousarray(edges, dtype=np.float64), colony.dim, with_c2)
