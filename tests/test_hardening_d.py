@@ -427,3 +427,29 @@ def test_a_truncated_trajectory_is_one_line_everywhere(good_run, tmp_path, capsy
     os.truncate(path, os.path.getsize(path) // 2)
     code, _, err = run_cli(capsys, *_COMMANDS[command](path, tmp_path))
     _one_line(code, err, "bad.h5: not a valid sessile trajectory (cannot open the HDF5 file")
+
+
+def test_ctrl_c_guard_covers_import_sessile_only_for_the_command():
+    """The sessile command guards SIGINT from the first line of ``import sessile`` (numpy and
+    pydantic import there), restores the original handler once the CLI has loaded, and a
+    program that merely imports the library keeps its own SIGINT handling."""
+    import subprocess
+    import sys as _sys
+
+    probe = (
+        "import signal, sys\n"
+        "sys.orig_argv = [sys.executable] + {argv!r}\n"
+        "import sessile\n"
+        "h = signal.getsignal(signal.SIGINT)\n"
+        "print(getattr(h, '__name__', h))\n"
+        "import sessile.cli\n"
+        "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)\n"
+    )
+    for argv, guarded in ((["/venv/bin/sessile", "study"], True), (["-m", "sessile", "info"], True),
+                          (["-m", "pytest"], False), (["myscript.py"], False)):
+        out = subprocess.run([_sys.executable, "-c", probe.format(argv=argv)], capture_output=True, text=True,
+                             timeout=120)
+        assert out.returncode == 0, out.stderr
+        first, restored = out.stdout.split()
+        assert (first == "_interrupted_while_importing") == guarded, (argv, first)
+        assert restored == "True", argv

@@ -53,7 +53,10 @@ for _name in _COMMAND_MODULES:
 
 from pydantic import ValidationError  # noqa: E402
 
-if _PREVIOUS_SIGINT is not None:
+_original = sys.modules["sessile"]._STARTUP_SIGINT  # set when sessile/__init__ guarded the first imports
+if _original is not None:
+    signal.signal(signal.SIGINT, _original)
+elif _PREVIOUS_SIGINT is not None:
     signal.signal(signal.SIGINT, _PREVIOUS_SIGINT)
 
 
