@@ -6,18 +6,11 @@ corrupt files) are printed as one line on stderr and exit with status 2.
 """
 from __future__ import annotations
 
-import os
 import signal
 import sys
 
 
-def _interrupted_while_starting(signum, frame):  # pragma: no cover - exercised in a subprocess
-    """Ctrl-C while the command modules are still importing: one line, status 130, no traceback."""
-    try:
-        sys.stderr.write("sessile: interrupted\n")
-        sys.stderr.flush()
-    finally:
-        os._exit(130)
+from . import _interrupted_while_importing as _interrupted_while_starting
 
 
 # Installed before the heavy imports below (typer, the command modules and what they pull in);

@@ -300,6 +300,28 @@ def _merge(data: dict, overrides: dict, source: str) -> None:
             data[section] = values
 
 
+def read_toml(path, what: str = "config", error=None) -> dict:
+    """The table of a TOML file; every problem (missing, a folder, not UTF-8, unreadable,
+    not TOML) raises ``error`` (default :class:`ConfigError`) with one line naming the
+    file and saying it should be a sessile ``what`` file."""
+    error = ConfigError if error is None else error
+    p = Path(path)
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise error(f"{p}: {what} file not found") from None
+    except IsADirectoryError:
+        raise error(f"{p}: is a folder, not a TOML {what} file") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{p}: not a UTF-8 text (TOML) file (byte {exc.start}); give a sessile TOML {what}") from None
+    except OSError as exc:
+        raise error(f"{p}: cannot read the {what} file ({exc.strerror or exc})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{p}: not valid TOML: {_clip(exc)}") from None
+
+
 def load_config(path: str | Path | None = None, overrides: dict | None = None,
                 preset: str | None = None) -> Config:
     """Load a TOML config (or the defaults when ``path`` is None) and apply nested ``overrides``.
@@ -313,23 +335,8 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None,
     file_data: dict = {}
     source = "config"
     if path is not None:
-        p = Path(path)
-        source = str(p)
-        try:
-            text = p.read_bytes().decode("utf-8")
-        except FileNotFoundError:
-            raise ConfigError(f"{p}: config file not found") from None
-        except IsADirectoryError:
-            raise ConfigError(f"{p}: is a folder, not a TOML config file") from None
-        except UnicodeDecodeError as exc:
-            raise ConfigError(f"{p}: not a UTF-8 text (TOML) file (byte {exc.start}); "
-                              "give a sessile TOML config") from None
-        except OSError as exc:
-            raise ConfigError(f"{p}: cannot read the config file ({exc.strerror or exc})") from None
-        try:
-            file_data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{p}: not valid TOML: {_clip(exc)}") from None
+        source = str(Path(path))
+        file_data = read_toml(path, "config", ConfigError)
     file_preset = file_data.pop("preset", None)
     if file_preset is not None and not isinstance(file_preset, str):
         raise ConfigError(f"{source}: preset: expected a preset name, got {_clip(repr(file_preset))}")

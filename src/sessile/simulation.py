@@ -15,7 +15,6 @@ from __future__ import annotations
 import logging
 import math
 import signal
-import sys
 import threading
 import time as _time
 

@@ -8,7 +8,6 @@ from typing import Optional
 
 import typer
 
-from ..errors import InputError
 
 
 def _check_out(out: Path, source: Path, overwrite: bool) -> None:

@@ -12,7 +12,6 @@ can tell a frame cut short from a whole one.
 from __future__ import annotations
 
 import base64
-import io
 import logging
 import zlib
 from collections.abc import Iterable

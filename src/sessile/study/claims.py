@@ -473,7 +473,6 @@ def claim_exponential_areas(tables, settings, meta) -> dict:
     scale = mean - loc, [d^2]); one-sample KS against the fit (scipy.stats.kstest); value = p;
     holds if p > 0.05. The p ignores that the parameters were fitted (Lilliefors), so it is
     lenient."""
-    target = float(settings.get("representative_ct", 0.96))
     claim = f"domain areas are exponentially distributed, linear c_t = 0.96 (You et al. 2018), KS p"
     expected = f"> {ALPHA}"
     meta.update(claim=claim, expected=expected)

@@ -27,14 +27,13 @@ half generation, so every generation in the file must be a multiple of 0.5.
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 from typing import Literal
 
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
-from ..config import Config, ConfigError, format_validation_error, load_config
+from ..config import Config, ConfigError, format_validation_error, load_config, read_toml
 from ..errors import InputError
 
 __all__ = ["StudySpec", "ModelSpec", "EnsembleSpec", "FramesSpec", "SweepSpec", "SeriesSpec", "RealSpec",
@@ -274,13 +273,10 @@ class StudySpec(_Section):
                 path = base_dir / path
         overrides = {k: dict(v) for k, v in (("physics", m.physics), ("growth", m.growth), ("run", m.run),
                                                ("seed", m.seed)) if v}
-        kwargs = {} if m.preset == "default" else {"preset": m.preset}
         try:
-            cfg = load_config(path, overrides, **kwargs)
+            cfg = load_config(path, overrides, preset=m.preset)
         except ConfigError as exc:
             raise InputError(f"model: {exc}") from None
-        except TypeError:  # pragma: no cover - a sessile without presets
-            raise InputError(f"model.preset: {m.preset!r} is not available in this version") from None
         interval = FRAME_STEP * math.log(2) / cfg.growth.rate
         run = cfg.run.model_copy(update={"frame_interval": interval, "until_cells": None, "max_steps": None,
                                          "until_time": self.until_generation * math.log(2) / cfg.growth.rate})
@@ -338,18 +334,8 @@ def load_study(path: str | Path | None = None, *, quick: bool = False) -> StudyS
     data: dict = {}
     source = "study"
     if path is not None:
-        p = Path(path)
-        source = str(p)
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise InputError(f"{p}: study file not found") from None
-        except IsADirectoryError:
-            raise InputError(f"{p}: is a folder, not a study file") from None
-        except UnicodeDecodeError:
-            raise InputError(f"{p}: not a text (UTF-8) study file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(f"{p}: not valid TOML: {exc}") from None
+        source = str(Path(path))
+        data = read_toml(path, "study", InputError)
     if quick:
         data = _merge(QUICK, data)
     try:
