@@ -5,7 +5,7 @@ A script reads as composition::
     from sessile import Simulation, load_config
     from sessile.simulation import TrajectoryOutput
 
-    sim = Simulation(load_config())                 # defaults of thesis §2.3
+    sim = Simulation(load_config())                 # fitted default; load_config(preset="thesis") for §2.3
     sim.attach(TrajectoryOutput("run.h5", interval=0.25))
     sim.run(until_cells=4096)
     colony = sim.colony()
