@@ -222,3 +222,15 @@ def load_config_checked(path=None, overrides: dict | None = None, **kwargs):
             raise InputError(f"{path}: not a UTF-8 text (TOML) file (byte {exc.start}); "
                              "give a sessile TOML config") from None
     return load_config(path, overrides, **kwargs)
+
+
+def finite_number(text, option: str, what: str) -> float:
+    """``text`` as a finite float, else :class:`InputError` naming the option, e.g.
+    ``--ct: start 'x' is not a number``."""
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise InputError(f"{option}: {what} {str(text).strip()!r} is not a number") from None
+    if not math.isfinite(value):
+        raise InputError(f"{option}: {what} {str(text).strip()!r} is not a finite number")
+    return value

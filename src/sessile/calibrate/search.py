@@ -116,13 +116,9 @@ def _resolve_field(name: str) -> str:
 
 
 def _number(text: str, what: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise InputError(f"--range: {what} {text!r} is not a number") from None
-    if not math.isfinite(v):
-        raise InputError(f"--range: {what} {text!r} is not finite")
-    return v
+    from ..checks import finite_number
+
+    return finite_number(text, "--range", what)
 
 
 def parse_fit(fit, ranges=()) -> list[FitParameter]:

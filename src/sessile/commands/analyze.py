@@ -38,13 +38,9 @@ MAX_CT_VALUES = 1000
 
 
 def _number(text: str, what: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise InputError(f"--ct: {what} {text.strip()!r} is not a number") from None
-    if not math.isfinite(value):
-        raise InputError(f"--ct: {what} {text.strip()!r} is not a finite number")
-    return value
+    from ..checks import finite_number
+
+    return finite_number(text, "--ct", what)
 
 
 def _in_unit_interval(value: float, item: str) -> float:

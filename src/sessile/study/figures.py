@@ -31,7 +31,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from .claims import (
-    ISOTROPIC_S_R, _Missing, _nearest_ct, _nearest_generation, _sim, ensemble_series, matched_domain_sizes,
+    ISOTROPIC_S_R, _Missing, _nearest_ct, _table, _nearest_generation, _sim, ensemble_series, matched_domain_sizes,
     normalise_tables,
 )
 
@@ -105,13 +105,7 @@ class _Context:
     consensus: dict = field(default_factory=dict)
 
     def table(self, name: str, columns=()) -> pd.DataFrame:
-        t = self.tables.get(name) if self.tables else None
-        if t is None or len(t) == 0:
-            raise _Missing(f"table {name!r} is missing or empty")
-        lacking = [c for c in columns if c not in t.columns]
-        if lacking:
-            raise _Missing(f"table {name!r} lacks column(s) {', '.join(lacking)}")
-        return t
+        return _table(self.tables, name, columns)
 
     @property
     def mappings(self) -> list[str]:
