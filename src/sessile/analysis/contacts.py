@@ -25,7 +25,7 @@ from ..errors import InputError
 from ..jit import compile_functions
 from ..physics import geometry
 
-__all__ = ["ContactNetwork", "contact_network", "DEFAULT_CONTACT_DISTANCE"]
+__all__ = ["ContactNetwork", "contact_network", "contact_numbers", "DEFAULT_CONTACT_DISTANCE"]
 
 logger = logging.getLogger(__name__)
 
@@ -93,6 +93,13 @@ def _pair_distances_3d(x, u, half, pair_i, pair_j, cutoff):  # pragma: no cover 
 
 
 # --------------------------------------------------------------------------- result
+def contact_numbers(n: int, i, j) -> np.ndarray:
+    """(n,) contact number N_c of each cell: how many contact edges (i, j) it is part of."""
+    i = np.asarray(i, dtype=np.int64)
+    j = np.asarray(j, dtype=np.int64)
+    return np.bincount(i, minlength=n)[:n] + np.bincount(j, minlength=n)[:n]
+
+
 @dataclass(frozen=True, eq=False)
 class ContactNetwork:
     """Undirected contact network of one snapshot (edge list, each pair once).
@@ -126,7 +133,7 @@ class ContactNetwork:
     @property
     def contact_number(self) -> np.ndarray:
         """(N,) int64 contact number N_c of each cell (its degree in the network)."""
-        return np.bincount(self.i, minlength=self.n) + np.bincount(self.j, minlength=self.n)
+        return contact_numbers(self.n, self.i, self.j)
 
     def _check_weights(self, weights) -> np.ndarray | None:
         if weights is None:

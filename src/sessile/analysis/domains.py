@@ -166,7 +166,7 @@ def smallest_enclosing_circle(points, *, seed: int = 0) -> Circle:
 
 
 # --------------------------------------------------------------------------- labels and sizes
-def _labels(labels, n: int, name: str = "labels") -> tuple[np.ndarray, np.ndarray]:
+def _domain_labels(labels, n: int, name: str = "labels") -> tuple[np.ndarray, np.ndarray]:
     """(unique labels, compressed labels 0..K-1) with a check of shape and dtype."""
     lab = np.asarray(labels)
     if lab.shape != (n,):
@@ -214,7 +214,7 @@ class DomainSizes:
 def domain_sizes(labels) -> DomainSizes:
     """Number of cells in each domain, N_sigma, and its averages."""
     lab = np.asarray(labels)
-    uniq, inv = _labels(lab, lab.shape[0] if lab.ndim else -1)
+    uniq, inv = _domain_labels(lab, lab.shape[0] if lab.ndim else -1)
     if len(uniq) == 0:
         raise InputError("labels: empty partition")
     sizes = np.bincount(inv, minlength=len(uniq))
@@ -243,7 +243,7 @@ def enclosing_radius(colony, labels, *, seed: int = 0) -> DomainRadii:
     A one-cell domain has R = 0.
     """
     pts = _points_2d(colony, "colony" if isinstance(colony, Colony) else "points")
-    uniq, inv = _labels(labels, len(pts))
+    uniq, inv = _domain_labels(labels, len(pts))
     if len(uniq) == 0:
         raise InputError("labels: empty partition")
     order, offsets = _grouping(inv, len(uniq), seed=seed)
@@ -254,7 +254,7 @@ def enclosing_radius(colony, labels, *, seed: int = 0) -> DomainRadii:
 
 
 # --------------------------------------------------------------------------- silhouette
-def _edges(i, j, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _checked_edges(i, j, n: int) -> tuple[np.ndarray, np.ndarray]:
     i = np.asarray(i)
     j = np.asarray(j)
     if i.shape != j.shape or i.ndim != 1:
@@ -385,11 +385,11 @@ def silhouette(u, labels, i, j, *, method: str = "auto") -> Silhouette:
     if u.ndim != 2 or u.shape[1] not in (2, 3):
         raise InputError(f"u: expected an (N, 2) or (N, 3) array of axes, got shape {u.shape}")
     n = len(u)
-    uniq, inv = _labels(labels, n)
+    uniq, inv = _domain_labels(labels, n)
     k = len(uniq)
     if k == 0:
         raise InputError("labels: empty partition")
-    ei, ej = _edges(i, j, n)
+    ei, ej = _checked_edges(i, j, n)
     if method not in ("auto", "prefix", "direct"):
         raise InputError(f"method: expected 'auto', 'prefix' or 'direct', got {method!r}")
     if method == "prefix" and u.shape[1] != 2:

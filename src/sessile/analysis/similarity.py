@@ -11,10 +11,10 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..errors import InputError
 
-__all__ = ["entropy", "mutual_information", "nmi", "consensus_matrix", "consensus_order"]
+__all__ = ["entropy", "entropy_of_counts", "mutual_information", "nmi", "consensus_matrix", "consensus_order"]
 
 
-def _labels(name: str, a) -> np.ndarray:
+def _label_array(name: str, a) -> np.ndarray:
     arr = np.asarray(a)
     if arr.ndim != 1:
         raise InputError(f"{name}: expected a 1-D array of labels, got shape {arr.shape}")
@@ -30,20 +30,21 @@ def _contingency(a: np.ndarray, b: np.ndarray) -> sparse.coo_array:
     return counts
 
 
-def _entropy_of_counts(counts: np.ndarray, n: int) -> float:
+def entropy_of_counts(counts: np.ndarray, n: int) -> float:
+    """Entropy in nats of a partition given its (K,) domain sizes ``counts`` of ``n`` cells (eq 4.6)."""
     p = counts[counts > 0] / n
     return float(-np.sum(p * np.log(p)))
 
 
 def entropy(a) -> float:
     """H(Sigma) = -sum_sigma P(sigma) ln P(sigma) in nats (eq 4.6)."""
-    labels = _labels("a", a)
-    return _entropy_of_counts(np.bincount(labels), labels.size) if labels.size else 0.0
+    labels = _label_array("a", a)
+    return entropy_of_counts(np.bincount(labels), labels.size) if labels.size else 0.0
 
 
 def mutual_information(a, b) -> float:
     """MI(Sigma, Pi) = sum P(s, p) ln[P(s, p) / (P(s) P(p))] in nats (eq 4.7)."""
-    la, lb = _labels("a", a), _labels("b", b)
+    la, lb = _label_array("a", a), _label_array("b", b)
     if la.shape != lb.shape:
         raise InputError(f"b: partitions differ in size ({la.size} vs {lb.size} cells)")
     n = la.size
@@ -62,7 +63,7 @@ def nmi(a, b) -> float:
     1 for identical partitions (up to relabelling), including two trivial ones (every cell
     in one domain), where both entropies vanish; expected 0 for independent partitions.
     """
-    la, lb = _labels("a", a), _labels("b", b)
+    la, lb = _label_array("a", a), _label_array("b", b)
     if la.shape != lb.shape:
         raise InputError(f"b: partitions differ in size ({la.size} vs {lb.size} cells)")
     h = entropy(la) + entropy(lb)
@@ -97,7 +98,7 @@ def consensus_matrix(memberships, dense: bool = False):
     rows = [getattr(m, "membership", m) for m in memberships]
     if not rows:
         raise InputError("memberships: need at least one partition")
-    labels = [_labels(f"memberships[{r}]", m) for r, m in enumerate(rows)]
+    labels = [_label_array(f"memberships[{r}]", m) for r, m in enumerate(rows)]
     n = labels[0].size
     if any(lab.size != n for lab in labels):
         raise InputError(f"memberships: partitions differ in size ({sorted({lab.size for lab in labels})})")

@@ -23,6 +23,7 @@ from scipy.stats import pearsonr
 from ..colony import Colony
 from ..config import THESIS_GROWTH
 from ..errors import InputError
+from .contacts import contact_numbers  # noqa: F401 - re-exported (its old home)
 from .domains import smallest_enclosing_circle
 
 __all__ = [
@@ -82,7 +83,7 @@ class RadialProfile:
     count: np.ndarray
 
 
-def _edges(bins, rmax: float, width: float, name: str) -> np.ndarray:
+def _shell_edges(bins, rmax: float, width: float, name: str) -> np.ndarray:
     if bins is None:
         rmax = max(float(rmax), width)
         edges = np.arange(0.0, rmax + width, width)
@@ -106,7 +107,7 @@ def radial_profile(r, values, bins=None, *, default_width: float = 1.0, name: st
     an int, or edges."""
     r = np.asarray(r, dtype=np.float64)
     values = np.asarray(values, dtype=np.float64)
-    edges = _edges(bins, r.max() if r.size else 0.0, default_width, name)
+    edges = _shell_edges(bins, r.max() if r.size else 0.0, default_width, name)
     k = np.searchsorted(edges, r, side="left") - 1
     k[r == edges[0]] = 0
     ok = (k >= 0) & (k < len(edges) - 1) & np.isfinite(values)
@@ -239,7 +240,7 @@ def _shell_pairs(colony: Colony, centres: np.ndarray, edges: np.ndarray, with_c2
 
 def _pair_edges(bins, margin: float, width: float) -> np.ndarray:
     rmax = margin if margin > 0 else 8.0
-    return _edges(bins, rmax, width, "bins")
+    return _shell_edges(bins, rmax, width, "bins")
 
 
 def radial_distribution(colony: Colony, bins=None, margin: float | None = None) -> RadialDistribution:
@@ -343,13 +344,6 @@ def first_zero_crossing(r, y) -> float:
 
 
 # --------------------------------------------------------------------------- contacts
-def contact_numbers(n: int, i, j) -> np.ndarray:
-    """(n,) contact number N_c of each cell: how many contact edges (i, j) it is part of."""
-    i = np.asarray(i, dtype=np.int64)
-    j = np.asarray(j, dtype=np.int64)
-    return np.bincount(i, minlength=n)[:n] + np.bincount(j, minlength=n)[:n]
-
-
 @dataclass(frozen=True)
 class ContactStatistics:
     """Contacts of the bulk (thesis §5.2.1).

@@ -24,6 +24,7 @@ from .contacts import ContactNetwork
 from .domains import enclosing_radius, silhouette
 from .louvain import relabel
 from .order import domain_nematic_order
+from .similarity import entropy_of_counts
 
 __all__ = ["PARTITION_COLUMNS", "partition_measures", "measure_partitions", "mean_pairwise_nmi",
            "summarise_repeats"]
@@ -83,11 +84,6 @@ def measure_partitions(colony: Colony, network: ContactNetwork, partitions: list
     return out
 
 
-def _entropy(counts: np.ndarray, n: int) -> float:
-    p = counts[counts > 0] / n
-    return float(-np.sum(p * np.log(p)))
-
-
 def mean_pairwise_nmi(memberships) -> float:
     """Mean NMI (eq 4.8, natural logs, arithmetic normalisation) over all pairs of partitions.
 
@@ -105,7 +101,7 @@ def mean_pairwise_nmi(memberships) -> float:
         return 1.0
     sizes = [int(lab.max()) + 1 for lab in labels]
     counts = [np.bincount(lab, minlength=k) for lab, k in zip(labels, sizes)]
-    entropies = [_entropy(c, n) for c in counts]
+    entropies = [entropy_of_counts(c, n) for c in counts]
     keys = [lab.tobytes() for lab in labels]
     values = []
     for a in range(r):
