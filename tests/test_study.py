@@ -232,6 +232,7 @@ def test_failed_task_is_reported_and_others_go_on(tmp_path):
     (("ct = [0.2, 0.96]", "ct = [0.2, 1.5]"), "outside [0, 1]"),
     (('file = "bundled:k12"', 'file = "nowhere.csv"'), "nowhere.csv not found"),
     (("colonies = 2", "colonies = 0"), "ensemble.colonies"),
+    (("colonies = 2", "colonies = true"), "ensemble.colonies: expected a number, not a boolean"),
     (("generations = [5.0, 6.0]", "generations = [5.3, 6.0]"), "multiple of 0.5"),
     (("[model.physics]\ndrag = 2.0", "[model.physics]\ndrag = -2.0"), "physics.drag"),
 ])

@@ -31,9 +31,9 @@ from pathlib import Path
 from typing import Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
+from pydantic import Field, PrivateAttr, ValidationError, field_validator, model_validator
 
-from ..config import Config, ConfigError, format_validation_error, load_config, read_toml
+from ..config import Config, ConfigError, _Section, format_validation_error, load_config, read_toml
 from ..errors import InputError
 
 __all__ = ["StudySpec", "ModelSpec", "EnsembleSpec", "FramesSpec", "SweepSpec", "SeriesSpec", "RealSpec",
@@ -50,10 +50,6 @@ BUNDLED_K12 = "bundled:k12"
 MAX_CT_VALUES = 200
 
 _SWEEP_CT = [round(0.05 * k, 2) for k in range(1, 20)] + [0.96, 0.98]
-
-
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
 
 def _half_generation(value: float, name: str) -> float:
