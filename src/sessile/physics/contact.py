@@ -21,7 +21,42 @@ import math
 
 from .geometry import segment_parameters
 
-__all__ = ["pair_force_2d"]
+__all__ = ["contact_law", "pair_force_2d"]
+
+
+def contact_law(overlap, vn, vtx, vty, vtz, reduced_mass, stiffness, damping_normal, damping_tangential,
+                friction):
+    """The scalar contact law of one virtual-sphere contact (eqs 2.6-2.7, MODEL-NOTES).
+
+    ``overlap`` delta > 0 [d]; ``vn`` the normal relative velocity v_ij·n_ij and
+    ``(vtx, vty, vtz)`` the tangential relative velocity v_t [d / sqrt(d/g)] (vtz = 0
+    in 2D); ``reduced_mass`` M_e [rho d^3] (m_i m_j/(m_i + m_j) for two cells, m_i
+    against a wall of infinite mass); ``stiffness`` k_n [rho d^3 g / d^(3/2)], the
+    dampings gamma_n, gamma_t [sqrt(g/d)] and the Coulomb coefficient ``friction``
+    (mu_cc or mu_cw).
+
+    Returns ``(fn, ftx, fty, ftz)``: the normal force F_n = max(0, k_n delta^(3/2)
+    - gamma_n M_e delta v_n) (clamped, so damping never attracts) and the tangential
+    force F_t = -gamma_t M_e delta^(1/2) v_t, scaled down to |F_t| = mu F_n when it
+    exceeds the Coulomb cap [rho d^3 g]. Shared by :func:`pair_force_2d`, the 3D
+    pair force and the wall contacts, so the law exists once.
+    """
+    root = math.sqrt(overlap)
+    fn = stiffness * overlap * root - damping_normal * reduced_mass * overlap * vn
+    if fn < 0.0:
+        fn = 0.0
+    coef = damping_tangential * reduced_mass * root
+    ftx = -coef * vtx
+    fty = -coef * vty
+    ftz = -coef * vtz
+    ft = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
+    cap = friction * fn
+    if ft > cap:
+        scale = cap / ft
+        ftx *= scale
+        fty *= scale
+        ftz *= scale
+    return fn, ftx, fty, ftz
 
 
 def pair_force_2d(i, j, pos, axis, half, vel, omega, mass, law):
@@ -85,19 +120,8 @@ def pair_force_2d(i, j, pos, axis, half, vel, omega, mass, law):
     vtx = vrx - vn * nx
     vty = vry - vn * ny
     reduced_mass = mass[i] * mass[j] / (mass[i] + mass[j])
-    root = math.sqrt(overlap)
-    fn = stiffness * overlap * root - damping_normal * reduced_mass * overlap * vn
-    if fn < 0.0:
-        fn = 0.0
-    coef = damping_tangential * reduced_mass * root
-    ftx = -coef * vtx
-    fty = -coef * vty
-    ft = math.sqrt(ftx * ftx + fty * fty)
-    cap = friction * fn
-    if ft > cap:
-        scale = cap / ft
-        ftx *= scale
-        fty *= scale
+    fn, ftx, fty, ftz = contact_law(overlap, vn, vtx, vty, 0.0, reduced_mass, stiffness, damping_normal,
+                                    damping_tangential, friction)
     fx = fn * nx + ftx
     fy = fn * ny + fty
     torque_i = aix * fy - aiy * fx

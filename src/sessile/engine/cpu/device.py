@@ -12,7 +12,7 @@ from ...jit import compile_functions
 from ...physics import bodies, contact, geometry
 
 _compiled = compile_functions(
-    [geometry.clamp, geometry.segment_parameters, contact.pair_force_2d, bodies.mass, bodies.inertia_perp],
+    [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_force_2d, bodies.mass, bodies.inertia_perp],
     numba.njit(inline="always", cache=True),
 )
 
