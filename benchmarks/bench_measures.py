@@ -6,7 +6,9 @@
 The colony is :func:`sessile.analysis.synthetic.planted_domains` (dense aligned patches
 of about 50 cells, rod lengths 2-3 d) and the partition is the planted one; the
 silhouette is also timed on a coarse partition (16 patches per domain). Times exclude
-the first (JIT) call and are the best of ``--repeat`` runs.
+the first (JIT) call and are the best of ``--repeat`` runs. "packing (delaunay ref)" is
+the Qhull-tessellation reference of the packing fraction (same areas), and "per-frame" the
+contact network and all colony-level measures of one frame (issue 10: < 5 s at 1e5 cells).
 """
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ from sessile.analysis.contacts import contact_network
 from sessile.analysis.domains import enclosing_radius, silhouette
 from sessile.analysis.order import domain_nematic_order, radial_nematic_order
 from sessile.analysis.packing import packing_fraction
+from sessile.analysis.pipeline import colony_measures
 from sessile.analysis.structure import polar_pair_correlation, radial_distribution
 from sessile.analysis.synthetic import patches_for_cells, planted_domains
 from sessile.viz.figures import colony_figure, save_figure
@@ -50,6 +53,8 @@ def run(sizes, repeat):
             "g(r)": lambda: radial_distribution(colony),
             "C2(r)": lambda: polar_pair_correlation(colony),
             "packing": lambda: packing_fraction(colony),
+            "packing (delaunay ref)": lambda: packing_fraction(colony, method="delaunay"),
+            "per-frame (network + colony_measures)": lambda: colony_measures(colony, contact_network(colony)),
         }
         timings = {}
         for name, func in cases.items():

@@ -102,3 +102,46 @@ def test_packing_bad_input():
         packing_fraction(col, clip_radius=-1.0)
     with pytest.raises(InputError, match="eta"):
         radial_packing_fraction(col, eta=[1.0, 2.0])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_clip_method_equals_the_delaunay_tessellation(seed):
+    """The half-plane clipping and the Qhull tessellation give the same clipped areas (1e-9 rel)."""
+    from sessile.analysis.synthetic import planted_domains
+
+    col, _ = planted_domains(n_side=3, patch_size=6.0, angle_noise=0.3, seed=seed)
+    pts, _ = axis_points(col)
+    rng = np.random.default_rng(seed)
+    extra = np.vstack([pts[:7], rng.uniform(-30, 30, (50, 2)), [[1e4, -2e3]]])  # duplicates, loose points, a stray
+    for points in (pts, np.vstack([pts, extra])):
+        for radius in (1.0, 0.6, 2.5):
+            clip = _clipped_voronoi_areas(points, radius)
+            tess = _clipped_voronoi_areas(points, radius, method="delaunay")
+            np.testing.assert_allclose(clip, tess, rtol=1e-9, atol=1e-12)
+    a = packing_fraction(col)
+    b = packing_fraction(col, method="delaunay")
+    np.testing.assert_allclose(a.eta, b.eta, rtol=1e-9)
+
+
+def test_clip_method_on_dense_coincident_and_collinear_points():
+    """Many coincident points (scratch arrays grow) and a straight row of points."""
+    pts = np.vstack([np.zeros((300, 2)), [[0.5, 0.0]], np.column_stack([np.linspace(3, 9, 200), np.full(200, 2.0)])])
+    clip = _clipped_voronoi_areas(pts, 1.0)
+    np.testing.assert_allclose(clip, _clipped_voronoi_areas(pts, 1.0, method="delaunay"), rtol=1e-9, atol=1e-12)
+    # the union of all clipped cells of the row is a stadium-like union of discs: total area check
+    row = clip[301:].sum()
+    s = 6.0 / 199
+    lens = 2 * np.arccos(s / 2) - (s / 2) * np.sqrt(4 - s**2)
+    assert row == pytest.approx(np.pi + 199 * (np.pi - lens), rel=1e-9)
+
+
+def test_packing_bad_method():
+    col = Colony(x=[[0.0, 0]], u=[[1.0, 0]], length=[3.0])
+    with pytest.raises(InputError, match="method"):
+        packing_fraction(col, method="voronoi")
+
+
+def test_clip_method_refuses_a_spread_beyond_its_grid():
+    pts = np.array([[0.0, 0.0], [1e10, 0.0]])
+    with pytest.raises(InputError, match="too wide"):
+        _clipped_voronoi_areas(pts, 1.0)
