@@ -1,0 +1,279 @@
+"""CPU backend of the 3D engine: the Backend protocol on a host :class:`EngineState3`.
+
+The methods are those of :class:`sessile.engine.backend.Backend` with the same
+meaning as in 2D; what differs is the state (positions and velocities in R^3, unit
+quaternions, space-frame angular velocities and torques, both moments of inertia)
+and the external field: gravity g along -z and a table of wall primitives.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numba
+import numpy as np
+
+from ...errors import InputError
+from ...physics import bodies, rigid
+from ...physics.contact3d import WALL_PLANE
+from ..backend import StepReport
+from ..cpu import division as division2d
+from ..cpu.threads import ThreadGovernor
+from ..state3d import EngineState3
+from . import division, kernels, neighbours
+
+__all__ = ["CPU3DBackend", "substrate_walls", "PARALLEL_MIN_CELLS"]
+
+#: Below this many cells the serial twins of the kernels run (same results).
+PARALLEL_MIN_CELLS = 2048
+
+# snapshot name -> (group, field)
+_SNAPSHOT = {
+    "x": ("rods", "pos"), "u": ("rods", "axis"), "q": ("rods", "quat"), "length": ("rods", "length"),
+    "v": ("rods", "vel"), "omega": ("rods", "omega"), "force": ("rods", "force"), "torque": ("rods", "torque"),
+    "l_split": ("lineage", "l_split"), "id": ("lineage", "ids"), "parent": ("lineage", "parent"),
+    "birth_time": ("lineage", "birth_time"),
+}
+
+
+def substrate_walls(top: float | None = None) -> np.ndarray:
+    """The wall table of a substrate: the plane z = 0 with normal +e_z, and with ``top``
+    = h a confining plane z = h with normal -e_z. Returns (nwalls, 7) rows ``(kind, px,
+    py, pz, nx, ny, nz)`` (:func:`sessile.physics.contact3d.sphere_wall_force`)."""
+    rows = [(WALL_PLANE, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)]
+    if top is not None:
+        top = float(top)
+        if not (math.isfinite(top) and top > 1.0):
+            raise InputError(f"walls.top: the top surface must lie above one cell diameter (> 1 d), got {top!r}")
+        rows.append((WALL_PLANE, 0.0, 0.0, top, 0.0, 0.0, -1.0))
+    return np.array(rows, dtype=np.float64)
+
+
+def _check_walls(walls) -> np.ndarray:
+    table = np.ascontiguousarray(np.asarray(walls, dtype=np.float64).reshape(-1, 7))
+    for row in table:
+        if row[0] != WALL_PLANE:
+            raise InputError(f"walls: unknown wall kind {row[0]!r} (only planes, kind {WALL_PLANE:g}, so far)")
+        if not np.isfinite(row).all():
+            raise InputError(f"walls: a wall row is not finite: {row.tolist()}")
+        if abs(np.linalg.norm(row[4:7]) - 1.0) > 1e-12:
+            raise InputError(f"walls: a wall normal must be a unit vector, got {row[4:7].tolist()}")
+    return table
+
+
+def _kernels(n: int):
+    if n >= PARALLEL_MIN_CELLS:
+        return kernels.drift, kernels.forces, neighbours.build_neighbours
+    return kernels.drift_serial, kernels.forces_serial, neighbours.build_neighbours_serial
+
+
+class CPU3DBackend:
+    """Runs the 3D engine with the numba kernels of :mod:`sessile.engine.cpu3d.kernels`.
+
+    ``physics`` needs diameter, density, stiffness, damping_normal, damping_tangential,
+    friction_cell (mu_cc), friction_wall (mu_cw) and drag, as the config's physics
+    section. ``gravity`` g [g] acts along -z (1 in reduced units; 0 for free space);
+    ``walls`` is the (nwalls, 7) wall table (:func:`substrate_walls`; empty: no walls).
+    ``threads`` and the fixed chunking are as in :class:`sessile.engine.cpu.backend.CPUBackend`:
+    results are bit-for-bit reproducible for a chunk count.
+    """
+
+    name = "cpu3d"
+    dimensions = 3
+
+    def __init__(self, physics, *, skin: float, threads: int | None = None, gravity: float = 1.0,
+                 walls=None):
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if threads is None else threads)
+        self.nchunks = numba.get_num_threads()
+        self.governor = ThreadGovernor(self.nchunks, adaptive=threads is None)
+        self.skin = float(skin)
+        if not (math.isfinite(self.skin) and self.skin > 0.0):
+            raise InputError(f"run.skin: must be a positive number of diameters, got {skin!r}")
+        gravity = float(gravity)
+        if not (math.isfinite(gravity) and gravity >= 0.0):
+            raise InputError(f"gravity: must be finite and >= 0 (units of g), got {gravity!r}")
+        self.body = (float(physics.diameter), float(physics.density))
+        self.law = (float(physics.diameter), float(physics.stiffness), float(physics.damping_normal),
+                    float(physics.damping_tangential), float(physics.friction_cell))
+        self.wall_law = self.law[:4] + (float(physics.friction_wall),)
+        self.walls = _check_walls(np.zeros((0, 7)) if walls is None else walls)
+        self.field = (gravity, float(physics.drag))
+
+    # ------------------------------------------------------------------ state
+    def allocate(self, capacity: int = 64) -> EngineState3:
+        """An empty 3D state with room for ``capacity`` rods."""
+        return EngineState3.allocate(capacity)
+
+    def load(self, state: EngineState3, colony, *, quaternion=None, force=None, torque=None) -> None:
+        """Fill ``state`` with a 3D ``colony`` (finite l_split and birth_time).
+
+        Without ``quaternion`` (n, 4) each orientation is the shortest rotation of e_z
+        onto the colony's u (:func:`sessile.physics.rigid.quat_from_axis`), and the axis
+        is recomputed from it; with the stored quaternions of a frame (resume) the axis
+        is the frame's u. ``force``/``torque`` (n, 3): the last evaluation's (resume),
+        otherwise zero. The neighbour list is not built.
+        """
+        if colony.dim != 3:
+            raise InputError(f"colony: the 3D backend needs a 3D colony, got a {colony.dim}D one")
+        diameter, density = self.body
+        n = colony.n
+        state.reserve(max(n, 1))
+        state.n = n
+        r, g = state.rods, state.lineage
+        if quaternion is None:
+            for i in range(n):
+                q = rigid.quat_from_axis(*colony.u[i])
+                r.quat[i] = q
+                r.axis[i] = rigid.quat_axis(*q)
+        else:
+            quaternion = np.asarray(quaternion, dtype=np.float64)
+            if quaternion.shape != (n, 4):
+                raise InputError(f"quaternion: expected shape {(n, 4)}, got {quaternion.shape}")
+            r.quat[:n] = quaternion
+            r.axis[:n] = colony.u
+        r.pos[:n] = colony.x
+        r.length[:n] = colony.length
+        r.half[:n] = 0.5 * (colony.length - diameter)
+        r.vel[:n] = colony.v
+        r.omega[:n] = colony.omega
+        r.mass[:n] = bodies.mass(colony.length, diameter, density)
+        r.inertia_axis[:n] = bodies.inertia_axis(colony.length, diameter, density)
+        r.inertia_perp[:n] = bodies.inertia_perp(colony.length, diameter, density)
+        r.force[:n] = 0.0 if force is None else force
+        r.torque[:n] = 0.0 if torque is None else torque
+        g.l_split[:n] = colony.l_split
+        g.ids[:n] = colony.id
+        g.parent[:n] = colony.parent
+        g.birth_time[:n] = colony.birth_time
+
+    def snapshot(self, state: EngineState3, names=None, *, copy: bool = True) -> dict:
+        """Host arrays of the live slots: ``names`` from x, u, q (n, 4), length, v, omega (n, 3),
+        force, torque (n, 3), l_split, id, parent, birth_time (default: all)."""
+        n = state.n
+        out = {}
+        for name in (names or _SNAPSHOT):
+            if name not in _SNAPSHOT:
+                raise InputError(f"snapshot: unknown 3D field {name!r} (choose from {', '.join(_SNAPSHOT)})")
+            group, field = _SNAPSHOT[name]
+            arr = getattr(getattr(state, group), field)[:n]
+            out[name] = arr.copy() if copy else arr
+        return out
+
+    def counters(self, state: EngineState3) -> dict:
+        """Full list builds so far, the active thread count and the mean row length."""
+        nl = state.nlist
+        return {"rebuilds": nl.rebuilds, "refreshes": 0, "threads": self.governor.threads,
+                "thread_changes": self.governor.changes,
+                "mean_neighbours": float(nl.count[: state.n].mean()) if state.n else 0.0}
+
+    # ------------------------------------------------------------------ list
+    def rebuild(self, state: EngineState3, *, sort: bool = True) -> None:
+        """Rebuild the Verlet list in full (optionally re-sorting the slots by bin first)."""
+        n = state.n
+        if n == 0:
+            return
+        r, nl = state.rods, state.nlist
+        if sort and n > 1:
+            width = 2.0 * float(r.half[:n].max()) + self.body[0] + self.skin
+            state.permute(neighbours.locality_order(n, r.pos, width))
+        build = _kernels(n)[2]
+        while True:
+            largest = build(n, r, self.body[0], self.skin, nl.arrays)
+            if largest <= nl.nbr.shape[1]:
+                break
+            nl.grow_rows(int(largest * 1.25) + 1)
+        nl.moves[:n] = 0.0
+        nl.rebuilds += 1
+
+    # ------------------------------------------------------------------ step
+    def _scratch(self, state: EngineState3) -> np.ndarray:
+        buf = state.extra.get("force_buffer")
+        if buf is None or buf.shape[0] != self.nchunks or buf.shape[1] < state.capacity:
+            buf = np.zeros((self.nchunks, state.capacity, 6))
+            state.extra["force_buffer"] = buf
+        return buf
+
+    def step(self, state: EngineState3, dt: float, growth: float) -> StepReport:
+        """One step of length dt [sqrt(d/g)] (kick, drift, free rotation, grow, forces, kick),
+        lengths l -> growth * l. The list is rebuilt when a rod's axis moved more than
+        skin/2 from its reference (the never-miss rule of :mod:`.neighbours`)."""
+        s = state
+        n = s.n
+        drift, forces, _ = _kernels(n)
+        if n >= PARALLEL_MIN_CELLS:
+            self.governor.tick()
+        max_move, finite = drift(n, self.nchunks, dt, growth, s.rods, self.body, s.nlist.ref_ends, s.nlist.moves)
+        rebuilt = False
+        if finite and max_move > 0.5 * self.skin:
+            self.rebuild(s, sort=False)
+            rebuilt = True
+        max_overlap, max_rate2 = forces(n, self.nchunks, s.rods, s.nlist.arrays, self.law,
+                                        (self.walls, self.wall_law), self.field, self._scratch(s), dt)
+        return StepReport(max_overlap=max_overlap, max_rate2=max_rate2, finite=finite, rebuilt=rebuilt)
+
+    def compute_forces(self, state: EngineState3) -> tuple[float, float]:
+        """Evaluate forces and torques for the current state (no integration); returns
+        (max_overlap [d], max_rate2 [g/d])."""
+        s = state
+        return _kernels(s.n)[1](s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, (self.walls, self.wall_law),
+                                self.field, self._scratch(s), 0.0)
+
+    # ------------------------------------------------------------------ division
+    def dividing(self, state: EngineState3) -> np.ndarray:
+        """Slots (ascending, int64) of the rods due to divide (l >= l_split)."""
+        return division2d.dividing(state.n, state.rods.length, state.lineage.l_split)
+
+    def divide(self, state, mothers, fraction, new_split, new_ids, t) -> np.ndarray:
+        """Divide the rods in ``mothers`` (see :func:`sessile.engine.cpu3d.division.divide`);
+        returns the mothers' ids."""
+        s = state
+        k = len(mothers)
+        mother_ids = s.lineage.ids[mothers].copy()
+        if k == 0:
+            return mother_ids
+        s.reserve(s.n + k)
+        n_new, list_ok = division.divide(s.n, np.asarray(mothers, dtype=np.int64),
+                                         (np.asarray(fraction, dtype=np.float64),
+                                          np.asarray(new_split, dtype=np.float64),
+                                          np.asarray(new_ids, dtype=np.int64)),
+                                         float(t), self.body, s.rods, s.lineage, s.nlist.arrays)
+        s.n = n_new
+        if not list_ok:
+            self.rebuild(s, sort=False)
+        return mother_ids
+
+
+_warm_lock = threading.Lock()
+
+
+def warm_up() -> float:
+    """Compile (or load from numba's cache) every 3D kernel on a tiny state; returns the seconds spent."""
+    from types import SimpleNamespace
+
+    with _warm_lock:
+        t0 = time.perf_counter()
+        physics = SimpleNamespace(diameter=1.0, density=1.0, stiffness=1e3, damping_normal=1.0,
+                                  damping_tangential=1.0, friction_cell=0.1, friction_wall=0.8, drag=0.1)
+        backend = CPU3DBackend(physics, skin=0.8, threads=numba.get_num_threads(), walls=substrate_walls(3.0))
+        s = backend.allocate(8)
+        s.n = 3
+        r = s.rods
+        r.pos[:3] = [[0.0, 0.0, 0.5], [0.0, 1.0, 0.5], [3.0, 0.0, 0.5]]
+        r.quat[:3] = rigid.quat_from_axis(1.0, 0.0, 0.0)
+        r.axis[:3, 0] = 1.0
+        r.length[:3] = 3.0
+        r.half[:3] = 1.0
+        r.mass[:3] = 1.0
+        r.inertia_axis[:3] = 1.0
+        r.inertia_perp[:3] = 1.0
+        s.lineage.l_split[:3] = 4.0
+        for drift, forces, build in (_kernels(0), _kernels(PARALLEL_MIN_CELLS)):
+            build(s.n, r, 1.0, backend.skin, s.nlist.arrays)
+            forces(s.n, backend.nchunks, r, s.nlist.arrays, backend.law, (backend.walls, backend.wall_law),
+                   backend.field, backend._scratch(s), 1e-4)
+            drift(s.n, backend.nchunks, 1e-4, 1.0, r, backend.body, s.nlist.ref_ends, s.nlist.moves)
+        backend.rebuild(s)
+        backend.divide(s, np.array([0], dtype=np.int64), np.array([0.5]), np.array([4.0, 4.0]),
+                       np.array([10, 11], dtype=np.int64), 0.0)
+        return time.perf_counter() - t0

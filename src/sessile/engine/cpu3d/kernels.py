@@ -1,0 +1,302 @@
+"""numba CPU kernels of the 3D integration: arrays in, arrays out, no I/O, no state.
+
+``rods`` is a :class:`sessile.engine.state3d.Rods3` and ``lists`` a
+:class:`sessile.engine.state3d.ListArrays3`; shapes and units are documented there.
+The step is the splitting of docs/model.md, "3D dynamics":
+
+1. :func:`drift`: half kick v += dt/2 F/m, omega += dt/2 I^-1 T; drift x += dt v;
+   exact free rotation of the symmetric top for dt (:func:`sessile.physics.rigid.free_rotation`);
+   growth l *= growth (eq 3.11) with m, I_axis, I_perp following l (omega is kept, as in 2D);
+   the skin test.
+2. :func:`forces`: contacts (rod-rod and rod-wall), gravity and drag at the half-step
+   velocities, then the second half kick with the grown m and I.
+
+As in 2D, each pair is evaluated once (j > i) and scattered into one buffer per chunk of
+rows, the chunks are summed in a fixed order, and rows are kept ascending, so a run is
+bit-for-bit reproducible for a given chunk count. Wall contacts are per rod (no scatter).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ..cpu.twins import serial_twin
+from .device import free_rotation, inertia_axis, inertia_perp, kick, mass, pair_force_3d, sphere_wall_force
+
+__all__ = ["drift", "forces", "drift_serial", "forces_serial", "distance_to_segment"]
+
+
+@njit(inline="always", cache=True)
+def distance_to_segment(px, py, pz, ax, ay, az, ex, ey, ez, inv_len2):
+    """Distance of point p from the segment a + s e, s in [0, 1]; inv_len2 = 1/|e|^2 (0 if e = 0) [d]."""
+    s = ((px - ax) * ex + (py - ay) * ey + (pz - az) * ez) * inv_len2
+    s = min(1.0, max(0.0, s))
+    dx = px - (ax + s * ex)
+    dy = py - (ay + s * ey)
+    dz = pz - (az + s * ez)
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True)
+def drift(n, nchunks, dt, growth, rods, body, ref_ends, moves):
+    """First half of a step, then growth: see :func:`_drift_parallel`. ``body = (diameter,
+    density)``; ``ref_ends`` (cap, 7) and ``moves`` (cap,) of the
+    :class:`~sessile.engine.state3d.NeighbourList3`. Returns ``(max_move, finite)``."""
+    return _drift_parallel(n, nchunks, dt, growth, rods.pos, rods.quat, rods.axis, rods.vel, rods.omega,
+                           rods.force, rods.torque, rods.mass, rods.inertia_axis, rods.inertia_perp,
+                           rods.length, rods.half, ref_ends, body, moves)
+
+
+@njit(parallel=True, cache=True)
+def _drift_parallel(n, nchunks, dt, growth, pos, quat, axis, vel, omega, force, torque, mass_, i_axis, i_perp,
+                    length, half, ref_ends, body, moves):
+    """Half kick, drift, exact free rotation, growth, and the skin test (3D).
+
+    v += dt/2 F/m; omega += dt/2 I^-1 T (I at the current orientation and length);
+    x += dt v; (q, u, omega) <- the torque-free symmetric top after dt (angular
+    momentum L = I omega conserved, omega re-evaluated at the new orientation);
+    l *= growth, and half-length, m, I_axis, I_perp follow l.
+
+    ``moves[i]`` is the largest distance of rod i's current axis ends from its
+    reference segment (the axis at the last build). Every point of the current axis is
+    then within moves[i] of the reference axis (the distance to a segment is convex
+    along a segment), which is what the rebuild rule needs. Returns ``(max_move,
+    finite)``, finite False when a position or quaternion is not finite.
+    """
+    diameter, density = body
+    h = 0.5 * dt
+    largest = np.zeros(nchunks)
+    bad = np.zeros(nchunks)
+    for c in prange(nchunks):
+        top = 0.0
+        flag = 0.0
+        for i in range(c * n // nchunks, (c + 1) * n // nchunks):
+            m = mass_[i]
+            vx = vel[i, 0] + h * force[i, 0] / m
+            vy = vel[i, 1] + h * force[i, 1] / m
+            vz = vel[i, 2] + h * force[i, 2] / m
+            wx, wy, wz = kick(axis[i, 0], axis[i, 1], axis[i, 2], omega[i, 0], omega[i, 1], omega[i, 2],
+                              torque[i, 0], torque[i, 1], torque[i, 2], i_axis[i], i_perp[i], h)
+            vel[i, 0] = vx
+            vel[i, 1] = vy
+            vel[i, 2] = vz
+            x = pos[i, 0] + dt * vx
+            y = pos[i, 1] + dt * vy
+            z = pos[i, 2] + dt * vz
+            pos[i, 0] = x
+            pos[i, 1] = y
+            pos[i, 2] = z
+            q0, q1, q2, q3, ux, uy, uz, wx, wy, wz = free_rotation(quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3],
+                                                                   wx, wy, wz, i_axis[i], i_perp[i], dt)
+            quat[i, 0] = q0
+            quat[i, 1] = q1
+            quat[i, 2] = q2
+            quat[i, 3] = q3
+            axis[i, 0] = ux
+            axis[i, 1] = uy
+            axis[i, 2] = uz
+            omega[i, 0] = wx
+            omega[i, 1] = wy
+            omega[i, 2] = wz
+            ll = length[i] * growth
+            length[i] = ll
+            hh = 0.5 * (ll - diameter)
+            half[i] = hh
+            mass_[i] = mass(ll, diameter, density)
+            i_axis[i] = inertia_axis(ll, diameter, density)
+            i_perp[i] = inertia_perp(ll, diameter, density)
+            ex = ref_ends[i, 3] - ref_ends[i, 0]
+            ey = ref_ends[i, 4] - ref_ends[i, 1]
+            ez = ref_ends[i, 5] - ref_ends[i, 2]
+            move = max(distance_to_segment(x - hh * ux, y - hh * uy, z - hh * uz, ref_ends[i, 0], ref_ends[i, 1],
+                                           ref_ends[i, 2], ex, ey, ez, ref_ends[i, 6]),
+                       distance_to_segment(x + hh * ux, y + hh * uy, z + hh * uz, ref_ends[i, 0], ref_ends[i, 1],
+                                           ref_ends[i, 2], ex, ey, ez, ref_ends[i, 6]))
+            moves[i] = move
+            top = max(top, move)
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(q0)
+                    and math.isfinite(q1) and math.isfinite(q2) and math.isfinite(q3)):
+                flag = 1.0
+        largest[c] = top
+        bad[c] = flag
+    return largest.max(), bad.max() == 0.0
+
+
+@njit(cache=True)
+def forces(n, nchunks, rods, lists, law, walls, field, buffer, dt):
+    """Contacts, walls, gravity and drag, then the second half kick: see :func:`_forces_parallel`.
+
+    ``law = (diameter, stiffness, damping_normal, damping_tangential, mu_cc)``;
+    ``walls = (wall_table, wall_law)``: the (nwalls, 7) wall table
+    (:func:`sessile.physics.contact3d.sphere_wall_force`) and the law with mu_cw;
+    ``field = (gravity, drag)``: g along -z [g] and beta [sqrt(g/d)]; ``buffer``
+    (nchunks, cap, 6) scratch; ``dt = 0`` only evaluates. Returns ``(max_overlap, max_rate2)``.
+    """
+    table, wall_law = walls
+    gravity, drag = field
+    return _forces_parallel(n, nchunks, rods.pos, rods.axis, rods.half, rods.vel, rods.omega, rods.mass,
+                            rods.inertia_axis, rods.inertia_perp, lists.nbr, lists.count, law, table, wall_law,
+                            gravity, drag, buffer, rods.force, rods.torque, dt)
+
+
+@njit(parallel=True, cache=True)
+def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, i_axis, i_perp, nbr, nbr_count, law, table,
+                     wall_law, gravity, drag, buffer, force, torque, dt):
+    """Forces and torques (eqs 2.5-2.10 in 3D) into ``force``/``torque``, then v += dt/2 F/m
+    and omega += dt/2 I^-1 T (``dt = 0`` only evaluates).
+
+    Rod-rod contacts (mu_cc) from the Verlet list, rod-wall contacts of both end
+    spheres against every wall of ``table`` (mu_cw; one sphere for a rod with h = 0),
+    weight -m g e_z, Stokes drag F = -beta m v and T = -beta I omega (= -beta L, the
+    3D form of the 2D -beta I_perp omega).
+
+    Returns ``(max_overlap, max_rate2)``: the largest overlap [d] of any contact, and a
+    bound on the largest squared contact frequency, 1.5 k_n delta^(1/2) times
+    sum(1/m + (h + d/2)^2 / I_perp) over the bodies in contact (a wall adds nothing).
+    """
+    diameter = law[0]
+    stiffness = law[1]
+    radius = 0.5 * diameter
+    nwalls = table.shape[0]
+    stats = np.zeros((nchunks, 2))
+    tops = np.empty(nchunks, dtype=np.int64)
+    for c in prange(nchunks):
+        lo = c * n // nchunks
+        hi = (c + 1) * n // nchunks
+        top = hi
+        for i in range(lo, hi):
+            if nbr_count[i] > 0:
+                top = max(top, nbr[i, nbr_count[i] - 1] + 1)
+        tops[c] = top
+        buf = buffer[c]
+        for k in range(lo, top):
+            for e in range(6):
+                buf[k, e] = 0.0
+        max_overlap = 0.0
+        max_rate2 = 0.0
+        for i in range(lo, hi):
+            xi = pos[i, 0]
+            yi = pos[i, 1]
+            zi = pos[i, 2]
+            arm_i = half[i] + radius
+            inv_i = 1.0 / mass_[i] + arm_i * arm_i / i_perp[i]
+            for q in range(nbr_count[i]):
+                j = nbr[i, q]
+                if j <= i:
+                    continue
+                rx = xi - pos[j, 0]
+                ry = yi - pos[j, 1]
+                rz = zi - pos[j, 2]
+                reach = half[i] + half[j] + diameter
+                if rx * rx + ry * ry + rz * rz >= reach * reach:  # bounding spheres apart
+                    continue
+                fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, overlap = pair_force_3d(i, j, pos, axis, half, vel,
+                                                                                   omega, mass_, law)
+                if overlap <= 0.0:
+                    continue
+                buf[i, 0] += fx
+                buf[i, 1] += fy
+                buf[i, 2] += fz
+                buf[i, 3] += tix
+                buf[i, 4] += tiy
+                buf[i, 5] += tiz
+                buf[j, 0] -= fx
+                buf[j, 1] -= fy
+                buf[j, 2] -= fz
+                buf[j, 3] += tjx
+                buf[j, 4] += tjy
+                buf[j, 5] += tjz
+                if overlap > max_overlap:
+                    max_overlap = overlap
+                arm_j = half[j] + radius
+                rate2 = 1.5 * stiffness * math.sqrt(overlap) * (inv_i + 1.0 / mass_[j] + arm_j * arm_j / i_perp[j])
+                if rate2 > max_rate2:
+                    max_rate2 = rate2
+            # walls: both end spheres (one for a sphere), rows of this chunk only
+            hh = half[i]
+            ends = 2 if hh > 0.0 else 1
+            for w in range(nwalls):
+                for e in range(ends):
+                    sign = -1.0 if e == 0 else 1.0
+                    fx, fy, fz, tx, ty, tz, overlap = sphere_wall_force(
+                        xi + sign * hh * axis[i, 0], yi + sign * hh * axis[i, 1], zi + sign * hh * axis[i, 2],
+                        xi, yi, zi, vel[i, 0], vel[i, 1], vel[i, 2], omega[i, 0], omega[i, 1], omega[i, 2],
+                        mass_[i], table[w], wall_law)
+                    if overlap <= 0.0:
+                        continue
+                    buf[i, 0] += fx
+                    buf[i, 1] += fy
+                    buf[i, 2] += fz
+                    buf[i, 3] += tx
+                    buf[i, 4] += ty
+                    buf[i, 5] += tz
+                    if overlap > max_overlap:
+                        max_overlap = overlap
+                    rate2 = 1.5 * stiffness * math.sqrt(overlap) * inv_i
+                    if rate2 > max_rate2:
+                        max_rate2 = rate2
+        stats[c, 0] = max_overlap
+        stats[c, 1] = max_rate2
+    for i in prange(n):
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        for c in range(nchunks):
+            if c * n // nchunks <= i < tops[c]:
+                fx += buffer[c, i, 0]
+                fy += buffer[c, i, 1]
+                fz += buffer[c, i, 2]
+                tx += buffer[c, i, 3]
+                ty += buffer[c, i, 4]
+                tz += buffer[c, i, 5]
+        m = mass_[i]
+        ia = i_axis[i]
+        ip = i_perp[i]
+        ux = axis[i, 0]
+        uy = axis[i, 1]
+        uz = axis[i, 2]
+        wx = omega[i, 0]
+        wy = omega[i, 1]
+        wz = omega[i, 2]
+        fx -= drag * m * vel[i, 0]
+        fy -= drag * m * vel[i, 1]
+        fz -= drag * m * vel[i, 2] + gravity * m
+        # T_drag = -beta L, L = I_perp w + (I_axis - I_perp)(u.w) u
+        cw = (ia - ip) * (ux * wx + uy * wy + uz * wz)
+        tx -= drag * (ip * wx + cw * ux)
+        ty -= drag * (ip * wy + cw * uy)
+        tz -= drag * (ip * wz + cw * uz)
+        force[i, 0] = fx
+        force[i, 1] = fy
+        force[i, 2] = fz
+        torque[i, 0] = tx
+        torque[i, 1] = ty
+        torque[i, 2] = tz
+        if dt != 0.0:
+            h = 0.5 * dt
+            vel[i, 0] += h * fx / m
+            vel[i, 1] += h * fy / m
+            vel[i, 2] += h * fz / m
+            wx, wy, wz = kick(ux, uy, uz, wx, wy, wz, tx, ty, tz, ia, ip, h)
+            omega[i, 0] = wx
+            omega[i, 1] = wy
+            omega[i, 2] = wz
+    max_overlap = 0.0
+    max_rate2 = 0.0
+    for c in range(nchunks):
+        max_overlap = max(max_overlap, stats[c, 0])
+        max_rate2 = max(max_rate2, stats[c, 1])
+    return max_overlap, max_rate2
+
+
+# as in 2D, the parallel kernels take the arrays one by one (numba 0.68 parfors lose writes to
+# arrays taken from a tuple argument inside prange); the public wrappers unpack the groups
+_drift_serial = serial_twin(_drift_parallel, "_drift3_serial")
+_forces_serial = serial_twin(_forces_parallel, "_forces3_serial")
+drift_serial = serial_twin(drift, "drift3_serial", replace={"_drift_parallel": _drift_serial})
+forces_serial = serial_twin(forces, "forces3_serial", replace={"_forces_parallel": _forces_serial})

@@ -1,0 +1,175 @@
+"""The contact law of the Volfson model with 3D vectors: rod-rod and rod-wall (eqs 2.5-2.7).
+
+Plain scalar Python; the 3D CPU engine compiles it with ``numba.njit(inline="always")``.
+The law itself (clamped normal force, tangential damping under the Coulomb cap) is
+:func:`sessile.physics.contact.contact_law`, the same function the 2D pair force
+calls; this module only supplies the 3D geometry and kinematics.
+
+Rod-rod: one pair of virtual spheres of diameter d at the closest points of the two
+axis segments, overlap delta = d - r_ij, n_ij from j to i, reduced mass
+m_i m_j/(m_i + m_j), friction mu_cc, force applied at the midpoint of the sphere
+centres, relative velocity there including omega x a for both bodies.
+
+Rod-wall (MODEL-NOTES, "3D, substrate, walls"): a wall is a plane primitive with a
+point p and a unit normal n pointing into the half-space where the cells live. The
+closest point of an axis segment to a plane is one of its ends (the whole segment
+when it is parallel), so each end sphere of a rod is tested against the plane: a
+tilted rod touches with its lower end, a rod lying flat with both, and the two
+contacts fade out continuously as the rod tilts. The wall has infinite mass
+(reduced mass m_i), is at rest, and uses mu_cw. Overlap delta = d/2 - (c - p)·n for
+the sphere centre c; the force acts at the middle of the overlap,
+c - (d/2 - delta/2) n, the same rule as the midpoint of two sphere centres.
+
+Units are reduced: lengths d, masses rho d^3, time sqrt(d/g), forces rho d^3 g,
+torques rho d^4 g.
+"""
+from __future__ import annotations
+
+import math
+
+from .contact import contact_law
+from .geometry import segment_parameters
+
+__all__ = ["WALL_PLANE", "pair_force_3d", "sphere_wall_force"]
+
+#: Wall primitive kinds, column 0 of a wall row (see :func:`sphere_wall_force`).
+WALL_PLANE = 0.0
+
+
+def pair_force_3d(i, j, pos, axis, half, vel, omega, mass, law):
+    """Contact force on rod i from rod j, and the torques on both (3D).
+
+    Arrays, indexed by rod: ``pos`` (N, 3) centres [d], ``axis`` (N, 3) unit axes,
+    ``half`` (N,) axis half-lengths (l - d)/2 [d], ``vel`` (N, 3) [d/sqrt(d/g)],
+    ``omega`` (N, 3) space-frame angular velocities [1/sqrt(d/g)], ``mass`` (N,)
+    [rho d^3]. ``law = (diameter, stiffness, damping_normal, damping_tangential,
+    friction)`` as in :func:`sessile.physics.contact.pair_force_2d`.
+
+    Returns ``(fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, overlap)``: the force on i
+    (the force on j is its negative), the torques about each centre of mass, and the
+    overlap delta (<= 0 when the rods do not touch; then all forces are zero).
+    """
+    diameter, stiffness, damping_normal, damping_tangential, friction = law
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    zi = pos[i, 2]
+    xj = pos[j, 0]
+    yj = pos[j, 1]
+    zj = pos[j, 2]
+    uxi = axis[i, 0]
+    uyi = axis[i, 1]
+    uzi = axis[i, 2]
+    uxj = axis[j, 0]
+    uyj = axis[j, 1]
+    uzj = axis[j, 2]
+    rx = xi - xj
+    ry = yi - yj
+    rz = zi - zj
+    b = uxi * uxj + uyi * uyj + uzi * uzj
+    s, t = segment_parameters(b, uxi * rx + uyi * ry + uzi * rz, uxj * rx + uyj * ry + uzj * rz,
+                              half[i], half[j])
+    pix = xi + s * uxi
+    piy = yi + s * uyi
+    piz = zi + s * uzi
+    pjx = xj + t * uxj
+    pjy = yj + t * uyj
+    pjz = zj + t * uzj
+    dx = pix - pjx
+    dy = piy - pjy
+    dz = piz - pjz
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    overlap = diameter - dist
+    if overlap <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, overlap
+    if dist > 1e-12 * diameter:
+        inv = 1.0 / dist
+        nx = dx * inv
+        ny = dy * inv
+        nz = dz * inv
+    else:
+        # the axes cross: any normal to both is as good; u_i x u_j, or for parallel
+        # axes a normal of u_i (u_i x e_z, or u_i x e_x when u_i is along z)
+        nx = uyi * uzj - uzi * uyj
+        ny = uzi * uxj - uxi * uzj
+        nz = uxi * uyj - uyi * uxj
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if norm < 1e-6:
+            nx = uyi
+            ny = -uxi
+            nz = 0.0
+            norm = math.sqrt(nx * nx + ny * ny)
+            if norm < 1e-6:
+                nx = 0.0
+                ny = uzi
+                nz = -uyi
+                norm = math.sqrt(ny * ny + nz * nz)
+        nx /= norm
+        ny /= norm
+        nz /= norm
+    cx = 0.5 * (pix + pjx)
+    cy = 0.5 * (piy + pjy)
+    cz = 0.5 * (piz + pjz)
+    aix = cx - xi
+    aiy = cy - yi
+    aiz = cz - zi
+    ajx = cx - xj
+    ajy = cy - yj
+    ajz = cz - zj
+    wix = omega[i, 0]
+    wiy = omega[i, 1]
+    wiz = omega[i, 2]
+    wjx = omega[j, 0]
+    wjy = omega[j, 1]
+    wjz = omega[j, 2]
+    # relative velocity at the contact point: (v_i + w_i x a_i) - (v_j + w_j x a_j)
+    vrx = (vel[i, 0] + wiy * aiz - wiz * aiy) - (vel[j, 0] + wjy * ajz - wjz * ajy)
+    vry = (vel[i, 1] + wiz * aix - wix * aiz) - (vel[j, 1] + wjz * ajx - wjx * ajz)
+    vrz = (vel[i, 2] + wix * aiy - wiy * aix) - (vel[j, 2] + wjx * ajy - wjy * ajx)
+    vn = vrx * nx + vry * ny + vrz * nz
+    reduced_mass = mass[i] * mass[j] / (mass[i] + mass[j])
+    fn, ftx, fty, ftz = contact_law(overlap, vn, vrx - vn * nx, vry - vn * ny, vrz - vn * nz, reduced_mass,
+                                    stiffness, damping_normal, damping_tangential, friction)
+    fx = fn * nx + ftx
+    fy = fn * ny + fty
+    fz = fn * nz + ftz
+    return (fx, fy, fz,
+            aiy * fz - aiz * fy, aiz * fx - aix * fz, aix * fy - aiy * fx,
+            -(ajy * fz - ajz * fy), -(ajz * fx - ajx * fz), -(ajx * fy - ajy * fx),
+            overlap)
+
+
+def sphere_wall_force(cx, cy, cz, xx, xy, xz, vx, vy, vz, wx, wy, wz, mass, wall, law):
+    """Contact force of one wall on one virtual sphere of a rod, and its torque about the rod's centre.
+
+    ``(cx, cy, cz)`` the sphere centre (an axis end) [d]; ``(xx, xy, xz)``,
+    ``(vx, vy, vz)``, ``(wx, wy, wz)`` the rod's centre, velocity and space-frame
+    angular velocity; ``mass`` m [rho d^3] (the reduced mass against a wall of
+    infinite mass). ``wall`` is one row of the wall table (7,): ``(kind, px, py, pz,
+    nx, ny, nz)``, kind :data:`WALL_PLANE` (the only kind so far) with a point p on
+    the plane and the unit normal n into the cells' side. ``law = (diameter,
+    stiffness, damping_normal, damping_tangential, friction)`` with friction mu_cw.
+
+    Returns ``(fx, fy, fz, tx, ty, tz, overlap)`` (zeros and overlap <= 0 out of contact).
+    """
+    diameter, stiffness, damping_normal, damping_tangential, friction = law
+    nx = wall[4]
+    ny = wall[5]
+    nz = wall[6]
+    height = (cx - wall[1]) * nx + (cy - wall[2]) * ny + (cz - wall[3]) * nz
+    overlap = 0.5 * diameter - height
+    if overlap <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, overlap
+    reach = 0.5 * diameter - 0.5 * overlap
+    ax = cx - reach * nx - xx
+    ay = cy - reach * ny - xy
+    az = cz - reach * nz - xz
+    vrx = vx + wy * az - wz * ay
+    vry = vy + wz * ax - wx * az
+    vrz = vz + wx * ay - wy * ax
+    vn = vrx * nx + vry * ny + vrz * nz
+    fn, ftx, fty, ftz = contact_law(overlap, vn, vrx - vn * nx, vry - vn * ny, vrz - vn * nz, mass,
+                                    stiffness, damping_normal, damping_tangential, friction)
+    fx = fn * nx + ftx
+    fy = fn * ny + fty
+    fz = fn * nz + ftz
+    return fx, fy, fz, ay * fz - az * fy, az * fx - ax * fz, ax * fy - ay * fx, overlap
