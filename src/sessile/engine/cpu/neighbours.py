@@ -81,16 +81,27 @@ def build_neighbours(n, rods, diameter, skin, lists):
                            lists.ref_ends)
 
 
+#: The forward half of the 5 x 5 bin stencil (offsets after (0, 0) in row-major order):
+#: a pair in different bins is met from exactly one of its two bins.
+_FORWARD = np.array([(0, 1), (0, 2)] + [(dx, dy) for dx in (1, 2) for dy in range(-2, 3)], dtype=np.int64)
+
+
 @njit(parallel=True, cache=True)
 def _build_parallel(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_ends):
     """Fill the Verlet list from a cell list; record the reference axis segments.
 
     A pair enters the list when the closest-approach distance of the two axis
     segments is below d + skin. Bins have side (2 max(h) + d + skin)/2, so every
-    such pair lies within two bins of each other. Each pair is tested once
-    (j > i, in parallel over i), then a serial pass copies it into row j, and
-    every row is sorted. Rows that would exceed the capacity of ``nbr`` are
-    truncated, but ``nbr_count`` holds the true count; the function returns the
+    such pair lies within two bins of each other. Each pair is tested once: from
+    the lower bin-order position within a bin, and from the earlier bin of the
+    forward half stencil :data:`_FORWARD` across bins (half the candidates of a full
+    stencil). The candidates are read from copies of the centres, axes and half-lengths
+    gathered in bin order, so the inner loop streams through memory. The test itself
+    is always evaluated with the lower slot as "i", exactly as the pairwise definition
+    reads, so the list does not depend on the binning. Each rod's row first gets the
+    partners it found (in parallel over rods), then a serial pass appends the mirror
+    entries, and every row is sorted. Rows that would exceed the capacity of ``nbr``
+    are truncated, but ``nbr_count`` holds the true count; the function returns the
     largest count, and the caller must grow ``nbr`` and rebuild when it exceeds
     ``nbr.shape[1]``.
     """
@@ -98,50 +109,80 @@ def _build_parallel(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_ends
     for i in range(n):
         hmax = max(hmax, half[i])
     cutoff = diameter + skin
+    cutoff2 = cutoff * cutoff
     width = 0.5 * (2.0 * hmax + cutoff)  # half-width bins, 5 x 5 stencil: ~30 % fewer candidates than 3 x 3
     cell, start, order, nx, ny, xmin, ymin = _grid(n, pos, width)
     capacity = nbr.shape[1]
-    upper = np.empty(n, dtype=np.int64)
-    for i in prange(n):
-        ci = cell[i] // ny
-        cj = cell[i] % ny
+    # bin-ordered copies: x, y, ux, uy, h of the rod at bin position q
+    packed = np.empty((n, 5))
+    for q in prange(n):
+        j = order[q]
+        packed[q, 0] = pos[j, 0]
+        packed[q, 1] = pos[j, 1]
+        packed[q, 2] = axis[j, 0]
+        packed[q, 3] = axis[j, 1]
+        packed[q, 4] = half[j]
+    found = np.empty(n, dtype=np.int64)
+    for p in prange(n):
+        i = order[p]
+        g0 = cell[i]
+        ci = g0 // ny
+        cj = g0 % ny
+        xi = packed[p, 0]
+        yi = packed[p, 1]
+        uxi = packed[p, 2]
+        uyi = packed[p, 3]
+        hi = packed[p, 4]
         count = 0
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        for gx in range(max(ci - 2, 0), min(ci + 3, nx)):
-            for gy in range(max(cj - 2, 0), min(cj + 3, ny)):
+        for k in range(-1, _FORWARD.shape[0]):
+            if k < 0:  # own bin: the positions after p
+                first = p + 1
+                last = start[g0 + 1]
+            else:
+                gx = ci + _FORWARD[k, 0]
+                gy = cj + _FORWARD[k, 1]
+                if gx >= nx or gy < 0 or gy >= ny:
+                    continue
                 g = gx * ny + gy
-                for q in range(start[g], start[g + 1]):
-                    j = order[q]
-                    if j <= i:
-                        continue
-                    rx = xi - pos[j, 0]
-                    ry = yi - pos[j, 1]
-                    reach = half[i] + half[j] + cutoff
-                    if rx * rx + ry * ry >= reach * reach:
-                        continue
-                    b = axis[i, 0] * axis[j, 0] + axis[i, 1] * axis[j, 1]
-                    s, t = segment_parameters(b, axis[i, 0] * rx + axis[i, 1] * ry,
-                                              axis[j, 0] * rx + axis[j, 1] * ry, half[i], half[j])
-                    dx = rx + s * axis[i, 0] - t * axis[j, 0]
-                    dy = ry + s * axis[i, 1] - t * axis[j, 1]
-                    if dx * dx + dy * dy < cutoff * cutoff:
-                        if count < capacity:
-                            nbr[i, count] = j
-                        count += 1
-        upper[i] = count
+                first = start[g]
+                last = start[g + 1]
+            for q in range(first, last):
+                rx = xi - packed[q, 0]
+                ry = yi - packed[q, 1]
+                hj = packed[q, 4]
+                reach = hi + hj + cutoff
+                if rx * rx + ry * ry >= reach * reach:
+                    continue
+                j = order[q]
+                uxj = packed[q, 2]
+                uyj = packed[q, 3]
+                b = uxi * uxj + uyi * uyj
+                if i < j:
+                    s, t = segment_parameters(b, uxi * rx + uyi * ry, uxj * rx + uyj * ry, hi, hj)
+                    dx = rx + s * uxi - t * uxj
+                    dy = ry + s * uyi - t * uyj
+                else:  # the lower slot is j: r = x_j - x_i
+                    s, t = segment_parameters(b, -(uxj * rx + uyj * ry), -(uxi * rx + uyi * ry), hj, hi)
+                    dx = -rx + s * uxj - t * uxi
+                    dy = -ry + s * uyj - t * uyi
+                if dx * dx + dy * dy < cutoff2:
+                    if count < capacity:
+                        nbr[i, count] = j
+                    count += 1
+        found[i] = count
+    for i in prange(n):
         h = half[i]
-        ref_ends[i, 0] = xi - h * axis[i, 0]
-        ref_ends[i, 1] = yi - h * axis[i, 1]
-        ref_ends[i, 2] = xi + h * axis[i, 0]
-        ref_ends[i, 3] = yi + h * axis[i, 1]
+        ref_ends[i, 0] = pos[i, 0] - h * axis[i, 0]
+        ref_ends[i, 1] = pos[i, 1] - h * axis[i, 1]
+        ref_ends[i, 2] = pos[i, 0] + h * axis[i, 0]
+        ref_ends[i, 3] = pos[i, 1] + h * axis[i, 1]
         ref_ends[i, 4] = 1.0 / (4.0 * h * h) if h > 0.0 else 0.0
-    # mirror: i joins row j for every j in the upper part of row i (reads only
-    # positions < upper[i], which the appends never touch)
+    # mirror: i joins row j for every partner j that i found (reads only positions <
+    # found[i], which the appends never touch)
     for i in range(n):
-        nbr_count[i] = upper[i]
+        nbr_count[i] = found[i]
     for i in range(n):
-        for q in range(min(upper[i], capacity)):
+        for q in range(min(found[i], capacity)):
             j = nbr[i, q]
             k = nbr_count[j]
             if k < capacity:

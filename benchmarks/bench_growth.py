@@ -1,0 +1,115 @@
+"""Issue 8's comparison: a growing colony against the fixed-size step benchmark, same run.
+
+    python benchmarks/bench_growth.py --cells 100000 --preset thesis --threads 1
+    python benchmarks/bench_growth.py --cells 40000 --threads 1        # the fitted default (see below)
+    python benchmarks/bench_growth.py --smoke                          # tiny, seconds (run by the tests)
+
+For each repeat, interleaved so that the machine's load hits all three alike:
+
+1. **grow**: 2 -> N cells (``bench_engine.bench_grow``): particle-sub-steps/s and the
+   share of the time in drift, list upkeep, forces, division and re-sorts;
+2. **packed**: ``bench_engine.bench_steps`` at N cells, the packed patches of aligned rods
+   the step benchmark uses (one sub-step per step, as there);
+3. **grown**: the same number of fixed-size steps continued on the grown colony of (1),
+   sub-steps as the run chooses them, counted.
+
+Each row gives the contacts per cell (pairs whose axes are closer than d, i.e. the
+Hertz law is active, over N: half the mean contact number) of the state it timed:
+the packed patches relax apart and have ~0.2 contacts per cell, a grown colony ~2.5,
+so the step benchmark measures mostly list traversal, while a grown colony's step is
+dominated by contact evaluations (docs/performance.md, "Why a growing colony looks
+slower than the bench").
+
+The fitted default cannot be grown past ~4.9x10^4 cells at run.dt = 1e-3 (its largest
+overlap reaches run.max_overlap, docs/model.md), so the 10^5 comparison uses the thesis
+preset.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numba
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_engine  # noqa: E402  (the step and growth benchmarks themselves)
+
+from sessile.analysis.contacts import contact_network  # noqa: E402
+from sessile.simulation import Simulation  # noqa: E402
+
+
+def contacts_per_cell(sim: Simulation) -> float:
+    """Pairs in contact (axis distance < d) per cell of the simulation's current colony."""
+    colony = sim.colony()
+    net = contact_network(colony, contact_distance=float(sim.config.physics.diameter))
+    return net.n_edges / max(colony.n, 1)
+
+
+def grown_steps(n_cells: int, threads: int, steps: int, preset: str) -> tuple[dict, dict]:
+    """Grow 2 -> n_cells (timed, with the time shares), then time ``steps`` more steps of the grown colony."""
+    sim = Simulation(bench_engine._config(threads, preset, "cpu"))
+    timings = sim.backend.profile(sim.state)
+    t0 = time.perf_counter()
+    sim.run(until_cells=n_cells, progress=False)
+    wall = time.perf_counter() - t0
+    grow = {"cells": sim.n, "wall_s": round(wall, 3), "particle_substeps_per_s": sim.particle_substeps / wall,
+            "particle_steps_per_s": sim.particle_steps / wall, "mean_substeps": round(sim.mean_substeps, 3),
+            "share": {k: round(v / wall, 3) for k, v in timings.items()},
+            "contacts_per_cell": round(contacts_per_cell(sim), 3)}
+    grow["share"]["other"] = round(1.0 - sum(timings.values()) / wall, 3)
+    n0 = sim.n
+    t0 = time.perf_counter()
+    sim.run(steps=steps, progress=False)
+    wall = time.perf_counter() - t0
+    fixed = {"cells": n0, "steps": steps, "wall_s": round(wall, 3),
+             "particle_substeps_per_s": sim.particle_substeps / wall,
+             "mean_substeps": round(sim.mean_substeps, 3), "contacts_per_cell": round(contacts_per_cell(sim), 3)}
+    return grow, fixed
+
+
+def packed_steps(n_cells: int, threads: int, steps: int, preset: str) -> dict:
+    r = bench_engine.bench_steps(n_cells, threads, steps, substeps=1, preset=preset)
+    sim = Simulation(bench_engine._config(threads, preset, "cpu", substeps=1),
+                     colony=bench_engine.dense_colony(n_cells))
+    sim.run(steps=20, progress=False)  # the state the step benchmark starts timing from
+    return {"cells": r["cells"], "steps": steps, "wall_s": r["wall_s"],
+            "particle_substeps_per_s": r["particle_steps_per_s"], "mean_substeps": 1.0,
+            "contacts_per_cell": round(contacts_per_cell(sim), 3)}
+
+
+def main(argv=None) -> list[dict]:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cells", type=int, default=100_000)
+    ap.add_argument("--preset", default="thesis", help="config preset: thesis (grows to 1e5) or default")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--steps", type=int, default=200, help="fixed-size steps of the packed and grown benches")
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--smoke", action="store_true", help="tiny sizes (seconds)")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.cells, args.steps, args.repeats = 300, 10, 1
+    print(f"# {numba.config.NUMBA_NUM_THREADS} hardware threads, numba {numba.__version__}, "
+          f"preset {args.preset}, {args.threads} thread(s)", flush=True)
+    rows = []
+    for rep in range(args.repeats):
+        grow, fixed = grown_steps(args.cells, args.threads, args.steps, args.preset)
+        packed = packed_steps(args.cells, args.threads, args.steps, args.preset)
+        for name, r in (("grow", grow), ("grown", fixed), ("packed", packed)):
+            rows.append({"bench": name, "repeat": rep, "preset": args.preset, "threads": args.threads, **r})
+            print(json.dumps(rows[-1]), flush=True)
+    rate = {name: statistics.median(r["particle_substeps_per_s"] for r in rows if r["bench"] == name)
+            for name in ("grow", "grown", "packed")}
+    summary = {"bench": "summary", "grow_over_packed": round(rate["grow"] / rate["packed"], 3),
+               "grow_over_grown": round(rate["grow"] / rate["grown"], 3),
+               **{f"{k}_Msubsteps_per_s": round(v / 1e6, 3) for k, v in rate.items()}}
+    rows.append(summary)
+    print(json.dumps(summary), flush=True)
+    return rows
+
+
+if __name__ == "__main__":
+    main()
