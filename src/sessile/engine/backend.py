@@ -72,26 +72,57 @@ class Backend(Protocol):
         """Divide the rods in ``mothers`` (reserving capacity as needed); returns their ids."""
 
 
+def _cuda_unusable() -> str | None:
+    """Why the CUDA backend cannot run here (None when it can: a GPU, or the simulator)."""
+    try:
+        from numba import cuda
+    except Exception as exc:  # pragma: no cover - depends on the machine
+        return f"numba.cuda cannot be imported ({exc}); install sessile[cuda] (numba-cuda)"
+    try:
+        usable = cuda.is_available()
+    except Exception as exc:  # pragma: no cover - depends on the machine
+        return f"numba.cuda cannot query the driver ({exc})"
+    if not usable:
+        return "numba.cuda reports no usable GPU (no CUDA driver or device; NUMBA_ENABLE_CUDASIM=1 runs the simulator)"
+    return None
+
+
+def _real_gpu() -> bool:
+    """A usable CUDA device that is not the simulator (numba.cuda is imported only when the
+    simulator is off)."""
+    import numba
+
+    if numba.config.ENABLE_CUDASIM:
+        return False
+    return _cuda_unusable() is None
+
+
+_auto_logged = False
+
+
 def get_backend(name: str, *, physics, skin: float, threads: int | None = None) -> Backend:
     """The backend called ``name`` ("cpu", "cuda" or "auto"), configured for ``physics``.
 
-    Asking for "cuda" where it cannot run raises :class:`InputError` with the reason;
-    nothing is swapped silently.
+    "auto" takes CUDA when a real GPU is usable (never the simulator) and says which, once
+    per process, in the log; otherwise the CPU. Asking for "cuda" where it cannot run
+    raises :class:`InputError` with the reason; nothing is swapped silently.
     """
-    if name in ("cpu", "auto"):
+    global _auto_logged
+    if name == "auto":
+        use_cuda = _real_gpu()
+        if not _auto_logged:
+            log.info("backend 'auto': using the %s", "CUDA backend" if use_cuda else "CPU backend (no usable GPU)")
+            _auto_logged = True
+        name = "cuda" if use_cuda else "cpu"
+    if name == "cpu":
         from .cpu.backend import CPUBackend
 
-        if name == "auto":
-            log.info("backend 'auto': using the CPU backend (no CUDA backend in this version)")
         return CPUBackend(physics, skin=skin, threads=threads)
     if name == "cuda":
-        reasons = ["this version of sessile has no CUDA backend yet"]
-        try:
-            from numba import cuda
+        reason = _cuda_unusable()
+        if reason is not None:
+            raise InputError("run.backend = 'cuda' is not available: " + reason)
+        from .cuda.backend import CUDABackend
 
-            if not cuda.is_available():
-                reasons.append("numba.cuda reports no usable GPU")
-        except Exception as exc:  # pragma: no cover - depends on the machine
-            reasons.append(f"numba.cuda cannot be imported ({exc})")
-        raise InputError("run.backend = 'cuda' is not available: " + "; ".join(reasons))
+        return CUDABackend(physics, skin=skin, threads=threads)
     raise InputError(f"run.backend: unknown backend {name!r} (choose cpu, cuda or auto)")

@@ -1,0 +1,77 @@
+"""The physics of :mod:`sessile.physics`, compiled for CUDA, and the launch geometry.
+
+``physics/`` holds the model once, as plain scalar Python; :func:`sessile.jit.compile_functions`
+compiles the same functions here with ``cuda.jit(device=True)`` (the CPU backend compiles
+them with ``numba.njit``): there is no second copy of the contact law.
+
+Importing this module imports ``numba.cuda``; only the CUDA backend does, so ``import
+sessile`` and the CPU path never pay for it.
+"""
+from __future__ import annotations
+
+import math
+import os
+
+from numba import config, cuda
+
+from ...jit import compile_functions
+from ...physics import bodies, contact, geometry
+
+__all__ = ["SIMULATOR", "THREADS", "launch", "pair_force_2d", "mass", "inertia_perp", "segment_parameters",
+           "distance_to_segment"]
+
+#: True under the CUDA simulator (``NUMBA_ENABLE_CUDASIM=1``), where every GPU thread is a
+#: Python thread and every ``syncthreads`` a round of polling: launches then default to one
+#: thread in one block, which loops over the rods.
+SIMULATOR = bool(config.ENABLE_CUDASIM)
+
+
+def _geometry(name: str, default: int) -> int:
+    raw = os.environ.get(name, str(default))
+    try:
+        value = int(raw)
+    except ValueError:
+        value = 0
+    if value < 1 or value & (value - 1):
+        from ...errors import InputError
+
+        raise InputError(f"{name} = {raw!r}: must be a power of two >= 1")
+    return value
+
+
+#: Threads per block (a power of two: the shared-memory reductions assume it). The
+#: environment variable SESSILE_CUDA_THREADS overrides it (the tests run other geometries
+#: to check that no result depends on it).
+THREADS = _geometry("SESSILE_CUDA_THREADS", 1 if SIMULATOR else 256)
+#: Largest grid (SESSILE_CUDA_BLOCKS): kernels loop over their items with a grid stride,
+#: so any grid is correct.
+MAX_BLOCKS = _geometry("SESSILE_CUDA_BLOCKS", 1 if SIMULATOR else 65536)
+
+_compiled = compile_functions(
+    [geometry.clamp, geometry.segment_parameters, contact.pair_force_2d, bodies.mass, bodies.inertia_perp],
+    cuda.jit(device=True),
+)
+
+clamp = _compiled["clamp"]
+segment_parameters = _compiled["segment_parameters"]
+pair_force_2d = _compiled["pair_force_2d"]
+mass = _compiled["mass"]
+inertia_perp = _compiled["inertia_perp"]
+
+
+def launch(items: int) -> tuple[int, int]:
+    """(blocks, threads per block) for a grid-stride loop over ``items`` (>= 1 block)."""
+    blocks = min(max(1, (items + THREADS - 1) // THREADS), MAX_BLOCKS)
+    return blocks, THREADS
+
+
+@cuda.jit(device=True)
+def distance_to_segment(px, py, ax, ay, ex, ey, inv_len2):
+    """Distance of point p from the segment a + s e, s in [0, 1]; inv_len2 = 1/|e|^2 (0 if e = 0) [d].
+
+    The list's skin test (the same formula as the CPU backend's)."""
+    s = ((px - ax) * ex + (py - ay) * ey) * inv_len2
+    s = min(1.0, max(0.0, s))
+    dx = px - (ax + s * ex)
+    dy = py - (ay + s * ey)
+    return math.sqrt(dx * dx + dy * dy)

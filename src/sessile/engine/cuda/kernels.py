@@ -1,0 +1,227 @@
+"""CUDA kernels of the 2D integration: drift and growth, the skin test, forces, the kick.
+
+Each kernel loops over the rods with a grid stride (``i`` from ``cuda.grid(1)`` in steps
+of ``cuda.gridsize(1)``), so any launch geometry gives the same result, and each
+thread writes only its own rods. ``rods`` is a :class:`sessile.engine.state.Rods` of
+device arrays (shapes and units there; ``cap`` slots, the first ``n`` live),
+``lists`` a :class:`sessile.engine.state.ListArrays`.
+
+``stats`` (4,) float64 on the device collects the step report: [0] largest skin move
+[d], [1] largest overlap [d], [2] bound on the largest squared contact frequency
+[g/d], [3] 1.0 if a position is not finite. Maxima are combined per block in shared
+memory and across blocks with ``cuda.atomic.max``: a maximum is exact in any order,
+so these are deterministic.
+
+**Forces without float atomics.** The list is full (row i holds every neighbour of i,
+ascending), and thread i sums the forces on its own rod i over its row, in the row's
+order. A pair's force is evaluated as ``pair_force_2d(lo, hi)`` with lo < hi on both
+sides (the CPU backend's orientation), so the two rods receive exactly opposite forces
+(Newton's third law holds bit for bit). Each pair is evaluated twice, once per rod: the
+price of a fixed summation order, hence of bit-for-bit reproducible runs and exact
+resume, independent of thread scheduling and launch geometry.
+"""
+from __future__ import annotations
+
+import math
+
+from numba import cuda, float64
+
+from .device import THREADS, distance_to_segment, inertia_perp, mass, pair_force_2d
+from .reduce import block_max
+
+__all__ = ["reset_stats", "drift", "moves", "forces", "kick", "derive"]
+
+
+@cuda.jit(cache=True)
+def reset_stats(stats):
+    """stats[:] = 0 (one thread; float or integer arrays)."""
+    if cuda.grid(1) == 0:
+        for k in range(stats.shape[0]):
+            stats[k] = 0
+
+
+@cuda.jit(cache=True)
+def derive(rods, body, n):
+    """half = (l - d)/2, mass and inertia from the length (the same device functions as
+    :func:`drift`, so a loaded state equals a running one bit for bit). ``body = (d, rho)``."""
+    diameter, density = body
+    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+        ll = rods.length[i]
+        rods.half[i] = 0.5 * (ll - diameter)
+        rods.mass[i] = mass(ll, diameter, density)
+        rods.inertia[i] = inertia_perp(ll, diameter, density)
+
+
+@cuda.jit(cache=True)
+def drift(rods, ref_ends, body, centre, dt, growth, n, partial, stats):
+    """First half kick, drift, rotation and growth of each rod (eq 3.11), as on the CPU.
+
+    v += dt/2 F/m, omega += dt/2 T/I, x += dt v, theta += dt omega (the axis rotated by
+    dt omega with the CPU backend's series), l *= growth; mass, inertia and half follow l.
+    ``body = (diameter, density)``; ``centre`` (2,) the dilation centre [d]. Writes
+    ``partial[i] = (|x_i - c|^2, |m_i - c|^2)`` with m_i the midpoint of the reference
+    segment (summed by :func:`sessile.engine.cuda.reduce.sum_columns` for the dilation
+    lam) and sets ``stats[3]`` when a position is not finite.
+    """
+    buf = cuda.shared.array(THREADS, float64)
+    diameter, density = body
+    cx = centre[0]
+    cy = centre[1]
+    pos, axis, vel = rods.pos, rods.axis, rods.vel
+    bad = 0.0
+    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+        m = rods.mass[i]
+        vx = vel[i, 0] + 0.5 * dt * rods.force[i, 0] / m
+        vy = vel[i, 1] + 0.5 * dt * rods.force[i, 1] / m
+        w = rods.omega[i] + 0.5 * dt * rods.torque[i] / rods.inertia[i]
+        vel[i, 0] = vx
+        vel[i, 1] = vy
+        rods.omega[i] = w
+        x = pos[i, 0] + dt * vx
+        y = pos[i, 1] + dt * vy
+        turn = dt * w
+        th = rods.theta[i] + turn
+        pos[i, 0] = x
+        pos[i, 1] = y
+        rods.theta[i] = th
+        t2 = turn * turn
+        if t2 <= 4e-4:
+            cos_t = 1.0 - 0.5 * t2 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0))
+            sin_t = turn * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0)))
+        else:
+            cos_t = math.cos(turn)
+            sin_t = math.sin(turn)
+        ux = axis[i, 0] * cos_t - axis[i, 1] * sin_t
+        uy = axis[i, 0] * sin_t + axis[i, 1] * cos_t
+        fix = 1.5 - 0.5 * (ux * ux + uy * uy)
+        axis[i, 0] = ux * fix
+        axis[i, 1] = uy * fix
+        ll = rods.length[i] * growth
+        rods.length[i] = ll
+        rods.half[i] = 0.5 * (ll - diameter)
+        rods.mass[i] = mass(ll, diameter, density)
+        rods.inertia[i] = inertia_perp(ll, diameter, density)
+        partial[i, 0] = (x - cx) ** 2 + (y - cy) ** 2
+        partial[i, 1] = (0.5 * (ref_ends[i, 0] + ref_ends[i, 2]) - cx) ** 2 + \
+            (0.5 * (ref_ends[i, 1] + ref_ends[i, 3]) - cy) ** 2
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            bad = 1.0
+    bad = block_max(buf, bad)
+    if cuda.threadIdx.x == 0 and bad > 0.0:
+        cuda.atomic.max(stats, 3, bad)
+
+
+@cuda.jit(cache=True)
+def moves(rods, ref_ends, centre, lam_floor, sums, n, moved, stats):
+    """The exact skin test (docs/model.md, "Neighbour search"), as on the CPU.
+
+    lam = max(lam_floor, sqrt(sum |x - c|^2 / sum |m - c|^2)) from ``sums[0]`` (every
+    thread computes the same value); ``moved[i]`` = the largest distance of rod i's axis
+    ends from its reference segment dilated by lam about ``centre`` [d]; ``stats[0]`` =
+    its maximum.
+    """
+    buf = cuda.shared.array(THREADS, float64)
+    cx = centre[0]
+    cy = centre[1]
+    sum_now = sums[0, 0]
+    sum_ref = sums[0, 1]
+    lam = lam_floor
+    if sum_ref > 0.0 and sum_now > sum_ref * lam_floor * lam_floor:
+        lam = math.sqrt(sum_now / sum_ref)
+    inv_lam2 = 1.0 / (lam * lam)
+    pos, axis, half = rods.pos, rods.axis, rods.half
+    largest = 0.0
+    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+        h = half[i]
+        e1x = pos[i, 0] - h * axis[i, 0]
+        e1y = pos[i, 1] - h * axis[i, 1]
+        e2x = pos[i, 0] + h * axis[i, 0]
+        e2y = pos[i, 1] + h * axis[i, 1]
+        a0 = cx + lam * (ref_ends[i, 0] - cx)
+        a1 = cy + lam * (ref_ends[i, 1] - cy)
+        inv_len2 = ref_ends[i, 4] * inv_lam2
+        ex = lam * (ref_ends[i, 2] - ref_ends[i, 0])
+        ey = lam * (ref_ends[i, 3] - ref_ends[i, 1])
+        move = max(distance_to_segment(e1x, e1y, a0, a1, ex, ey, inv_len2),
+                   distance_to_segment(e2x, e2y, a0, a1, ex, ey, inv_len2))
+        moved[i] = move
+        largest = max(largest, move)
+    largest = block_max(buf, largest)
+    if cuda.threadIdx.x == 0:
+        cuda.atomic.max(stats, 0, largest)
+
+
+@cuda.jit(cache=True)
+def forces(rods, lists, law, drag, n, stats):
+    """Contact forces and torques (eqs 2.5-2.7) plus Stokes drag into ``rods.force``/``torque``.
+
+    ``law = (diameter, stiffness, damping_normal, damping_tangential, friction)``; drag
+    F = -beta m v, T = -beta I omega. Thread i sums over its full row in ascending order
+    (see the module docstring). ``stats[1]``, ``stats[2]``: the largest overlap [d] and
+    the bound on the squared contact frequency 1.5 k delta^(1/2) (1/m_i + (h_i + d/2)^2/I_i
+    + 1/m_j + (h_j + d/2)^2/I_j) [g/d] used for sub-stepping, as on the CPU.
+    """
+    buf = cuda.shared.array(THREADS, float64)
+    diameter = law[0]
+    stiffness = law[1]
+    radius = 0.5 * diameter
+    pos, half, mass_, inertia = rods.pos, rods.half, rods.mass, rods.inertia
+    nbr, count = lists.nbr, lists.count
+    max_overlap = 0.0
+    max_rate2 = 0.0
+    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+        fx = 0.0
+        fy = 0.0
+        tz = 0.0
+        for q in range(count[i]):
+            j = nbr[i, q]
+            lo = min(i, j)
+            hi = max(i, j)
+            rx = pos[lo, 0] - pos[hi, 0]
+            ry = pos[lo, 1] - pos[hi, 1]
+            reach = half[lo] + half[hi] + diameter
+            if rx * rx + ry * ry >= reach * reach:  # bounding circles apart: no contact
+                continue
+            px, py, t_lo, t_hi, overlap = pair_force_2d(lo, hi, pos, rods.axis, half, rods.vel, rods.omega,
+                                                        mass_, law)
+            if overlap <= 0.0:
+                continue
+            if i == lo:
+                fx += px
+                fy += py
+                tz += t_lo
+            else:
+                fx -= px
+                fy -= py
+                tz += t_hi
+            if overlap > max_overlap:
+                max_overlap = overlap
+            arm_i = half[lo] + radius
+            arm_j = half[hi] + radius
+            inv_m = (1.0 / mass_[lo] + arm_i * arm_i / inertia[lo]
+                     + 1.0 / mass_[hi] + arm_j * arm_j / inertia[hi])
+            rate2 = 1.5 * stiffness * math.sqrt(overlap) * inv_m
+            if rate2 > max_rate2:
+                max_rate2 = rate2
+        fx -= drag * mass_[i] * rods.vel[i, 0]
+        fy -= drag * mass_[i] * rods.vel[i, 1]
+        tz -= drag * inertia[i] * rods.omega[i]
+        rods.force[i, 0] = fx
+        rods.force[i, 1] = fy
+        rods.torque[i] = tz
+    max_overlap = block_max(buf, max_overlap)
+    max_rate2 = block_max(buf, max_rate2)
+    if cuda.threadIdx.x == 0:
+        cuda.atomic.max(stats, 1, max_overlap)
+        cuda.atomic.max(stats, 2, max_rate2)
+
+
+@cuda.jit(cache=True)
+def kick(rods, dt, n):
+    """Second half kick of velocity Verlet, v += dt/2 F/m, omega += dt/2 T/I. A kernel of its
+    own: fused into :func:`forces` it would race with the threads that read these velocities."""
+    vel, force = rods.vel, rods.force
+    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+        vel[i, 0] += 0.5 * dt * force[i, 0] / rods.mass[i]
+        vel[i, 1] += 0.5 * dt * force[i, 1] / rods.mass[i]
+        rods.omega[i] += 0.5 * dt * rods.torque[i] / rods.inertia[i]

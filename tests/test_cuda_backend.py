@@ -1,0 +1,212 @@
+"""The CUDA backend (sessile.engine.cuda), run under numba-cuda's simulator.
+
+CI has no GPU. The simulator (NUMBA_ENABLE_CUDASIM=1) runs the same kernels as Python,
+one Python thread per GPU thread, and must be switched on before numba is imported, so
+the runs happen in subprocesses (tests/cuda_sim_runs.py, three at once; about 40-60 s on
+two cores) and the tests here assert on what they wrote. Sizes are tiny (20-50 rods).
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+import logging
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sessile.errors import InputError
+
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("numba_cuda") is None,
+                                reason="numba-cuda is not installed (pip install -e '.[test]')")
+
+SCRIPT = Path(__file__).with_name("cuda_sim_runs.py")
+ALL = ("x", "u", "theta", "length", "v", "omega", "force", "torque", "l_split", "id", "parent", "birth_time")
+#: launch geometry of the second determinism run (threads per block, blocks): the default
+#: under the simulator is 1 x 1, so this one exercises the block reductions, the chunked scan
+#: and the atomic placement of the cell list across threads and blocks
+GEOMETRY = (2, 2)
+
+
+def _env(**extra) -> dict:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("SESSILE_CUDA_")}
+    env.update(NUMBA_ENABLE_CUDASIM="1", **extra)
+    return env
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("cuda_sim")
+    jobs = [
+        (["forces", "trajectory", "resume"], _env()),
+        (["nevermiss", "determinism"], _env()),
+        (["geometry"], _env(SESSILE_CUDA_THREADS=str(GEOMETRY[0]), SESSILE_CUDA_BLOCKS=str(GEOMETRY[1]))),
+    ]
+    procs = [subprocess.Popen([sys.executable, str(SCRIPT), str(out), *checks], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for checks, env in jobs]
+    failures = []
+    for (checks, _), p in zip(jobs, procs):
+        try:
+            stdout, stderr = p.communicate(timeout=900)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            stdout, stderr = p.communicate()
+        if p.returncode != 0:
+            failures.append(f"{checks}: exit {p.returncode}\n{stderr[-3000:]}")
+        else:
+            print(checks, json.loads(stdout.strip().splitlines()[-1]))
+    assert not failures, "\n".join(failures)
+    return out
+
+
+def _load(runs: Path, name: str):
+    return np.load(runs / f"{name}.npz")
+
+
+def test_forces_equal_cpu(runs):
+    """A jammed, overlapping state (48 random rods in a 9 d box, overlaps up to 1 d, random
+    velocities and spins): the Verlet lists are identical, and forces and torques agree to
+    round-off (1e-12 of the largest), as do the largest overlap and contact frequency."""
+    r = _load(runs, "forces")
+    assert np.array_equal(r["cpu_rows"], r["cuda_rows"])
+    assert (r["cuda_rows"] >= 0).sum() > 200  # a dense list
+    assert int(r["cuda_capacity"]) > 16  # the state grew from 16 slots on load
+    for key in ("force", "torque"):
+        cpu, gpu = r[f"cpu_{key}"], r[f"cuda_{key}"]
+        scale = np.abs(cpu).max()
+        assert scale > 1e3
+        np.testing.assert_allclose(gpu, cpu, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(r["cuda_stats"], r["cpu_stats"], rtol=1e-12)
+    assert r["cpu_stats"][0] > 0.5  # badly overlapping
+
+
+def test_trajectory_agrees_with_cpu(runs):
+    """200 steps (dt = 1e-3, sub-steps 'auto') of a packed, growing colony of 22 rods that
+    doubles to 44, on the CPU backend (1 thread) and the CUDA backend.
+
+    Tolerance. Division times depend on the lengths alone, which both backends grow by the
+    same multiplication l <- growth * l, so N(t), the ids and the parents must agree exactly
+    at every checkpoint. Positions and angles go through the contact forces, where a backend
+    may round differently (the order of a row's sum; on a real GPU, fused multiply-adds). A
+    dense contact network is chaotic: a difference of 1 ulp (~1e-16 d) grows by orders of
+    magnitude over a few hundred stiff sub-steps. So positions and angles are compared tightly
+    early (1e-12 at steps 1 and 10, where no amplification has built up) and more loosely
+    later (1e-9 at 50, 1e-6 at 100 and 200, still far below anything physical: 1e-6 d). Under
+    the simulator, with no fused multiply-add and the same summation order as the 1-thread
+    CPU kernels, they currently agree bit for bit.
+    """
+    r = _load(runs, "trajectory")
+    tolerance = {1: 1e-12, 10: 1e-12, 50: 1e-9, 100: 1e-6, 200: 1e-6}
+    assert r["cpu_200_id"].size >= 1.5 * r["cpu_1_id"].size  # it divided
+    assert float(r["cuda_substeps"]) == float(r["cpu_substeps"])
+    for k, tol in tolerance.items():
+        for key in ("id", "parent"):
+            assert np.array_equal(r[f"cpu_{k}_{key}"], r[f"cuda_{k}_{key}"]), (k, key)
+        for key in ("x", "theta", "length", "v", "omega"):
+            scale = tol * (10.0 if key in ("v", "omega") else 1.0) * max(1.0, np.abs(r[f"cpu_{k}_{key}"]).max())
+            np.testing.assert_allclose(r[f"cuda_{k}_{key}"], r[f"cpu_{k}_{key}"], rtol=0, atol=scale,
+                                       err_msg=f"step {k}, {key}")
+
+
+def test_never_misses_a_contact(runs):
+    """160 steps of a squeezed, dividing colony with four rods shot through it at 30 d/sqrt(d/g):
+    after every step every pair in contact (axis distance < d, brute force over all pairs) is
+    in the list, rows are ascending and symmetric, and the list was rebuilt many times."""
+    r = _load(runs, "nevermiss")
+    assert int(r["steps"]) == 160
+    assert int(r["missed"]) == 0
+    assert int(r["checked"]) > 200
+    assert int(r["asym"]) == 0 and int(r["unsorted"]) == 0
+    assert int(r["rebuilds"]) >= 5
+    assert r["n"][-1] > r["n"][0]  # divisions happened, rows were inherited
+
+
+def test_resume_is_exact(runs):
+    """2k = 60 steps straight equal k steps, a resume from the written frame, and k more, bit
+    for bit, with divisions before and after the resume point."""
+    r = _load(runs, "resume")
+    assert int(r["step_a"]) == int(r["step_c"]) == 60
+    assert int(r["n_start"]) < int(r["n_mid"]) < r["a_id"].size
+    for key in ALL:
+        assert np.array_equal(r[f"a_{key}"], r[f"c_{key}"]), key
+
+
+def test_deterministic_and_independent_of_launch_geometry(runs):
+    """The same run twice is bit-identical (after 15 and 80 steps, with list rebuilds and
+    divisions), and so is a run with another launch geometry (2 threads x 2 blocks instead
+    of 1 x 1): no result depends on thread timing, block size or grid size."""
+    d = _load(runs, "determinism")
+    g = _load(runs, f"geometry_{GEOMETRY[0]}x{GEOMETRY[1]}")
+    assert int(d["threads"]) * int(d["blocks"]) == 1
+    assert (int(g["threads"]), int(g["blocks"])) == GEOMETRY
+    assert d["0_80_id"].size > d["0_15_id"].size and int(d["0_rebuilds"]) >= 3
+    for key in ALL:
+        for k in (15, 80):
+            assert np.array_equal(d[f"0_{k}_{key}"], d[f"1_{k}_{key}"]), (k, key)
+        assert np.array_equal(d[f"0_15_{key}"], g[f"0_15_{key}"]), key
+
+
+# ---------------------------------------------------------------------- errors and selection
+def _physics():
+    from sessile import load_config
+
+    return load_config().physics
+
+
+def test_cuda_unavailable_is_one_line():
+    """Without a GPU and without the simulator, asking for CUDA names the reason in one line."""
+    from numba import config
+
+    if config.ENABLE_CUDASIM:
+        pytest.skip("this process runs the simulator")
+    from numba import cuda
+
+    if cuda.is_available():
+        pytest.skip("a GPU is present")
+    from sessile.engine.backend import get_backend
+
+    with pytest.raises(InputError, match="run.backend = 'cuda' is not available: numba.cuda reports no usable GPU") as e:
+        get_backend("cuda", physics=_physics(), skin=0.8)
+    assert "\n" not in str(e.value)
+
+
+def test_auto_picks_cpu_without_gpu_and_says_so_once(monkeypatch, caplog):
+    from sessile.engine import backend as backend_mod
+
+    if backend_mod._real_gpu():
+        pytest.skip("a GPU is present")
+    monkeypatch.setattr(backend_mod, "_auto_logged", False)
+    with caplog.at_level(logging.INFO, logger="sessile.engine.backend"):
+        for _ in range(2):
+            assert backend_mod.get_backend("auto", physics=_physics(), skin=0.8, threads=1).name == "cpu"
+    lines = [r.getMessage() for r in caplog.records if "backend 'auto'" in r.getMessage()]
+    assert lines == ["backend 'auto': using the CPU backend (no usable GPU)"]
+
+
+def test_cuda_threads_setting_is_refused():
+    from sessile.engine.cuda.backend import CUDABackend
+
+    with pytest.raises(InputError, match=r"^run.threads = 2: the CUDA backend runs no CPU threads"):
+        CUDABackend(_physics(), skin=0.8, threads=2)
+
+
+def test_bad_launch_geometry_is_one_line():
+    p = subprocess.run([sys.executable, "-c", "import sessile.engine.cuda.device"], env=_env(SESSILE_CUDA_THREADS="3"),
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode != 0
+    assert "SESSILE_CUDA_THREADS = '3': must be a power of two >= 1" in p.stderr
+
+
+def test_import_sessile_does_not_import_numba_cuda():
+    code = ("import sys, sessile, sessile.simulation, sessile.engine.backend\n"
+            "from sessile import load_config\n"
+            "from sessile.simulation import Simulation\n"
+            "Simulation(load_config(overrides={'run': {'threads': 1}})).run(steps=2, progress=False)\n"
+            "print('numba.cuda' in sys.modules)")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.strip().splitlines()[-1] == "False"
