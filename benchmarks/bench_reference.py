@@ -17,7 +17,8 @@ in-process and warm): reading the file, contact network, all colony measures, de
 every partition's measures, NMI, tables, and the default outputs written to a folder.
 
 The ratio ``analyze / reference`` is the number to quote (issue 10: at most 1): the
-machine is shared, so absolute times drift, but both run back to back in one process.
+machine is shared, so absolute times drift; both run in one process, interleaved over
+``--rounds`` rounds (default 5), and the median of the per-round ratios is reported.
 The colony is :func:`sessile.analysis.synthetic.planted_domains` (aligned patches with
 0.15 rad orientation noise).
 """
@@ -62,7 +63,12 @@ def reference(network, cts, repeats: int) -> float:
     return time.perf_counter() - t0
 
 
-def run(n_cells: int, cts, repeats: int, skip_reference: bool = False) -> dict:
+def run(n_cells: int, cts, repeats: int, skip_reference: bool = False, rounds: int = 1, workers="auto") -> dict:
+    """Time the reference and ``sessile analyze`` ``rounds`` times each, interleaved (reference,
+    analyze, reference, analyze, ...), and report the medians and the median of the per-round
+    ratios (a load change on the shared machine then hits both alike)."""
+    import statistics
+
     from sessile.analysis.contacts import contact_network
     from sessile.analysis.synthetic import patches_for_cells, planted_domains
     from sessile.commands.analyze import analyze_file
@@ -72,7 +78,7 @@ def run(n_cells: int, cts, repeats: int, skip_reference: bool = False) -> dict:
     config = AnalysisConfig(mappings=list(MAPPINGS), ct=list(cts), repeats=repeats)
     colony, _ = planted_domains(n_side=patches_for_cells(n_cells), patch_size=8.0, angle_noise=0.15, seed=0)
     small, _ = planted_domains(n_side=2, patch_size=8.0, angle_noise=0.15, seed=1)
-    out = {"N": colony.n}
+    out = {"N": colony.n, "reference_times": [], "analyze_times": []}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         write_colony(tmp / "small.h5", small)
@@ -80,23 +86,36 @@ def run(n_cells: int, cts, repeats: int, skip_reference: bool = False) -> dict:
         analyze_file(tmp / "small.h5", tmp / "warm", config=config.model_copy(update={"ct": list(cts)[:2],
                                                                                       "repeats": 2}), quiet=True)
         net = contact_network(colony)
-        if not skip_reference:
-            out["reference"] = reference(net, cts, repeats)
-        t0 = time.perf_counter()
-        result = analyze_file(tmp / "colony.h5", tmp / "out", config=config, quiet=True)
-        out["analyze"] = time.perf_counter() - t0
-        out["files"] = sum(1 for p in (tmp / "out").rglob("*") if p.is_file())
-        out["bytes"] = sum(p.stat().st_size for p in (tmp / "out").rglob("*") if p.is_file())
-    print(f"N = {colony.n}, contacts = {net.n_edges}, {len(MAPPINGS)} mappings x {len(cts)} c_t x {repeats} repeats")
-    if "reference" in out:
-        print(f"  bare reference (igraph Leiden n_iterations=-1 + scipy components) {out['reference']:7.2f} s")
-    print(f"  sessile analyze (all measures, outputs written)                    {out['analyze']:7.2f} s")
+        for k in range(rounds):
+            if not skip_reference:
+                out["reference_times"].append(reference(net, cts, repeats))
+            t0 = time.perf_counter()
+            result = analyze_file(tmp / "colony.h5", tmp / f"out{k}", config=config, quiet=True, workers=workers)
+            out["analyze_times"].append(time.perf_counter() - t0)
+            if k == 0:
+                out["files"] = sum(1 for p in (tmp / "out0").rglob("*") if p.is_file())
+                out["bytes"] = sum(p.stat().st_size for p in (tmp / "out0").rglob("*") if p.is_file())
+            line = f"  round {k + 1}: analyze {out['analyze_times'][-1]:6.2f} s"
+            if not skip_reference:
+                line += f", reference {out['reference_times'][-1]:6.2f} s, " \
+                        f"ratio {out['analyze_times'][-1] / out['reference_times'][-1]:.3f}"
+            print(line, flush=True)
+    out["analyze"] = statistics.median(out["analyze_times"])
+    print(f"N = {colony.n}, contacts = {net.n_edges}, {len(MAPPINGS)} mappings x {len(cts)} c_t x {repeats} repeats, "
+          f"{rounds} interleaved round(s), workers = {workers}")
+    if not skip_reference:
+        out["reference"] = statistics.median(out["reference_times"])
+        print(f"  bare reference (igraph Leiden n_iterations=-1 + scipy components) median {out['reference']:7.2f} s")
+    print(f"  sessile analyze (all measures, outputs written)                    median {out['analyze']:7.2f} s")
+    print("    last round by stage:")
     for stage, seconds in result.timings.items():
-        print(f"      {stage:20s} {seconds:7.2f} s")
+        print(f"      {stage:28s} {seconds:7.2f}")
     print(f"  output folder: {out['files']} files, {out['bytes'] / 1e6:.2f} MB")
-    if "reference" in out:
-        out["ratio"] = out["analyze"] / out["reference"]
-        print(f"  ratio analyze / reference = {out['ratio']:.2f}")
+    if not skip_reference:
+        ratios = [a / r for a, r in zip(out["analyze_times"], out["reference_times"])]
+        out["ratios"] = ratios
+        out["ratio"] = statistics.median(ratios)
+        print(f"  ratio analyze / reference: median {out['ratio']:.3f}, range {min(ratios):.3f} .. {max(ratios):.3f}")
     return out
 
 
@@ -106,10 +125,13 @@ def main(argv=None) -> dict:
     parser.add_argument("--cells", type=int, default=4374)
     parser.add_argument("--repeats", type=int, default=10)
     parser.add_argument("--skip-reference", action="store_true")
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds of reference and analyze")
+    parser.add_argument("--workers", default="auto", help="sessile analyze --workers (default auto; 1: serial)")
     args = parser.parse_args(argv)
+    workers = args.workers if args.workers == "auto" else int(args.workers)
     if args.smoke:
-        return run(200, CTS[::7], 2)
-    return run(args.cells, CTS, args.repeats, args.skip_reference)
+        return run(200, CTS[::7], 2, rounds=2)
+    return run(args.cells, CTS, args.repeats, args.skip_reference, args.rounds, workers)
 
 
 if __name__ == "__main__":

@@ -14,8 +14,9 @@ from sessile.analysis import pipeline
 from sessile.analysis.communities import detect_communities
 from sessile.analysis.contacts import contact_network
 from sessile.analysis.report import read_domains_h5
-from sessile.analysis.pipeline import analyze_colony, representative_ct, write_outputs
-from sessile.analysis.report import consensus_image
+from sessile.analysis.pipeline import analyze_colony, representative_ct
+from sessile.viz.report import write_outputs
+from sessile.viz.report import consensus_image
 from sessile.analysis.similarity import consensus_matrix, consensus_order, nmi
 from sessile.analysis.summary import mean_pairwise_nmi
 from sessile.analysis.synthetic import planted_domains
@@ -218,6 +219,58 @@ def test_write_outputs_csv_pdf_and_no_figures_on_request(small, tmp_path):
     paths = write_outputs(one, tmp_path / "b", figures=False)
     assert not (tmp_path / "b" / "figures").exists() and (tmp_path / "b" / "COMPLETE").is_file()
     assert {p.name for p in paths} == {"domains.h5", "repeats.csv", "summary.csv", "config.toml", "run.json"}
+
+
+def test_figures_drawn_in_two_processes_equal_those_drawn_in_one(small, tmp_path):
+    """The forked figure process writes the same files, byte for byte, as drawing them here."""
+    _, _, _, res = small
+    one = write_outputs(res, tmp_path / "one", processes=1)
+    two = write_outputs(res, tmp_path / "two", processes=2)
+    assert [p.relative_to(tmp_path / "one") for p in one] == [p.relative_to(tmp_path / "two") for p in two]
+    pngs = [p for p in one if p.suffix == ".png"]
+    assert len(pngs) >= 8
+    for p in pngs:
+        assert p.read_bytes() == (tmp_path / "two" / p.relative_to(tmp_path / "one")).read_bytes(), p.name
+    assert not [p for p in (tmp_path / "two").rglob(".*tmp*")]
+    with pytest.raises(InputError, match="processes"):
+        write_outputs(res, tmp_path / "three", processes=0)
+
+
+def test_a_failed_figure_process_is_redrawn_here(small, tmp_path, monkeypatch):
+    from sessile.analysis import report
+
+    _, _, _, res = small
+    real = report._fork
+
+    def failing(work):
+        return real(lambda: (_ for _ in ()).throw(RuntimeError("child dies")))
+
+    monkeypatch.setattr(report, "_fork", failing)
+    paths = write_outputs(res, tmp_path / "out", processes=2)
+    pngs = [p for p in paths if p.suffix == ".png"]
+    assert len(pngs) >= 8 and all(p.stat().st_size > 1000 for p in pngs)
+    assert (tmp_path / "out" / "COMPLETE").is_file()
+
+
+def test_the_data_writer_draws_only_the_figures_it_is_given(small, tmp_path):
+    """sessile.analysis.report draws nothing itself; sessile.analysis.write_outputs is the full writer."""
+    import subprocess
+    import sys
+
+    from sessile import analysis
+    from sessile.analysis import report
+    from sessile.viz import report as viz_report
+
+    _, _, _, res = small
+    assert analysis.write_outputs is viz_report.write_outputs
+    paths = report.write_outputs(res, tmp_path / "data")
+    assert not [p for p in paths if p.suffix == ".png"] and (tmp_path / "data" / "COMPLETE").is_file()
+    with pytest.raises(InputError, match="figures"):
+        report.write_outputs(res, tmp_path / "x", figures=True)
+    code = ("import sys, sessile.analysis.pipeline, sessile.analysis.report, sessile.analysis.packing; "
+            "print(sorted(m for m in sys.modules if m.startswith('sessile.viz')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
 
 
 def test_parallel_workers_give_the_same_partitions(small):

@@ -4,8 +4,9 @@
 measures once (nematic order S, g(r), C2(r) and its first zero crossing, S_r(r), eta(r),
 bulk contact statistics), runs community detection for every mapping x c_t x repeat on
 that one network, measures every partition, and returns an :class:`AnalysisResult` with
-tidy tables. :func:`write_outputs` (in :mod:`sessile.analysis.report`, re-exported here)
-writes the tables, the resolved configuration and the figures.
+tidy tables. :func:`sessile.viz.report.write_outputs` (also ``sessile.analysis.write_outputs``)
+writes the tables, the resolved configuration and the figures; the data files alone are
+:func:`sessile.analysis.report.write_outputs`.
 
 Tables (pandas DataFrames):
 
@@ -34,22 +35,22 @@ import pandas as pd
 from ..colony import Colony
 from ..config import AnalysisConfig
 from ..errors import InputError
-from .communities import Partition, detect_communities
-from .contacts import ContactNetwork, contact_network
+from .detection.communities import Partition, detect_communities
+from .network.contacts import ContactNetwork, contact_network
 from .growth import growth_rate as _trajectory_growth_rate, insert_generation
-from .mappings import Mapping, check_ct, get_mapping
-from .order import nematic_order, radial_nematic_order
-from .packing import PackingFraction, packing_fraction, radial_packing_fraction
-from .resampling import resampled_network_test
-from .similarity import consensus_matrix, consensus_order
-from .structure import (
+from .network.mappings import Mapping, check_ct, get_mapping
+from .measures.order import nematic_order, radial_nematic_order
+from .measures.packing import PackingFraction, packing_fraction, radial_packing_fraction
+from .detection.resampling import resampled_network_test
+from .detection.similarity import consensus_matrix, consensus_order
+from .measures.structure import (
     ContactStatistics, PairCorrelation, RadialDistribution, RadialProfile, bulk_contact_statistics,
     checked_colony, default_margin, polar_pair_correlation, radial_distribution,
 )
 from .summary import PARTITION_COLUMNS, mean_pairwise_nmi, measure_partitions, summarise_repeats
 
 __all__ = ["ColonyMeasures", "AnalysisResult", "TrajectoryAnalysis", "build_mappings", "representative_ct",
-           "colony_measures", "analyze_colony", "analyze_trajectory", "write_outputs"]
+           "colony_measures", "analyze_colony", "analyze_trajectory"]
 
 log = logging.getLogger(__name__)
 
@@ -471,13 +472,3 @@ def analyze_trajectory(trajectory, config: AnalysisConfig | None = None, frames=
 
     return TrajectoryAnalysis(frames=indices, summary=stack(summaries), repeats=stack(repeats), results=results,
                               timings=timings)
-
-
-def write_outputs(result: AnalysisResult, out_dir, **options) -> list:
-    """Write memberships, tables, resolved config and figures of ``result`` into ``out_dir``;
-    ``options`` (``csv``, ``pdf``, ``figures``, ``overwrite``) as in
-    :func:`sessile.analysis.report.write_outputs`."""
-    from .report import write_outputs as _write
-
-    return _write(result, out_dir, **options)
-

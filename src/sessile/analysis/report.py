@@ -1,5 +1,10 @@
 """Write an :class:`~sessile.analysis.pipeline.AnalysisResult` to a folder: domain
-memberships, tables, resolved configuration, and figures (PNG; PDF on request).
+memberships, tables, resolved configuration, and the figures handed in (PNG; PDF on
+request). This module draws nothing and does not import :mod:`sessile.viz`: the figures
+come as (stem, builder) pairs, e.g. from :func:`sessile.viz.report.analysis_figures`;
+:func:`sessile.viz.report.write_outputs` (what ``sessile analyze`` uses, also
+``sessile.analysis.write_outputs``) passes them. It writes them with :func:`save_figure`,
+in two processes when there are several and the machine has two CPUs.
 
 Layout of ``out_dir``::
 
@@ -13,7 +18,7 @@ Layout of ``out_dir``::
     figures/       colony_orientation, colony_domains_<mapping>_ct<c_t>,
                    consensus_<mapping>_ct<c_t>, g_r, c2_r, s_r, eta_r, contact_angle,
                    and, with several c_t, summary_<measure> against c_t; PNG, and PDF
-                   too with ``pdf=True`` (``--pdf``); none with ``figures=False``
+                   too with ``pdf=True`` (``--pdf``); none without ``figures``
     .sessile-manifest.json   every file this analysis writes (kept up to date as it goes)
     COMPLETE       written last: the folder holds one whole analysis
 
@@ -28,27 +33,22 @@ import contextlib
 import json
 import logging
 import os
+import signal
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 import tomli_w
-from matplotlib.figure import Figure
-from scipy import sparse
 
 from .. import __version__
 from ..errors import InputError
 from ..io.safe import atomic_path, check_output_folder, same_file, temp_name
-from ..viz.figures import (
-    colony_figure, consensus_matrix_figure, contact_angle_figure, pair_correlation_figure, packing_figure,
-    fixed_axes, radial_distribution_figure, radial_order_figure, save_figure,
-)
 
 if TYPE_CHECKING:  # pragma: no cover
     from .pipeline import AnalysisResult
 
-__all__ = ["CONSENSUS_MAX_PIXELS", "MANIFEST", "MARKER", "DOMAINS_FORMAT", "consensus_image", "summary_figure",
-           "write_outputs", "write_domains_h5", "read_domains_h5", "ct_key", "previous_analysis", "check_analysis_folder"]
+__all__ = ["MANIFEST", "MARKER", "DOMAINS_FORMAT", "PNG_DPI", "save_figure", "write_outputs", "write_domains_h5",
+           "read_domains_h5", "ct_key", "previous_analysis", "check_analysis_folder"]
 
 #: ``format`` attribute of domains.h5, and its version.
 DOMAINS_FORMAT = "sessile-domains"
@@ -63,96 +63,40 @@ _FIXED = ("domains.csv", "domains.h5", "repeats.csv", "summary.csv", "config.tom
 
 log = logging.getLogger(__name__)
 
-#: The consensus figure shows at most this many rows and columns; larger colonies are
-#: shown as block means (a 1e4-cell matrix has 1e8 entries, more than any screen or PDF).
-#: 600 is about the width of its axes in the 150-dpi PNG, so no pixel is lost there.
-CONSENSUS_MAX_PIXELS = 600
-
-#: Summary measures drawn against c_t: column stem, axis label.
-SUMMARY_PLOTS = (
-    ("S_sigma", r"domain nematic order $S_\sigma$ (eq 4.11)"),
-    ("silhouette", "silhouette index C (eq 4.18)"),
-    ("domain_size", r"mean domain size $N_\sigma$ [cells]"),
-    ("r_sigma", r"enclosing radius $r_\sigma$ [d] (eq 4.20)"),
-)
+#: Resolution of PNG figures [dots per inch].
+PNG_DPI = 150
 
 
-def consensus_image(matrix, order, max_size: int = CONSENSUS_MAX_PIXELS) -> np.ndarray:
-    """The consensus matrix in ``order`` (RCM) as a dense (B, B) image, B = min(N, max_size).
+def save_figure(fig, stem, formats=("png",)) -> list[Path]:
+    """Write the matplotlib Figure ``fig`` as ``stem.png`` (150 dpi) and, when ``formats``
+    has it, ``stem.pdf``; parent folders are created. (Re-exported as
+    :func:`sessile.viz.figures.save_figure`.)
 
-    For N <= max_size it is exactly ``P[order][:, order]``. Otherwise cells are grouped in
-    order into B nearly equal consecutive blocks and each pixel is the mean of P over its
-    block pair, computed from the sparse entries (never an N x N array).
+    ``stem`` is a path without extension; a dot in it (``c2_ct0.96``) is kept.
+    ``formats``: a sequence of ``"png"`` and ``"pdf"`` (default PNG only: a PDF of a
+    colony costs more than its PNG). A figure with a layout engine is laid out once and
+    saved as laid out (no second drawing pass). Returns the paths, in ``formats`` order.
     """
-    coo = sparse.coo_array(matrix)
-    n = coo.shape[0]
-    order = np.asarray(order, dtype=np.int64)
-    if coo.shape != (n, n) or order.shape != (n,):
-        raise InputError(f"order: expected a permutation of the {n} cells, got shape {order.shape}")
-    position = np.empty(n, dtype=np.int64)
-    position[order] = np.arange(n)
-    rows, cols = position[coo.row], position[coo.col]
-    if n <= max_size:
-        image = np.zeros((n, n))
-        np.add.at(image, (rows, cols), coo.data)
-        return image
-    b = int(max_size)
-    block = np.arange(n) * b // n          # block of each ordered position
-    sizes = np.bincount(block, minlength=b).astype(np.float64)
-    sums = np.bincount(block[rows] * b + block[cols], weights=coo.data, minlength=b * b).reshape(b, b)
-    return sums / np.outer(sizes, sizes)
-
-
-def summary_figure(summary, column: str, ylabel: str) -> Figure:
-    """``<column>_mean`` against c_t, one line per mapping, error bars ``<column>_std``."""
-    ax = fixed_axes((5, 3.6))
-    fig = ax.figure
-    for name, rows in summary.groupby("mapping", sort=False):
-        rows = rows.sort_values("ct")
-        ax.errorbar(rows["ct"], rows[f"{column}_mean"], yerr=rows[f"{column}_std"], marker="o", ms=3,
-                    capsize=2, label=str(name))
-    ax.set_xlabel("threshold contact angle $c_t$")
-    ax.set_ylabel(ylabel)
-    ax.legend()
-    return fig
-
-
-def _ct_tag(ct: float) -> str:
-    return f"ct{ct:g}"
-
-
-def _figures(result: "AnalysisResult", folder: Path, writer: "_FolderWriter") -> list[Path]:
-    colony, net, meas = result.colony, result.network, result.measures
-    ct = result.representative_ct
+    stem = Path(stem)
+    formats = [str(f).lower().lstrip(".") for f in ([formats] if isinstance(formats, str) else formats)]
+    bad = [f for f in formats if f not in ("png", "pdf")]
+    if bad or not formats:
+        raise InputError(f"formats: expected png and/or pdf, got {formats!r}")
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    engine = fig.get_layout_engine()
+    if engine is not None and type(engine).__name__ != "PlaceHolderLayoutEngine" and hasattr(fig, "_layout_engine"):
+        # lay out once and freeze the positions: savefig would otherwise draw twice (a dry
+        # draw for the layout, then the real one) and lay out on each draw
+        engine.execute(fig)
+        fig._layout_engine = None
     paths = []
-
-    def save(fig, stem):
-        paths.extend(writer.figure(fig, folder / stem))
-
-    save(colony_figure(colony, title=f"N = {colony.n}, t = {colony.t:g}"), "colony_orientation")
-    for name, (matrix, order) in result.consensus.items():
-        best = result.best_partition(name, ct)
-        title = f"{name}, $c_t$ = {ct:g}: {best.n_domains} domains (repeat {best.repeat})"
-        save(colony_figure(colony, color_by="domain", labels=best.membership, edges=(net.i, net.j), title=title),
-             f"colony_domains_{name}_{_ct_tag(ct)}")
-        fig = consensus_matrix_figure(consensus_image(matrix, order))
-        ax = fig.axes[0]
-        ax.images[0].set_extent((0, colony.n, colony.n, 0))
-        ax.set_title(f"consensus, {name}, $c_t$ = {ct:g}, {len(result.partitions[(name, ct)])} repeats")
-        save(fig, f"consensus_{name}_{_ct_tag(ct)}")
-    rdf = meas.radial_distribution
-    save(radial_distribution_figure(rdf.r, rdf.g, label=f"{rdf.n_bulk} bulk cells"), "g_r")
-    c2 = meas.pair_correlation
-    save(pair_correlation_figure(c2.r, c2.c2, c2.zero_crossing, label=f"zero at {c2.zero_crossing:.3g} d"), "c2_r")
-    save(radial_order_figure(meas.radial_order.r, meas.radial_order.value), "s_r")
-    save(packing_figure(meas.radial_packing.r, meas.radial_packing.value), "eta_r")
-    bulk_angles = meas.contacts.angle
-    angles, which = (bulk_angles, "bulk contacts") if bulk_angles.size else (net.angle, "all contacts")
-    with np.errstate(invalid="ignore", divide="ignore"):  # no contacts: an empty histogram, not a warning
-        save(contact_angle_figure(angles, label=f"{which} ({angles.size})"), "contact_angle")
-    if result.summary["ct"].nunique() > 1:
-        for column, ylabel in SUMMARY_PLOTS:
-            save(summary_figure(result.summary, column, ylabel), f"summary_{column}")
+    for ext in dict.fromkeys(formats):
+        path = stem.with_name(f"{stem.name}.{ext}")
+        if ext == "png":  # zlib level 1: a third of the encoding time, files ~20 % larger
+            fig.savefig(path, dpi=PNG_DPI, pil_kwargs={"compress_level": 1})
+        else:
+            fig.savefig(path)
+        paths.append(path)
     return paths
 
 
@@ -229,21 +173,82 @@ class _FolderWriter:
             write(tmp)
         return path
 
-    def figure(self, fig, stem: Path) -> list[Path]:
-        stem.parent.mkdir(parents=True, exist_ok=True)
-        tmp_stem = temp_name(stem)
-        finals = [stem.with_name(stem.name + ext) for ext in self.exts]
-        temps = [tmp_stem.with_name(tmp_stem.name + ext) for ext in self.exts]
-        self._list(*finals, *temps)
+    def _draw(self, make, tmp_stem: Path) -> None:
+        fig = make()
+        if len(self.exts) == 1:
+            save_figure(fig, tmp_stem)
+        else:
+            save_figure(fig, tmp_stem, ("png", "pdf"))
+
+    def figures(self, items, processes: int = 1) -> list[Path]:
+        """Draw and write each (stem Path, builder) of ``items`` (``builder()`` returns a
+        matplotlib Figure). All are listed in the manifest first, written under temporary
+        names, and renamed into place once all are written. With ``processes`` > 1 and at
+        least :data:`PARALLEL_FIGURES` figures, a forked process draws every second one
+        (if it fails, this process draws its share again, so an error is raised here)."""
+        plans = []
+        for stem, make in items:
+            stem.parent.mkdir(parents=True, exist_ok=True)
+            tmp_stem = temp_name(stem)
+            finals = [stem.with_name(stem.name + ext) for ext in self.exts]
+            temps = [tmp_stem.with_name(tmp_stem.name + ext) for ext in self.exts]
+            plans.append((make, tmp_stem, finals, temps))
+        self._list(*[p for _, _, finals, temps in plans for p in (*finals, *temps)])
+        child, theirs, mine = None, [], plans
         try:
-            written = save_figure(fig, tmp_stem) if len(self.exts) == 1 else save_figure(fig, tmp_stem, ("png", "pdf"))
-            for src, dst in zip(written, finals):
-                os.replace(src, dst)
+            if processes > 1 and len(plans) >= PARALLEL_FIGURES and hasattr(os, "fork"):
+                theirs, mine = plans[1::2], plans[0::2]
+                child = _fork(lambda: [self._draw(make, tmp) for make, tmp, _, _ in theirs])
+            for make, tmp, _, _ in mine:
+                self._draw(make, tmp)
+            if child is not None:
+                _, status = os.waitpid(child, 0)
+                child = None
+                if status != 0:
+                    log.warning("figure process failed (status %d); drawing its %d figures here", status, len(theirs))
+                    for make, tmp, _, _ in theirs:
+                        self._draw(make, tmp)
+            for _, _, finals, temps in plans:
+                for src, dst in zip(temps, finals):
+                    os.replace(src, dst)
         finally:
-            for t in temps:
+            if child is not None:
                 with contextlib.suppress(OSError):
-                    t.unlink()
-        return finals
+                    os.kill(child, signal.SIGKILL)
+                    os.waitpid(child, 0)
+            for _, _, _, temps in plans:
+                for t in temps:
+                    with contextlib.suppress(OSError):
+                        t.unlink()
+        return [p for _, _, finals, _ in plans for p in finals]
+
+
+#: Fewest figures worth a second drawing process (forking costs ~10 ms, a figure 50-300 ms).
+PARALLEL_FIGURES = 4
+
+
+def _fork(work) -> int:
+    """Run ``work()`` in a forked child process; returns its pid (exit status 0 on success)."""
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child's coverage is not collected
+        code = 1
+        try:
+            work()
+            code = 0
+        except BaseException:  # noqa: BLE001 - the parent redraws and raises
+            pass
+        finally:
+            os._exit(code)
+    return pid
+
+
+def _processes(processes) -> int:
+    if processes == "auto":
+        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        return min(n, 2)
+    if isinstance(processes, bool) or int(processes) != processes or processes < 1:
+        raise InputError(f"processes: expected a positive integer or 'auto', got {processes!r}")
+    return int(processes)
 
 
 def _clear(out: Path) -> None:
@@ -326,23 +331,33 @@ def read_domains_h5(path):
 
 
 def write_outputs(result: "AnalysisResult", out_dir, *, overwrite: bool = True, csv: bool = False,
-                  pdf: bool = False, figures: bool = True) -> list[Path]:
+                  pdf: bool = False, figures=None, processes="auto") -> list[Path]:
     """Write ``domains.h5``, ``repeats.csv``, ``summary.csv``, ``config.toml``,
-    ``run.json`` and the figures (PNG, in ``figures/``) into ``out_dir`` (created if
+    ``run.json`` and the given figures (PNG, in ``figures/``) into ``out_dir`` (created if
     missing), then ``COMPLETE``. Returns the paths written.
 
-    ``csv``: also write the long-form ``domains.csv`` (2.4 M rows for a 4,000-cell
-    sweep); ``pdf``: each figure also as PDF; ``figures=False``: no figures.
-    A folder holding an earlier analysis is refused unless ``overwrite`` (the Python
-    default); with it, the earlier analysis's files are removed first (only those).
+    ``figures``: None (none) or an iterable of (stem, builder) pairs, ``stem`` a path
+    relative to ``figures/`` without extension and ``builder()`` returning a matplotlib
+    Figure (:func:`sessile.viz.report.analysis_figures` gives the standard set;
+    :func:`sessile.viz.report.write_outputs` passes it). ``processes``: 1, 2, ... or
+    "auto" (two when the machine has two CPUs) for drawing the figures. ``csv``: also
+    write the long-form ``domains.csv`` (2.4 M rows for a 4,000-cell sweep); ``pdf``: each
+    figure also as PDF. A folder holding an earlier analysis is refused unless
+    ``overwrite`` (the Python default); with it, the earlier analysis's files are removed
+    first (only those).
     """
     from .pipeline import gc_frozen
 
+    if figures is True:
+        raise InputError("figures: pass the figures to draw, e.g. sessile.viz.report.analysis_figures(result), "
+                         "or use sessile.viz.report.write_outputs(result, out_dir)")
+    n_processes = _processes(processes)
     with gc_frozen():
-        return _write_outputs(result, out_dir, overwrite=overwrite, csv=csv, pdf=pdf, figures=figures)
+        return _write_outputs(result, out_dir, overwrite=overwrite, csv=csv, pdf=pdf,
+                              figures=list(figures) if figures else [], processes=n_processes)
 
 
-def _write_outputs(result, out_dir, *, overwrite, csv, pdf, figures) -> list[Path]:
+def _write_outputs(result, out_dir, *, overwrite, csv, pdf, figures, processes) -> list[Path]:
     out = check_analysis_folder(out_dir, overwrite=overwrite, what="out")
     out.mkdir(parents=True, exist_ok=True)
     _clear(out)
@@ -356,7 +371,7 @@ def _write_outputs(result, out_dir, *, overwrite, csv, pdf, figures) -> list[Pat
     toml_text = _config_toml(result)
     paths.append(writer.file("config.toml", lambda tmp: tmp.write_text(toml_text)))
     if figures:
-        paths.extend(_figures(result, out / "figures", writer))
+        paths.extend(writer.figures([(out / "figures" / str(stem), make) for stem, make in figures], processes))
     run = {"sessile_version": __version__, "source": result.source, "representative_ct": result.representative_ct,
            "timings_s": result.timings, "files": [str(p.relative_to(out)) for p in paths]}
     run_text = json.dumps(run, indent=2, default=str) + "\n"

@@ -19,12 +19,12 @@ import numpy as np
 import pandas as pd
 
 from ..colony import Colony
-from .communities import Partition
-from .contacts import ContactNetwork
-from .domains import enclosing_radius, silhouette
-from .louvain import relabel
-from .order import domain_nematic_order
-from .similarity import entropy_of_counts
+from .detection.communities import Partition
+from .network.contacts import ContactNetwork
+from .measures.domains import enclosing_radius, silhouette
+from .detection.louvain import relabel
+from .measures.order import domain_nematic_order
+from .detection.similarity import entropy_of_counts
 
 __all__ = ["PARTITION_COLUMNS", "partition_measures", "measure_partitions", "mean_pairwise_nmi",
            "summarise_repeats"]

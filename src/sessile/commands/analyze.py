@@ -135,7 +135,7 @@ def _growth_rate(path: Path) -> float | None:
 
 def analyze_file(path, out_dir, *, frame: int = -1, config: AnalysisConfig | None = None, quiet: bool = False,
                  overwrite: bool = True, csv: bool = False, pdf: bool = False, figures: bool = True,
-                 workers=None):
+                 workers="auto"):
     """Analyse frame ``frame`` of the sessile file ``path`` and write everything to ``out_dir``.
 
     ``config`` defaults to ``AnalysisConfig()``. Prints one line (unless ``quiet``) and
@@ -143,13 +143,15 @@ def analyze_file(path, out_dir, *, frame: int = -1, config: AnalysisConfig | Non
     :class:`InputError` with a one-line message. A folder holding an earlier analysis is
     refused unless ``overwrite`` (the command line's ``--overwrite``); it is checked before
     the analysis starts. ``csv``, ``pdf``, ``figures``: as in
-    :func:`sessile.analysis.report.write_outputs` (domains.csv, PDF figures, any figures).
-    ``workers``: as in :func:`~sessile.analysis.pipeline.analyze_colony` (default: this
-    process only; on the shared 2-core machine two workers were no faster, see
-    docs/performance.md).
+    :func:`sessile.viz.report.write_outputs` (domains.csv, PDF figures, any figures).
+    ``workers``: as in :func:`~sessile.analysis.pipeline.analyze_colony` (default "auto":
+    one process per CPU for sweeps of at least
+    :data:`~sessile.analysis.pipeline.PARALLEL_MIN_WORK` cells x groups x repeats, this
+    process only below; the partitions do not depend on it; docs/performance.md).
     """
     from ..analysis.pipeline import analyze_colony
-    from ..analysis.report import check_analysis_folder, write_outputs
+    from ..analysis.report import check_analysis_folder
+    from ..viz.report import write_outputs
 
     out = check_analysis_folder(out_dir, overwrite=overwrite, inputs=[path])
     colony = _read(Path(path), frame)
@@ -168,7 +170,7 @@ def analyze_file(path, out_dir, *, frame: int = -1, config: AnalysisConfig | Non
 
 def _workers(text: str | None):
     if text is None:
-        return None
+        return "auto"
     if text.strip().lower() == "auto":
         return "auto"
     try:
@@ -209,8 +211,9 @@ def register(app: typer.Typer) -> None:
         pdf: bool = typer.Option(False, "--pdf", help="also write every figure as PDF (default: PNG only)"),
         figures: bool = typer.Option(True, "--figures/--no-figures", help="draw the figures (default: yes)"),
         workers: Optional[str] = typer.Option(
-            None, "--workers", help="processes for the (mapping, c_t) groups: a number, or auto (all CPUs for "
-                                    "large sweeps; default: 1); results do not depend on it"),
+            None, "--workers", help="processes for the (mapping, c_t) groups: a number, or auto (default: all "
+                                    "CPUs for sweeps of 5e5 cells x groups x repeats or more, else 1); results "
+                                    "do not depend on it"),
     ) -> None:
         """Find the microdomains of one colony frame and write tables and figures to --out."""
         if algorithm is not None and algorithm.strip().lower() not in ("leiden", "louvain"):

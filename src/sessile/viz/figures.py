@@ -8,12 +8,12 @@ so nothing needs a screen and nothing accumulates in pyplot's global state.
 """
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from ..analysis.report import PNG_DPI, save_figure  # noqa: F401 - re-exported (writing files is the outputs' job)
 from ..errors import InputError
 from .colony import plot_colony
 
@@ -21,43 +21,6 @@ __all__ = [
     "PNG_DPI", "save_figure", "colony_figure", "consensus_matrix_figure", "radial_distribution_figure",
     "pair_correlation_figure", "radial_order_figure", "packing_figure", "contact_angle_figure",
 ]
-
-
-#: Resolution of PNG figures [dots per inch].
-PNG_DPI = 150
-
-
-def save_figure(fig: Figure, stem, formats=("png",)) -> list[Path]:
-    """Write ``stem.png`` (150 dpi) and, when ``formats`` has it, ``stem.pdf``; parent
-    folders are created.
-
-    ``stem`` is a path without extension; a dot in it (``c2_ct0.96``) is kept.
-    ``formats``: a sequence of ``"png"`` and ``"pdf"`` (default PNG only: a PDF of a
-    colony costs more than its PNG). The figures use constrained layout, so they are
-    saved as laid out (no second "tight" drawing pass). Returns the paths, in
-    ``formats`` order.
-    """
-    stem = Path(stem)
-    formats = [str(f).lower().lstrip(".") for f in ([formats] if isinstance(formats, str) else formats)]
-    bad = [f for f in formats if f not in ("png", "pdf")]
-    if bad or not formats:
-        raise InputError(f"formats: expected png and/or pdf, got {formats!r}")
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    engine = fig.get_layout_engine()
-    if engine is not None and type(engine).__name__ != "PlaceHolderLayoutEngine" and hasattr(fig, "_layout_engine"):
-        # lay out once and freeze the positions: savefig would otherwise draw twice (a dry
-        # draw for the layout, then the real one) and lay out on each draw
-        engine.execute(fig)
-        fig._layout_engine = None
-    paths = []
-    for ext in dict.fromkeys(formats):
-        path = stem.with_name(f"{stem.name}.{ext}")
-        if ext == "png":  # zlib level 1: a third of the encoding time, files ~20 % larger
-            fig.savefig(path, dpi=PNG_DPI, pil_kwargs={"compress_level": 1})
-        else:
-            fig.savefig(path)
-        paths.append(path)
-    return paths
 
 
 #: Fixed margins [inches] (left, bottom, right, top) of the analysis figures. A fixed
