@@ -57,7 +57,7 @@ def test_file_is_plain_hdf5_with_documented_attributes(tmp_path):
     path = tmp_path / "run.h5"
     colonies, _, _ = _write_run(path, n_frames=2)
     with h5py.File(path, "r") as f:
-        assert f.attrs["format"] == "sessile-trajectory" and f.attrs["format_version"] == 1
+        assert f.attrs["format"] == "sessile-trajectory" and f.attrs["format_version"] == 2
         assert f.attrs["sessile_version"] == sessile.__version__ and f.attrs["dim"] == 2
         assert "created" in f.attrs and f.attrs["config_json"] == CONFIG
         n = int(f["frames/committed"][0])
@@ -70,7 +70,8 @@ def test_lineage_table_joins_division_times(tmp_path):
     colonies, _, _ = _write_run(path, n_frames=3)
     with Trajectory(path) as traj:
         lin = traj.lineage()
-    assert list(lin.columns) == ["id", "parent", "birth_time", "division_time"]
+    assert list(lin.columns) == ["id", "parent", "birth_time", "division_time", "exit_time"]
+    assert lin["exit_time"].isna().all()  # no channel: nobody left
     np.testing.assert_array_equal(lin["id"], np.concatenate([c.id for c in colonies]))
     np.testing.assert_array_equal(lin["parent"], np.concatenate([c.parent for c in colonies]))
     divided = lin.set_index("id")["division_time"]

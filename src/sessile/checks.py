@@ -20,7 +20,8 @@ from .errors import BlowUpError, InputError
 
 __all__ = ["load_config_checked", "MAX_COORDINATE", "check_magnitudes", "MAX_SPREAD", "check_spread", "check_start_spread",
            "MAX_SUBSTEPS", "SPEED_FACTOR", "SPREAD_FACTOR", "REFERENCE_OVERLAP", "validate_physics",
-           "estimated_substeps", "colony_scale", "frame_bounds", "check_state"]
+           "estimated_substeps", "colony_scale", "frame_bounds", "check_state", "check_walls_clear",
+           "overdamped_friction", "OVERDAMPED_TARGET"]
 
 #: Most sub-steps per step a run may need ("auto") or ask for (an integer); beyond it a step
 #: of length dt costs over a thousand force evaluations, which means the parameters are wrong.
@@ -88,13 +89,44 @@ def _error(message: str) -> InputError:
     return InputError(f"config: {message}")
 
 
+#: Overdamped runs split a step so that dt * lambda_max <= OVERDAMPED_TARGET per sub-step, with
+#: lambda = 1.5 k_n delta^(1/2) sum(1/zeta_t + (h + d/2)^2/zeta_r) the bound on the relaxation rate
+#: of the stiffest contact (:func:`sessile.engine.cpu.kernels.forces_overdamped`). Forward Euler
+#: of d delta/dt = -lambda delta is stable for dt lambda < 2 and monotone (no overshoot) for
+#: dt lambda < 1: MODEL-NOTES' "k dt / zeta < 1 for the stiffest contact".
+OVERDAMPED_TARGET = 1.0
+
+
+def overdamped_friction(config) -> float:
+    """zeta, the overdamped friction per unit length [rho d^2 sqrt(g/d)]: physics.friction_length,
+    else physics.drag * density * pi d^2 / 4 (:mod:`sessile.physics.overdamped`)."""
+    from .physics import overdamped
+
+    p = config.physics
+    if p.friction_length is not None:
+        return float(p.friction_length)
+    return overdamped.default_friction_per_length(p.drag, p.density, p.diameter)
+
+
 def estimated_substeps(config) -> float:
     """Sub-steps per step that "auto" needs for a contact of REFERENCE_OVERLAP between the two
-    smallest daughters (the engine's own bound: omega^2 = 1.5 k delta^(1/2) / m_eff)."""
-    from .physics import bodies
+    smallest daughters (the engine's own bound: omega^2 = 1.5 k delta^(1/2) / m_eff; overdamped:
+    dt lambda / OVERDAMPED_TARGET with lambda = 1.5 k delta^(1/2) sum(1/zeta_t + arm^2/zeta_r))."""
+    from .physics import bodies, overdamped
 
     p, g = config.physics, config.growth
     length = max(g.fraction_min * g.split_min, p.diameter)
+    if p.dynamics == "overdamped":
+        zeta = overdamped_friction(config)
+        arm = 0.5 * length
+        with np.errstate(all="ignore"):
+            try:
+                mobility = 2.0 * (1.0 / overdamped.friction_translational(length, zeta)
+                                  + arm * arm / overdamped.friction_rotational(length, zeta))
+                rate = 1.5 * p.stiffness * math.sqrt(REFERENCE_OVERLAP * p.diameter) * mobility
+                return config.run.dt * rate / OVERDAMPED_TARGET
+            except (ZeroDivisionError, OverflowError, ValueError):
+                return math.inf
     with np.errstate(all="ignore"):
         m = float(bodies.mass(np.array([length]), p.diameter, p.density)[0])
         inertia = float(bodies.inertia_perp(np.array([length]), p.diameter, p.density)[0])
@@ -126,6 +158,19 @@ def validate_physics(config) -> None:
     if isinstance(run.substeps, int) and run.substeps > MAX_SUBSTEPS:
         raise _error(f"run.substeps = {run.substeps} is above the cap of {MAX_SUBSTEPS} sub-steps per step; "
                      "use a smaller run.dt")
+    _validate_walls(config)
+    if p.dynamics == "overdamped":
+        if p.friction_length is None and not p.drag > 0:
+            raise _error(f"physics.dynamics = 'overdamped' with physics.drag = {p.drag:g} and no "
+                         "physics.friction_length: the friction zeta = drag rho pi d^2/4 is zero, so v = F/zeta "
+                         "is unbounded; set physics.friction_length (or a positive drag)")
+        need = estimated_substeps(config)
+        if isinstance(run.substeps, int) and math.isfinite(need) and run.substeps < need:
+            raise _error(f"physics.dynamics = 'overdamped' with run.substeps = {run.substeps} and run.dt = "
+                         f"{run.dt:g}: a sub-step of {run.dt / run.substeps:.3g} exceeds the forward-Euler "
+                         f"bound dt lambda <= {OVERDAMPED_TARGET:g} (about {math.ceil(need)} sub-steps are needed "
+                         "for a light contact); use run.substeps = 'auto' or run.dt <= "
+                         f"{run.dt * run.substeps / need:.3g}")
     need = estimated_substeps(config)
     if not need <= MAX_SUBSTEPS:
         shown = "an unbounded number of" if not math.isfinite(need) else f"about {need:.3g}"
@@ -134,11 +179,55 @@ def validate_physics(config) -> None:
                      "or the time step, or raise the density")
 
 
+def _validate_walls(config) -> None:
+    """A channel no wider than a cell, or a well too small to hold one."""
+    w, d = config.walls, config.physics.diameter
+    if w.kind == "channel" and not w.width > d:
+        raise _error(f"walls.width = {w.width:g} is not wider than one cell (physics.diameter = {d:g}): "
+                     "no cell fits between the walls")
+    if w.kind == "channel" and w.length is not None and not w.length > config.seed.length:
+        raise _error(f"walls.length = {w.length:g} is not longer than a seed cell (seed.length = "
+                     f"{config.seed.length:g}): the seeds would leave at once")
+    if w.kind == "well" and not w.radius > d:
+        raise _error(f"walls.radius = {w.radius:g} leaves no room for a cell (physics.diameter = {d:g})")
+
+
+#: A starting cell may overlap a wall by up to this [d]: a contact (a colony saved from a walled
+#: run presses on its walls); beyond it the wall cuts the cell.
+WALL_SEED_TOLERANCE = 0.1
+
+
+def check_walls_clear(x, u, length, config, where: str = "seed") -> None:
+    """Raise :class:`InputError` (one line naming the wall's field and value) when a starting
+    cell (centres ``x`` (N, 2), axes ``u``, lengths ``length`` [d]) overlaps a wall of
+    ``config.walls``, or lies outside a well or channel."""
+    from .physics.walls import wall_overlaps, wall_table
+
+    w = config.walls
+    if w.kind == "none" or len(x) == 0:
+        return
+    depth = wall_overlaps(x, u, length, wall_table(w), config.physics.diameter)
+    worst = float(np.max(depth))
+    if worst > WALL_SEED_TOLERANCE:
+        field = f"walls.width = {w.width:g}" if w.kind == "channel" else f"walls.radius = {w.radius:g}"
+        raise InputError(f"config: {field}: the {w.kind}'s wall intersects the {where} cells (overlap "
+                         f"{worst:.3g} d; the walls are centred on the origin); make the {w.kind} wider or "
+                         "place the cells inside it")
+    if w.kind == "channel" and w.length is not None and float(np.max(np.abs(np.asarray(x)[:, 0]))) > 0.5 * w.length:
+        raise InputError(f"config: walls.length = {w.length:g}: a {where} cell lies beyond the channel's open end "
+                         f"|x| = {0.5 * w.length:g}")
+
+
 def frame_bounds(n: int, config, reference: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:
     """(largest allowed tip speed, largest allowed centre distance from the centroid) for N
     cells; ``reference`` (speed, radius) of the starting colony raises them for an imported
-    colony that starts larger or faster."""
+    colony that starts larger or faster. In a channel of width w the colony grows along x:
+    the scale is then at least N l_max d / w (the length N rods fill, twice the largest
+    distance from the centroid at full packing)."""
     scale = colony_scale(n, config.growth.split_max, config.physics.diameter)
+    walls = getattr(config, "walls", None)
+    if walls is not None and walls.kind == "channel":
+        scale = max(scale, max(int(n), 1) * config.growth.split_max * config.physics.diameter / walls.width)
     speed = SPEED_FACTOR * max(config.growth.rate * scale, reference[0]) + contact_speed(config)
     spread = SPREAD_FACTOR * max(scale, reference[1])
     return speed, spread

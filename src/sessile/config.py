@@ -27,7 +27,7 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 __all__ = [
-    "PhysicsConfig", "GrowthConfig", "SeedConfig", "RunConfig", "AnalysisConfig", "Config",
+    "PhysicsConfig", "WallsConfig", "GrowthConfig", "SeedConfig", "RunConfig", "AnalysisConfig", "Config",
     "ConfigError", "load_config", "dump_toml", "format_validation_error",
     "PRESETS", "THESIS_PHYSICS", "THESIS_GROWTH", "FITTED_PROVENANCE", "preset_config", "preset_overrides",
 ]
@@ -36,6 +36,7 @@ __all__ = [
 THESIS_PHYSICS: dict = {
     "diameter": 1.0, "density": 1.0, "stiffness": 2e6, "damping_normal": 2.2e2, "damping_tangential": 2.2e2,
     "friction_cell": 0.1, "friction_wall": 0.8, "drag": 0.04,
+    "dynamics": "inertial", "friction_length": None,  # the thesis integrates Newton's equations
 }
 #: The literal thesis §2.3 growth and division model.
 THESIS_GROWTH: dict = {
@@ -117,10 +118,45 @@ class PhysicsConfig(_Section):
         description="Coulomb friction coefficient mu_cc, cell-cell; fitted to K-12 (thesis: 0.1)")
     friction_wall: float = Field(
         0.8, ge=0,
-        description="Coulomb friction coefficient mu_cw, cell-wall; the 2D model has no walls, so it is unused there",
+        description="Coulomb friction coefficient mu_cw, cell-wall contacts ([walls]; unused without walls)",
     )
     drag: float = Field(2.79, ge=0,
         description="Stokes drag factor beta [(g/d)^(1/2)] (eq 2.8); fitted to K-12 (thesis: 0.04)")
+    dynamics: Literal["inertial", "overdamped"] = Field(
+        "inertial", description="'inertial': Newton's equations, velocity Verlet (thesis); 'overdamped': "
+                                "v = F/(zeta l), omega = T/(zeta l^3/12), no contact damping (docs/model.md)")
+    friction_length: float | None = Field(
+        None, gt=0, description="overdamped friction per unit length zeta [rho d^2 (g/d)^(1/2)]; default "
+                                "drag * density * pi d^2 / 4 (the inertial drag per length of a long rod)")
+
+
+class WallsConfig(_Section):
+    """Walls of a 2D colony (docs/model.md, "Walls and channels"): none, a channel, or a well.
+
+    The walls are centred on the origin, where the seed cells are placed. Cell-wall
+    contacts use the Hertz law of the cells with mu_cw = ``physics.friction_wall``.
+    """
+
+    kind: Literal["none", "channel", "well"] = Field(
+        "none", description="'none'; 'channel': walls y = -width/2 and y = +width/2, open at both ends along x; "
+                            "'well': a circular wall of the given radius")
+    width: float | None = Field(None, gt=0, description="channel width w [d] (kind = 'channel')")
+    length: float | None = Field(
+        None, gt=0, description="channel length L [d]: cells whose centre leaves |x| > L/2 are removed and "
+                                "their exit time recorded; default: endless (kind = 'channel')")
+    radius: float | None = Field(None, gt=0, description="well radius R [d] (kind = 'well')")
+
+    @model_validator(mode="after")
+    def _fields(self):
+        if self.kind == "channel" and self.width is None:
+            raise ValueError("kind = 'channel' needs width = w (the distance of the two walls, in d)")
+        if self.kind == "well" and self.radius is None:
+            raise ValueError("kind = 'well' needs radius = R (in d)")
+        for name, kinds in (("width", ("channel",)), ("length", ("channel",)), ("radius", ("well",))):
+            if getattr(self, name) is not None and self.kind not in kinds:
+                raise ValueError(f"{name} = {getattr(self, name):g} is for kind = '{kinds[0]}', not "
+                                 f"kind = '{self.kind}'")
+        return self
 
 
 class GrowthConfig(_Section):
@@ -233,6 +269,16 @@ class Config(_Section):
     seed: SeedConfig = SeedConfig()
     run: RunConfig = RunConfig()
     analysis: AnalysisConfig = AnalysisConfig()
+    walls: WallsConfig = WallsConfig()
+
+    def engine_physics(self):
+        """What a backend is configured with (its ``physics`` argument): the fields of
+        :class:`PhysicsConfig` as attributes (``dynamics`` among them) plus ``walls``, this
+        config's :class:`WallsConfig`. A backend that cannot honour the walls or the
+        dynamics refuses them with one :class:`~sessile.errors.InputError` line."""
+        from types import SimpleNamespace
+
+        return SimpleNamespace(**self.physics.model_dump(), walls=self.walls.model_copy())
 
     @classmethod
     def preset(cls, name: str = "default", overrides: dict | None = None) -> "Config":

@@ -27,6 +27,7 @@ from .config import Config
 from .engine.backend import get_backend
 from .errors import BlowUpError, InputError
 from .physics.geometry import segment_distance_2d
+from .physics.walls import wall_overlaps, wall_table
 
 __all__ = ["Simulation", "TrajectoryOutput", "STABILITY_TARGET"]
 
@@ -96,6 +97,9 @@ class TrajectoryOutput:
     def add_divisions(self, ids, time) -> None:
         self._writer.add_divisions(ids, time)
 
+    def add_exits(self, ids, time) -> None:
+        self._writer.add_exits(ids, time)
+
     def write(self, sim: "Simulation") -> None:
         arrays = sim.backend.snapshot(sim.state)
         self._writer.append_frame(
@@ -152,8 +156,11 @@ class Simulation:
         checks.validate_physics(config)
         self.config = config
         run = config.run
-        self.backend = get_backend(backend or run.backend, physics=config.physics, skin=run.skin,
+        # the backend gets the walls and the dynamics with the physics, and refuses what it
+        # cannot run with one InputError line
+        self.backend = get_backend(backend or run.backend, physics=config.engine_physics(), skin=run.skin,
                                    threads=run.threads)
+        self._exits = config.walls.kind == "channel" and config.walls.length is not None
         self.rng = np.random.default_rng(run.seed)
         self.step = 0
         self.t0 = 0.0  # simulated time at step 0
@@ -184,6 +191,8 @@ class Simulation:
         else:
             if colony is None:
                 colony = self._seed_colony()
+            checks.check_walls_clear(colony.x, colony.u, colony.length, config,
+                                     "seed" if config.seed.kind != "file" else f"seed.file {config.seed.file}")
             self._load(colony)
             ids = colony.id
             self.next_id = int(ids.max()) + 1 if colony.n else 0
@@ -232,9 +241,21 @@ class Simulation:
             if col.dim != 2:
                 raise InputError(f"seed.file: {seed.file} holds a {col.dim}D colony; the engine is 2D")
             return col
+        walls = self.config.walls
+        table = wall_table(walls)
+
+        def clear(x, theta):  # the seeds fit inside the walls (always, without walls)
+            if walls.kind == "none":
+                return True
+            u = np.column_stack([np.cos(theta), np.sin(theta)])
+            return bool(np.all(wall_overlaps(x, u, np.full(len(x), seed.length), table, d) <= 0.0))
+
         if seed.kind == "one":
-            theta = self.rng.uniform(0, 2 * np.pi, 1)
             x = np.zeros((1, 2))
+            for _ in range(10_000):
+                theta = self.rng.uniform(0, 2 * np.pi, 1)
+                if clear(x, theta):
+                    break
         else:
             half = 0.5 * (seed.length - d)
             for _ in range(10_000):
@@ -244,10 +265,12 @@ class Simulation:
                 x = 0.5 * r * np.array([[math.cos(phi), math.sin(phi)], [-math.cos(phi), -math.sin(phi)]])
                 gap = segment_distance_2d(x[0, 0], x[0, 1], math.cos(theta[0]), math.sin(theta[0]), half,
                                           x[1, 0], x[1, 1], math.cos(theta[1]), math.sin(theta[1]), half)
-                if gap >= d:
+                if gap >= d and clear(x, theta):
                     break
-            else:  # pragma: no cover - only for absurd seed settings
-                raise InputError("seed: could not place two non-overlapping seed cells; widen separation_max")
+            else:
+                if walls.kind == "none":  # pragma: no cover - only for absurd seed settings
+                    raise InputError("seed: could not place two non-overlapping seed cells; widen separation_max")
+        # seeds that cannot be placed inside the walls fail the wall check of the caller
         k = len(theta)
         return Colony(x=x, u=np.column_stack([np.cos(theta), np.sin(theta)]), length=np.full(k, seed.length),
                       id=np.arange(k), parent=np.full(k, -1), l_split=self._draw_split(k),
@@ -319,10 +342,22 @@ class Simulation:
                       t=self.t, step=self.step, diameter=self.config.physics.diameter)
 
     # ------------------------------------------------------------------ stepping
+    @property
+    def _overdamped(self) -> bool:
+        return self.config.physics.dynamics == "overdamped"
+
+    def _stability(self, h: float) -> float:
+        """h omega_max (inertial, velocity Verlet: stable below 2) or h lambda_max (overdamped,
+        forward Euler: monotone below 1, stable below 2) for a sub-step of length h."""
+        if self._rate2 < 0:
+            return math.inf
+        return h * (self._rate2 if self._overdamped else math.sqrt(self._rate2))
+
     def _substeps(self) -> int:
         sub = self.config.run.substeps
         if sub == "auto":
-            need = self.dt * math.sqrt(self._rate2) / STABILITY_TARGET if self._rate2 >= 0 else math.inf
+            target = checks.OVERDAMPED_TARGET if self._overdamped else STABILITY_TARGET
+            need = self._stability(self.dt) / target
             if not need <= checks.MAX_SUBSTEPS:
                 p = self.config.physics
                 shown = f"{need:.3g}" if math.isfinite(need) else "an unbounded number of"
@@ -356,10 +391,11 @@ class Simulation:
             if not rep.finite or rep.max_overlap > run.max_overlap:
                 self._blow_up(rep)
             self._rate2 = rep.max_rate2
-        if h * math.sqrt(self._rate2) > 2.0 and not self._warned_unstable:
-            # beyond the velocity-Verlet limit; "auto" catches up on the next step
-            log.warning("step %d (N = %d): dt * omega_max = %.2g per sub-step exceeds the velocity-Verlet "
-                        "stability limit 2%s", self.step, self.n, h * math.sqrt(self._rate2),
+        if self._stability(h) > 2.0 and not self._warned_unstable:
+            # beyond the velocity-Verlet (forward-Euler) limit; "auto" catches up on the next step
+            log.warning("step %d (N = %d): dt * %s = %.2g per sub-step exceeds the %s stability limit 2%s",
+                        self.step, self.n, "lambda_max" if self._overdamped else "omega_max", self._stability(h),
+                        "forward-Euler" if self._overdamped else "velocity-Verlet",
                         "" if run.substeps == "auto" else "; consider run.substeps = 'auto' or a smaller run.dt")
             self._warned_unstable = True
         following = self.step + 1
@@ -368,6 +404,8 @@ class Simulation:
         self.step += 1
         n_before = self.n
         events = self._divide()
+        if self._exits:
+            events = (events, self._remove_exits())
         if self.step % SORT_EVERY == 0 or (SORT_GROWTH and self.n >= SORT_MIN_CELLS
                                             and _sort_bucket(self.n) > _sort_bucket(n_before)):
             self.backend.rebuild(self.state, sort=True)
@@ -394,6 +432,14 @@ class Simulation:
             f"{self.config.physics.stiffness:g} (or a parameter drives the rods too hard); {remedy}. "
             f"No frame was written for this state.")
 
+    def _remove_exits(self):
+        """Remove the cells whose centre left the channel through an open end in this step;
+        returns their ids (or None), recorded with exit time t (docs/model.md, "Walls and channels")."""
+        leaving = self.backend.leaving(self.state)
+        if leaving.size == 0:
+            return None
+        return self.backend.remove(self.state, leaving)
+
     def _divide(self):
         mothers = self.backend.dividing(self.state)
         k = mothers.size
@@ -408,6 +454,15 @@ class Simulation:
         return new_ids, np.repeat(mother_ids, 2), mother_ids
 
     def _emit(self, events, writers) -> None:
+        if self._exits:
+            events, exits = events
+            if exits is not None:
+                for w in writers:
+                    add = getattr(w, "add_exits", None)
+                    if add is None:
+                        raise InputError(f"writer {type(w).__name__}: has no add_exits(ids, time) for the cells "
+                                         "that leave the channel")
+                    add(exits, np.full(exits.size, self.t))
         if events is None:
             return
         new_ids, parents, mother_ids = events

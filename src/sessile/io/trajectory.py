@@ -40,7 +40,9 @@ __all__ = ["TrajectoryWriter", "Trajectory", "write_colony", "read_colony", "FOR
 log = logging.getLogger(__name__)
 
 FORMAT_NAME = "sessile-trajectory"
-FORMAT_VERSION = 1
+#: 2 added the exits table (``/exits/id``, ``/exits/exit_time``) and ``/frames/exit_rows``;
+#: version 1 files (no exits) are still read, and resumed as version 2.
+FORMAT_VERSION = 2
 
 # (name, dtype, trailing shape as a function of dim)
 _CELL_FIELDS = (
@@ -50,9 +52,15 @@ _CELL_FIELDS = (
     ("birth_time", "f8", lambda d: ()),
 )
 _FRAME_FIELDS = (("t", "f8"), ("step", "i8"), ("cell_offset", "i8"), ("n", "i8"), ("lineage_rows", "i8"),
-                 ("division_rows", "i8"), ("state_offset", "i8"), ("state_size", "i8"))
+                 ("division_rows", "i8"), ("state_offset", "i8"), ("state_size", "i8"), ("exit_rows", "i8"))
 _TABLES = {"lineage": (("id", "i8"), ("parent", "i8"), ("birth_time", "f8")),
-           "divisions": (("id", "i8"), ("division_time", "f8"))}
+           "divisions": (("id", "i8"), ("division_time", "f8")),
+           "exits": (("id", "i8"), ("exit_time", "f8"))}
+#: what format version 1 lacks (a reader of a version-1 file takes them as empty)
+_V2_FRAME_FIELDS = ("exit_rows",)
+_V2_TABLES = ("exits",)
+# table -> the frame field counting its committed rows
+_TABLE_ROWS = {"lineage": "lineage_rows", "divisions": "division_rows", "exits": "exit_rows"}
 _COPY_BLOCK = 1 << 20  # rows per slice when copying a file on resume
 
 
@@ -192,7 +200,7 @@ class TrajectoryWriter:
 
     def _setup(self, config_json: str, resume: bool, attrs: dict | None) -> None:
         self._pending = {name: [] for name in _TABLES}
-        self._cursor = {"cells": 0, "lineage": 0, "divisions": 0, "state": 0}
+        self._cursor = {"cells": 0, "lineage": 0, "divisions": 0, "exits": 0, "state": 0}
         self._extra_spec: dict[str, tuple] | None = None
         self.last_frame = -1
         root_attrs = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "sessile_version": __version__,
@@ -270,12 +278,14 @@ class TrajectoryWriter:
         f, g = self._file, old._file
         last = {name: old._index[name][-1] for name, _ in _FRAME_FIELDS}
         limits = {"cells": last["cell_offset"] + last["n"], "lineage": last["lineage_rows"],
-                  "divisions": last["division_rows"], "state": last["state_offset"] + last["state_size"]}
+                  "divisions": last["division_rows"], "exits": last["exit_rows"],
+                  "state": last["state_offset"] + last["state_size"]}
         groups = {"cells": [n for n, *_ in _CELL_FIELDS], "extra": list(old.extra_spec),
-                  "lineage": [n for n, _ in _TABLES["lineage"]], "divisions": [n for n, _ in _TABLES["divisions"]],
-                  "state": ["json"]}
+                  **{t: [n for n, _ in cols] for t, cols in _TABLES.items()}, "state": ["json"]}
         for group, names in groups.items():
             stop = int(limits["cells" if group == "extra" else group])
+            if stop == 0:  # (a version-1 file has no exits group)
+                continue
             for name in names:
                 src, dst = g[f"{group}/{name}"], f[f"{group}/{name}"]
                 for start in range(0, stop, _COPY_BLOCK):
@@ -299,6 +309,11 @@ class TrajectoryWriter:
     def add_divisions(self, id, division_time) -> None:
         """Queue division rows: ids of cells that divided and the time [sqrt(d/g)] they did."""
         self._queue("divisions", id, division_time)
+
+    def add_exits(self, id, exit_time) -> None:
+        """Queue exit rows: ids of cells removed through a channel's open end and the time
+        [sqrt(d/g)] they left. Written with the next frame."""
+        self._queue("exits", id, exit_time)
 
     def _queue(self, table: str, *columns) -> None:
         cols = _TABLES[table]
@@ -353,10 +368,9 @@ class TrajectoryWriter:
         if self._fd is None:
             return
         f, cur = self._file, self._cursor
-        rows = {"cells": n, "lineage": sum(len(r[0]) for r in self._pending["lineage"]),
-                "divisions": sum(len(r[0]) for r in self._pending["divisions"]), "state": 1 << 16}
+        rows = {"cells": n, **{t: sum(len(r[0]) for r in self._pending[t]) for t in _TABLES}, "state": 1 << 16}
         need = RESERVE_MARGIN
-        for group in ("cells", "extra", "frames", "lineage", "divisions", "state"):
+        for group in ("cells", "extra", "frames", *_TABLES, "state"):
             if group not in f:
                 continue
             key = "cells" if group == "extra" else group
@@ -402,7 +416,7 @@ class TrajectoryWriter:
         cur["cells"] = start + colony.n
         k = self.last_frame + 1
         row = {"t": colony.t, "step": colony.step, "cell_offset": start, "n": colony.n,
-               "lineage_rows": cur["lineage"], "division_rows": cur["divisions"],
+               "lineage_rows": cur["lineage"], "division_rows": cur["divisions"], "exit_rows": cur["exits"],
                "state_offset": state_offset, "state_size": len(state_bytes)}
         for name, dtype in _FRAME_FIELDS:
             _append(f[f"frames/{name}"], k, np.array([row[name]], dtype=dtype))
@@ -500,6 +514,7 @@ class Trajectory:
         if int(self.attrs.get("format_version", -1)) > FORMAT_VERSION:
             raise InputError(f"{self.path}: format version {self.attrs['format_version']} is newer than "
                              f"this sessile reads ({FORMAT_VERSION}); upgrade sessile")
+        self.format_version = int(self.attrs.get("format_version", -1))
         self.dim = int(self.attrs["dim"])
         self.version = str(self.attrs["sessile_version"])
         self.config_json = str(self.attrs["config_json"])
@@ -510,9 +525,12 @@ class Trajectory:
             json.loads(self.config_json)
         except ValueError:
             raise self._invalid("the config_json attribute is not JSON") from None
-        required = ([f"cells/{n}" for n, *_ in _CELL_FIELDS] + [f"frames/{n}" for n, _ in _FRAME_FIELDS]
+        old = self.format_version < 2
+        self._frame_fields = [(n, t) for n, t in _FRAME_FIELDS if not (old and n in _V2_FRAME_FIELDS)]
+        self._tables = {t: cols for t, cols in _TABLES.items() if not (old and t in _V2_TABLES)}
+        required = ([f"cells/{n}" for n, *_ in _CELL_FIELDS] + [f"frames/{n}" for n, _ in self._frame_fields]
                     + ["frames/committed", "state/json", "extra"]
-                    + [f"{t}/{n}" for t, cols in _TABLES.items() for n, _ in cols])
+                    + [f"{t}/{n}" for t, cols in self._tables.items() for n, _ in cols])
         missing = [name for name in required if name not in f]
         if missing:
             raise self._invalid(f"missing {missing[0]}")
@@ -542,13 +560,16 @@ class Trajectory:
         """Re-read the frame index (to see frames committed since opening, while a run goes on)."""
         f = self._file
         if f.swmr_mode:
-            for ds in (f["frames/committed"], *(f[f"frames/{n}"] for n, _ in _FRAME_FIELDS)):
+            for ds in (f["frames/committed"], *(f[f"frames/{n}"] for n, _ in self._frame_fields)):
                 ds.refresh()
         n = int(f["frames/committed"][0])
-        self._index = {name: f[f"frames/{name}"][:n] for name, _ in _FRAME_FIELDS}
+        self._index = {name: f[f"frames/{name}"][:n] for name, _ in self._frame_fields}
+        for name, dtype in _FRAME_FIELDS:  # a version-1 file: no rows of the later tables
+            if name not in self._index:
+                self._index[name] = np.zeros(n, dtype=dtype)
         if any(len(v) != n for v in self._index.values()):
             raise self._invalid(f"corrupt frame index: {n} frames committed, fewer indexed")
-        for name in ("n", "cell_offset", "lineage_rows", "division_rows", "state_offset", "state_size"):
+        for name in ("n", "cell_offset", "lineage_rows", "division_rows", "exit_rows", "state_offset", "state_size"):
             if n and np.any(self._index[name] < 0):
                 k = int(np.flatnonzero(self._index[name] < 0)[0])
                 raise self._invalid(f"frame {k} has {name} = {int(self._index[name][k])}")
@@ -651,7 +672,9 @@ class Trajectory:
 
     def lineage(self):
         """pandas DataFrame of all cells born up to the last frame: id, parent, birth_time,
-        division_time (NaN for cells that have not divided)."""
+        division_time (NaN for cells that have not divided) and exit_time (the time a cell
+        left a channel through an open end; NaN while it is present, and for every cell of a
+        version-1 file, which records no exits)."""
         import pandas as pd
 
         try:
@@ -667,6 +690,12 @@ class Trajectory:
         div = pd.Series(f["divisions/division_time"][:n_div], index=f["divisions/id"][:n_div])
         div = div[~div.index.duplicated(keep="last")]
         table["division_time"] = table["id"].map(div).astype(np.float64)
+        n_exit = int(self._index["exit_rows"][-1]) if self.n_frames else 0
+        if n_exit:
+            ex = pd.Series(f["exits/exit_time"][:n_exit], index=f["exits/id"][:n_exit])
+            table["exit_time"] = table["id"].map(ex[~ex.index.duplicated(keep="last")]).astype(np.float64)
+        else:
+            table["exit_time"] = np.nan
         return table
 
     def close(self) -> None:

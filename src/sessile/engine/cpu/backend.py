@@ -2,12 +2,15 @@
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 
 import numba
 import numpy as np
 
+from ...errors import InputError
+from ...physics import overdamped, walls as wall_physics
 from ..backend import StepReport
 from ..state import EngineState
 from . import division, kernels, neighbours
@@ -40,10 +43,21 @@ _SNAPSHOT = {
 }
 
 
-def _kernels(n: int):
-    if n >= PARALLEL_MIN_CELLS:
-        return kernels.drift, kernels.forces, neighbours.build_neighbours
-    return kernels.drift_serial, kernels.forces_serial, neighbours.build_neighbours_serial
+def _kernels(n: int, mode: str = "plain"):
+    """(drift, forces, build) for N = n rods: ``mode`` "plain" (inertial, no walls), "walls"
+    (inertial with walls) or "overdamped"; serial twins below PARALLEL_MIN_CELLS."""
+    parallel = n >= PARALLEL_MIN_CELLS
+    build = neighbours.build_neighbours if parallel else neighbours.build_neighbours_serial
+    if mode == "overdamped":
+        if parallel:
+            return kernels.drift_overdamped, kernels.forces_overdamped, build
+        return kernels.drift_overdamped_serial, kernels.forces_overdamped_serial, build
+    if mode == "walls":
+        return (kernels.drift, kernels.forces_walls, build) if parallel else \
+            (kernels.drift_serial, kernels.forces_walls_serial, build)
+    if parallel:
+        return kernels.drift, kernels.forces, build
+    return kernels.drift_serial, kernels.forces_serial, build
 
 
 _warm_lock = threading.Lock()
@@ -86,11 +100,23 @@ def warm_up() -> float:
             r.inertia[:4] = 1.0
             s.lineage.l_split[:4] = 4.0
             body, law, drag = backend.body, backend.law, backend.drag
-            for drift, forces, build in (_kernels(0), _kernels(PARALLEL_MIN_CELLS)):
+            walls = (np.array([[0.0, 0.0, -3.0, 0.0, 1.0, 0.0]]), law)
+            overdamped_body = (body[0], body[1], 1.0)
+            friction = np.zeros((2, s.capacity))
+            for size in (0, PARALLEL_MIN_CELLS):
+                drift, forces, build = _kernels(size)
                 build(s.n, r, body[0], backend.skin, s.nlist.arrays)
                 forces(s.n, backend.nchunks, r, s.nlist.arrays, law, drag, backend._scratch(s), 1e-4)
                 drift(s.n, backend.nchunks, 1e-4, 1.0, r, body, s.nlist.ref_ends, s.nlist.moves,
                       (0.0, 0.0, 1.0))
+                _kernels(size, "walls")[1](s.n, backend.nchunks, r, s.nlist.arrays, law, walls, drag,
+                                           backend._scratch(s), 1e-4)
+                drift, forces, _ = _kernels(size, "overdamped")
+                forces(s.n, backend.nchunks, r, s.nlist.arrays, law, walls, 1.0, backend._scratch(s), friction)
+                drift(s.n, backend.nchunks, 1e-6, 1.0, r, overdamped_body, s.nlist.arrays, s.nlist.moves,
+                      (0.0, 0.0, 1.0))
+            division.leaving(s.n, r.pos, 1e300)
+            backend.remove(s, np.array([3], dtype=np.int64))
             backend.rebuild(s)
             backend._refresh(s, 1.0, np.array([0], dtype=np.int64))
             backend.divide(s, backend.dividing(s), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64), 0.0)
@@ -117,6 +143,13 @@ class CPUBackend:
     but not the results; an explicit count always runs that many threads. The backend
     holds only configuration; everything that changes lives in the
     :class:`~sessile.engine.state.EngineState`.
+
+    ``physics`` carries the physics parameters (:class:`~sessile.config.PhysicsConfig`'s
+    fields, ``dynamics`` included: "inertial" or "overdamped") and, optionally, ``walls``
+    (a :class:`~sessile.config.WallsConfig`; see
+    :func:`sessile.config.engine_physics`). The walls become the primitive table of
+    :func:`sessile.physics.walls.wall_table`; a channel with a ``length`` also gives the
+    exit bound |x| > length/2 of :meth:`leaving`.
     """
 
     name = "cpu"
@@ -134,6 +167,29 @@ class CPUBackend:
         self.law = (float(physics.diameter), float(physics.stiffness), float(physics.damping_normal),
                     float(physics.damping_tangential), float(physics.friction_cell))
         self.drag = float(physics.drag)
+        self.dynamics = getattr(physics, "dynamics", "inertial")
+        if self.dynamics not in ("inertial", "overdamped"):
+            raise InputError(f"physics.dynamics: unknown dynamics {self.dynamics!r} (choose inertial or overdamped)")
+        walls = getattr(physics, "walls", None)
+        self.wall_table = np.ascontiguousarray(wall_physics.wall_table(walls), dtype=np.float64)
+        friction_wall = float(getattr(physics, "friction_wall", 0.0))
+        self.wall_law = self.law[:4] + (friction_wall,)
+        length = getattr(walls, "length", None) if walls is not None and walls.kind == "channel" else None
+        #: cells whose centre has |x| beyond this leave the channel [d] (inf: no exits)
+        self.exit_bound = 0.5 * float(length) if length is not None else math.inf
+        if self.dynamics == "overdamped":
+            zeta = getattr(physics, "friction_length", None)
+            if zeta is None:
+                zeta = overdamped.default_friction_per_length(self.drag, self.body[1], self.body[0])
+            #: friction per unit length zeta [rho d^2 sqrt(g/d)] (docs/model.md, "Overdamped dynamics")
+            self.zeta = float(zeta)
+            # velocities are not state: the contact damping terms are dropped
+            self.law = self.law[:2] + (0.0, 0.0) + self.law[4:]
+            self.wall_law = self.law[:4] + (friction_wall,)
+            self.mode = "overdamped"
+        else:
+            self.zeta = None
+            self.mode = "walls" if self.wall_table.shape[0] else "plain"
 
     # ------------------------------------------------------------------ state
     def allocate(self, capacity: int = 64) -> EngineState:
@@ -251,19 +307,46 @@ class CPUBackend:
             state.extra["force_buffer"] = buf
         return buf
 
+    def _friction_scratch(self, state: EngineState) -> np.ndarray:
+        buf = state.extra.get("friction_buffer")
+        if buf is None or buf.shape[1] < state.capacity:
+            buf = np.zeros((2, state.capacity))
+            state.extra["friction_buffer"] = buf
+        return buf
+
+    def _forces(self, state: EngineState, dt: float) -> tuple[float, float]:
+        s = state
+        forces = _kernels(s.n, self.mode)[1]
+        if self.mode == "plain":
+            return forces(s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, self.drag, self._scratch(s), dt)
+        walls = (self.wall_table, self.wall_law)
+        if self.mode == "walls":
+            return forces(s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, walls, self.drag, self._scratch(s),
+                          dt)
+        return forces(s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, walls, self.zeta, self._scratch(s),
+                      self._friction_scratch(s))
+
     def step(self, state: EngineState, dt: float, growth: float) -> StepReport:
-        """One velocity-Verlet step of length dt [sqrt(d/g)], lengths l -> growth * l."""
+        """One step of length dt [sqrt(d/g)], lengths l -> growth * l: velocity Verlet
+        (inertial), or forward Euler of the positions with v = F/zeta_t, omega = T/zeta_r
+        (overdamped; ``max_rate2`` then holds the bound on the relaxation *rate*, see
+        :func:`sessile.engine.cpu.kernels.forces_overdamped`)."""
         s = state
         n = s.n
         nl = s.nlist
-        drift, forces, _ = _kernels(n)
+        drift = _kernels(n, self.mode)[0]
         if n >= PARALLEL_MIN_CELLS:
             self.governor.tick()
         timings = s.extra.get("timings")  # {"drift", "list", "forces", "division"} [s], when profiling
         if timings is not None:
             t0 = time.perf_counter()
-        max_move, lam, finite = drift(n, self.nchunks, dt, growth, s.rods, self.body, nl.ref_ends, nl.moves,
-                                      (nl.centre[0], nl.centre[1], nl.lam_floor))
+        reference = (nl.centre[0], nl.centre[1], nl.lam_floor)
+        if self.mode == "overdamped":
+            max_move, lam, finite = drift(n, self.nchunks, dt, growth, s.rods, self.body + (self.zeta,), nl.arrays,
+                                          nl.moves, reference)
+        else:
+            max_move, lam, finite = drift(n, self.nchunks, dt, growth, s.rods, self.body, nl.ref_ends, nl.moves,
+                                          reference)
         if timings is not None:
             t1 = time.perf_counter()
             timings["drift"] += t1 - t0
@@ -275,18 +358,33 @@ class CPUBackend:
         if timings is not None:
             t2 = time.perf_counter()
             timings["list"] += t2 - t1
-        max_overlap, max_rate2 = forces(n, self.nchunks, s.rods, nl.arrays, self.law, self.drag,
-                                        self._scratch(s), dt)
+        max_overlap, max_rate2 = self._forces(s, dt)
         if timings is not None:
             timings["forces"] += time.perf_counter() - t2
         return StepReport(max_overlap=max_overlap, max_rate2=max_rate2, finite=finite, rebuilt=rebuilt)
 
     def compute_forces(self, state: EngineState) -> tuple[float, float]:
         """Evaluate forces and torques for the current state (no integration); returns
-        (max_overlap [d], max_rate2 [g/d])."""
+        (max_overlap [d], max_rate2 [g/d]; overdamped: the rate bound [sqrt(g/d)])."""
+        return self._forces(state, 0.0)
+
+    # ------------------------------------------------------------------ exits
+    def leaving(self, state: EngineState) -> np.ndarray:
+        """Slots (ascending, int64) of the rods whose centre has left the channel through an
+        open end, |x| > length/2 (none without a channel length)."""
+        return division.leaving(state.n, state.rods.pos, self.exit_bound)
+
+    def remove(self, state: EngineState, slots: np.ndarray) -> np.ndarray:
+        """Remove the rods in ``slots`` (ascending), keeping the order of the others (slots
+        are compacted), and rebuild the Verlet list without re-sorting; returns their ids."""
         s = state
-        return _kernels(s.n)[1](s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, self.drag,
-                                self._scratch(s), 0.0)
+        slots = np.asarray(slots, dtype=np.int64)
+        ids = s.lineage.ids[slots].copy()
+        if slots.size == 0:
+            return ids
+        s.n = division.remove(s.n, slots, s.rods, s.lineage)
+        self.rebuild(s, sort=False)
+        return ids
 
     # ------------------------------------------------------------------ division
     def dividing(self, state: EngineState) -> np.ndarray:

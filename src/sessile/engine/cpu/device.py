@@ -9,10 +9,12 @@ from __future__ import annotations
 import numba
 
 from ...jit import compile_functions
-from ...physics import bodies, contact, geometry
+from ...physics import bodies, contact, geometry, overdamped, walls
 
 _compiled = compile_functions(
-    [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_force_2d, bodies.mass, bodies.inertia_perp],
+    [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_force_2d, bodies.mass, bodies.inertia_perp,
+     walls.sphere_wall_force_2d, walls._sphere_depth, walls.rod_wall_force_2d, overdamped.friction_translational,
+     overdamped.friction_rotational],
     numba.njit(inline="always", cache=True),
 )
 
@@ -21,3 +23,6 @@ segment_parameters = _compiled["segment_parameters"]
 pair_force_2d = _compiled["pair_force_2d"]
 mass = _compiled["mass"]
 inertia_perp = _compiled["inertia_perp"]
+rod_wall_force_2d = _compiled["rod_wall_force_2d"]
+friction_translational = _compiled["friction_translational"]
+friction_rotational = _compiled["friction_rotational"]

@@ -14,7 +14,7 @@ from numba import njit
 from .device import inertia_perp, mass
 from .neighbours import _sort_row
 
-__all__ = ["dividing", "divide"]
+__all__ = ["dividing", "divide", "leaving", "remove"]
 
 
 @njit(cache=True)
@@ -142,3 +142,48 @@ def divide(n, mothers, draws, t, body, rods, lineage, lists):
     return n + k, list_ok
 
 
+
+
+@njit(cache=True)
+def leaving(n, pos, bound):
+    """Slots (ascending, int64) of the live rods whose centre has |x| > ``bound`` [d]: those
+    that left a channel along x through one of its open ends."""
+    count = 0
+    for i in range(n):
+        if abs(pos[i, 0]) > bound:
+            count += 1
+    out = np.empty(count, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        if abs(pos[i, 0]) > bound:
+            out[k] = i
+            k += 1
+    return out
+
+
+@njit(cache=True)
+def remove(n, slots, rods, lineage):
+    """Remove the rods in ``slots`` (ascending, distinct): every later slot moves down over
+    the gaps, so the survivors keep their relative order (and the forces, summed in slot
+    order, stay reproducible). Returns the new count; the Verlet list must be rebuilt.
+    ``rods`` and ``lineage``: :class:`~sessile.engine.state.Rods` and
+    :class:`~sessile.engine.state.Lineage`."""
+    k = slots.shape[0]
+    if k == 0:
+        return n
+    write = slots[0]
+    q = 0
+    for read in range(slots[0], n):
+        if q < k and slots[q] == read:
+            q += 1
+            continue
+        for arr in (rods.pos, rods.axis, rods.vel, rods.force):
+            arr[write, 0] = arr[read, 0]
+            arr[write, 1] = arr[read, 1]
+        for arr in (rods.theta, rods.length, rods.half, rods.omega, rods.torque, rods.mass, rods.inertia,
+                    lineage.l_split, lineage.birth_time):
+            arr[write] = arr[read]
+        lineage.ids[write] = lineage.ids[read]
+        lineage.parent[write] = lineage.parent[read]
+        write += 1
+    return n - k

@@ -22,10 +22,12 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .device import inertia_perp, mass, pair_force_2d
+from .device import (friction_rotational, friction_translational, inertia_perp, mass, pair_force_2d,
+                     rod_wall_force_2d)
 from .twins import serial_twin
 
-__all__ = ["drift", "forces", "drift_serial", "forces_serial"]
+__all__ = ["drift", "forces", "forces_walls", "drift_overdamped", "forces_overdamped", "drift_serial",
+           "forces_serial", "forces_walls_serial", "drift_overdamped_serial", "forces_overdamped_serial"]
 
 
 @njit(inline="always", cache=True)
@@ -48,33 +50,87 @@ def drift(n, nchunks, dt, growth, rods, body, ref_ends, moves, reference):
     its dilation centre and floor. Returns ``(max_move, lam, finite)``.
     """
     cx, cy, lam_floor = reference
-    return _drift_parallel(n, nchunks, dt, growth, rods.pos, rods.theta, rods.axis, rods.vel, rods.omega,
-                           rods.force, rods.torque, rods.mass, rods.inertia, rods.length, rods.half, ref_ends,
-                           body, (cx, cy), lam_floor, moves)
+    sum_now, sum_ref, finite = _drift_parallel(n, nchunks, dt, growth, rods.pos, rods.theta, rods.axis, rods.vel,
+                                               rods.omega, rods.force, rods.torque, rods.mass, rods.inertia,
+                                               rods.length, rods.half, ref_ends, body, (cx, cy))
+    largest, lam = _skin_moves(n, nchunks, sum_now, sum_ref, lam_floor, rods.pos, rods.axis, rods.half, ref_ends,
+                               (cx, cy), moves)
+    return largest, lam, finite
+
+
+@njit(cache=True)
+def drift_overdamped(n, nchunks, dt, growth, rods, body, lists, moves, reference):
+    """One overdamped (forward Euler) step of the positions, then growth: v = F/zeta_t(l),
+    omega = T/zeta_r(l) with the forces of the last evaluation (docs/model.md, "Overdamped
+    dynamics"); see :func:`_drift_overdamped_parallel`.
+
+    ``body = (diameter, density, zeta)``, zeta the friction per unit length [rho d^2
+    sqrt(g/d)]; ``lists`` the :class:`~sessile.engine.state.ListArrays` (its ref_ends);
+    the rest as in :func:`drift`. Returns ``(max_move, lam, finite)``.
+    """
+    cx, cy, lam_floor = reference
+    sum_now, sum_ref, finite = _drift_overdamped_parallel(n, nchunks, dt, growth, rods.pos, rods.theta, rods.axis,
+                                                          rods.vel, rods.omega, rods.force, rods.torque, rods.mass,
+                                                          rods.inertia, rods.length, rods.half, lists.ref_ends, body,
+                                                          (cx, cy))
+    largest, lam = _skin_moves(n, nchunks, sum_now, sum_ref, lam_floor, rods.pos, rods.axis, rods.half,
+                               lists.ref_ends, (cx, cy), moves)
+    return largest, lam, finite
+
+
+@njit(inline="always", cache=True)
+def _move_rod(i, vx, vy, w, dt, growth, pos, theta, axis, vel, omega, length, half, mass_, inertia, diameter,
+              density):
+    """Set rod i's velocities to (vx, vy, w), move it by dt, rotate its axis by dt w and grow
+    it, l *= growth (mass, inertia and half-length follow l). Returns (x, y, theta)."""
+    vel[i, 0] = vx
+    vel[i, 1] = vy
+    omega[i] = w
+    x = pos[i, 0] + dt * vx
+    y = pos[i, 1] + dt * vy
+    turn = dt * w
+    th = theta[i] + turn
+    pos[i, 0] = x
+    pos[i, 1] = y
+    theta[i] = th
+    # rotate the axis by the small angle `turn` instead of evaluating cos and
+    # sin of theta (half the cost of this kernel): Taylor series to 1e-18 for
+    # |turn| <= 0.02, exact beyond; one Newton step keeps |u| = 1
+    t2 = turn * turn
+    if t2 <= 4e-4:
+        cos_t = 1.0 - 0.5 * t2 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0))
+        sin_t = turn * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0)))
+    else:
+        cos_t = math.cos(turn)
+        sin_t = math.sin(turn)
+    ux = axis[i, 0] * cos_t - axis[i, 1] * sin_t
+    uy = axis[i, 0] * sin_t + axis[i, 1] * cos_t
+    fix = 1.5 - 0.5 * (ux * ux + uy * uy)
+    axis[i, 0] = ux * fix
+    axis[i, 1] = uy * fix
+    ll = length[i] * growth
+    length[i] = ll
+    half[i] = 0.5 * (ll - diameter)
+    mass_[i] = mass(ll, diameter, density)
+    inertia[i] = inertia_perp(ll, diameter, density)
+    return x, y, th
 
 
 @njit(parallel=True, cache=True)
 def _drift_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, mass_, inertia, length, half,
-          ref_ends, body, centre, lam_floor, moves):
+          ref_ends, body, centre):
     """First half of a velocity-Verlet step, then growth (eq 3.11).
 
     v += dt/2 F/m, omega += dt/2 T/I, x += dt v, theta += dt omega (the axis u is
     rotated by dt omega), l *= growth, and mass, inertia and half-length follow l.
     ``body = (diameter, density)``.
 
-    Returns ``(max_move, lam, finite)`` and fills ``moves`` (cap,): ``moves[i]`` is
-    the largest distance of rod i's axis end from its reference segment dilated
-    by lam about ``centre``; it is exact, because the distance to a segment is
-    convex along a segment. lam is the measured expansion since the last full
-    build (rms distance of the centres from ``centre``, now over then), but at
-    least ``lam_floor`` >= 1 (raised by row refreshes, see
-    :func:`sessile.engine.cpu.neighbours.refresh_rows`). Any common lam >= the
-    floor is valid for the Verlet criterion, since a dilation only moves rods
-    apart; a growing colony expands almost affinely, so measuring motion against
-    the dilated reference spares most rebuilds. ``finite`` says whether all
-    positions are finite.
+    Returns ``(sum_now, sum_ref, finite)`` for :func:`_skin_moves`: the sums over the rods
+    of the squared distance of the centres from ``centre`` now and of the reference
+    midpoints, and whether all positions are finite.
     """
-    diameter, density = body
+    diameter = body[0]
+    density = body[1]
     cx, cy = centre
     sums = np.zeros((nchunks, 3))
     for c in prange(nchunks):
@@ -85,36 +141,8 @@ def _drift_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force,
             vx = vel[i, 0] + 0.5 * dt * force[i, 0] / mass_[i]
             vy = vel[i, 1] + 0.5 * dt * force[i, 1] / mass_[i]
             w = omega[i] + 0.5 * dt * torque[i] / inertia[i]
-            vel[i, 0] = vx
-            vel[i, 1] = vy
-            omega[i] = w
-            x = pos[i, 0] + dt * vx
-            y = pos[i, 1] + dt * vy
-            turn = dt * w
-            th = theta[i] + turn
-            pos[i, 0] = x
-            pos[i, 1] = y
-            theta[i] = th
-            # rotate the axis by the small angle `turn` instead of evaluating cos and
-            # sin of theta (half the cost of this kernel): Taylor series to 1e-18 for
-            # |turn| <= 0.02, exact beyond; one Newton step keeps |u| = 1
-            t2 = turn * turn
-            if t2 <= 4e-4:
-                cos_t = 1.0 - 0.5 * t2 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0))
-                sin_t = turn * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0)))
-            else:
-                cos_t = math.cos(turn)
-                sin_t = math.sin(turn)
-            ux = axis[i, 0] * cos_t - axis[i, 1] * sin_t
-            uy = axis[i, 0] * sin_t + axis[i, 1] * cos_t
-            fix = 1.5 - 0.5 * (ux * ux + uy * uy)
-            axis[i, 0] = ux * fix
-            axis[i, 1] = uy * fix
-            ll = length[i] * growth
-            length[i] = ll
-            half[i] = 0.5 * (ll - diameter)
-            mass_[i] = mass(ll, diameter, density)
-            inertia[i] = inertia_perp(ll, diameter, density)
+            x, y, th = _move_rod(i, vx, vy, w, dt, growth, pos, theta, axis, vel, omega, length, half, mass_,
+                                 inertia, diameter, density)
             r2_now += (x - cx) ** 2 + (y - cy) ** 2
             r2_ref += (0.5 * (ref_ends[i, 0] + ref_ends[i, 2]) - cx) ** 2 + \
                 (0.5 * (ref_ends[i, 1] + ref_ends[i, 3]) - cy) ** 2
@@ -131,6 +159,65 @@ def _drift_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force,
         sum_ref += sums[c, 1]
         if sums[c, 2] > 0.0:
             finite = False
+    return sum_now, sum_ref, finite
+
+
+@njit(parallel=True, cache=True)
+def _drift_overdamped_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, mass_, inertia,
+                               length, half, ref_ends, body, centre):
+    """Overdamped step: v = F / zeta_t(l), omega = T / zeta_r(l) (zeta_t = zeta l,
+    zeta_r = zeta l^3 / 12, :mod:`sessile.physics.overdamped`) with the forces and the
+    length of the last evaluation, then x += dt v, theta += dt omega and growth as in
+    :func:`_drift_parallel`. ``body = (diameter, density, zeta)``. Returns what
+    :func:`_drift_parallel` returns."""
+    diameter = body[0]
+    density = body[1]
+    zeta = body[2]
+    cx, cy = centre
+    sums = np.zeros((nchunks, 3))
+    for c in prange(nchunks):
+        r2_now = 0.0
+        r2_ref = 0.0
+        bad = 0.0
+        for i in range(c * n // nchunks, (c + 1) * n // nchunks):
+            zt = friction_translational(length[i], zeta)
+            zr = friction_rotational(length[i], zeta)
+            x, y, th = _move_rod(i, force[i, 0] / zt, force[i, 1] / zt, torque[i] / zr, dt, growth, pos, theta,
+                                 axis, vel, omega, length, half, mass_, inertia, diameter, density)
+            r2_now += (x - cx) ** 2 + (y - cy) ** 2
+            r2_ref += (0.5 * (ref_ends[i, 0] + ref_ends[i, 2]) - cx) ** 2 + \
+                (0.5 * (ref_ends[i, 1] + ref_ends[i, 3]) - cy) ** 2
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+                bad = 1.0
+        sums[c, 0] = r2_now
+        sums[c, 1] = r2_ref
+        sums[c, 2] = bad
+    sum_now = 0.0
+    sum_ref = 0.0
+    finite = True
+    for c in range(nchunks):
+        sum_now += sums[c, 0]
+        sum_ref += sums[c, 1]
+        if sums[c, 2] > 0.0:
+            finite = False
+    return sum_now, sum_ref, finite
+
+
+@njit(parallel=True, cache=True)
+def _skin_moves(n, nchunks, sum_now, sum_ref, lam_floor, pos, axis, half, ref_ends, centre, moves):
+    """The skin test after a drift: returns ``(max_move, lam)`` and fills ``moves`` (cap,).
+
+    ``moves[i]`` is the largest distance of rod i's axis end from its reference segment
+    dilated by lam about ``centre``; it is exact, because the distance to a segment is
+    convex along a segment. lam is the measured expansion since the last full
+    build (rms distance of the centres from ``centre``, now over then: ``sum_now`` and
+    ``sum_ref`` from the drift), but at least ``lam_floor`` >= 1 (raised by row
+    refreshes, see :func:`sessile.engine.cpu.neighbours.refresh_rows`). Any common lam >=
+    the floor is valid for the Verlet criterion, since a dilation only moves rods
+    apart; a growing colony expands almost affinely, so measuring motion against
+    the dilated reference spares most rebuilds.
+    """
+    cx, cy = centre
     lam = lam_floor
     if sum_ref > 0.0 and sum_now > sum_ref * lam_floor * lam_floor:
         lam = math.sqrt(sum_now / sum_ref)
@@ -154,7 +241,7 @@ def _drift_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force,
             moves[i] = move
             largest = max(largest, move)
         largest_move[c] = largest
-    return largest_move.max(), lam, finite
+    return largest_move.max(), lam
 
 
 @njit(cache=True)
@@ -164,21 +251,61 @@ def forces(n, nchunks, rods, lists, law, drag, buffer, dt):
     ``rods``: :class:`~sessile.engine.state.Rods`; ``lists``:
     :class:`~sessile.engine.state.ListArrays`; ``law = (diameter, stiffness,
     damping_normal, damping_tangential, friction)``; ``drag`` beta [sqrt(g/d)];
-    ``buffer`` (nchunks, cap, 3) scratch; ``dt = 0`` only evaluates. Returns
-    ``(max_overlap, max_rate2)``.
+    ``buffer`` (nchunks, cap, 3) scratch; ``dt = 0`` only evaluates. No walls (see
+    :func:`forces_walls`). Returns ``(max_overlap, max_rate2)``.
     """
     return _forces_parallel(n, nchunks, rods.pos, rods.axis, rods.half, rods.vel, rods.omega, rods.mass,
-                            rods.inertia, lists.nbr, lists.count, law, drag, buffer, rods.force, rods.torque, dt)
+                            rods.inertia, lists.nbr, lists.count, law, np.zeros((0, 6)), law, drag, buffer,
+                            rods.force, rods.torque, dt)
+
+
+@njit(cache=True)
+def forces_walls(n, nchunks, rods, lists, law, walls, drag, buffer, dt):
+    """:func:`forces` with walls: ``walls = (table, wall_law)``, the (n_walls, 6) primitive
+    table of :mod:`sessile.physics.walls` and the law with mu_cw in place of mu_cc."""
+    table, wall_law = walls
+    return _forces_parallel(n, nchunks, rods.pos, rods.axis, rods.half, rods.vel, rods.omega, rods.mass,
+                            rods.inertia, lists.nbr, lists.count, law, table, wall_law, drag, buffer,
+                            rods.force, rods.torque, dt)
+
+
+@njit(cache=True)
+def forces_overdamped(n, nchunks, rods, lists, law, walls, zeta, buffer, friction):
+    """Contact forces and torques of the overdamped model (no kick, no drag): see
+    :func:`_forces_parallel`, called with the frictions zeta_t(l) = zeta l and
+    zeta_r(l) = zeta l^3/12 in place of m and I.
+
+    ``law`` and ``walls`` as in :func:`forces_walls`, but with zero dampings (the
+    backend drops them: velocities are not state), so the masses enter nothing but the
+    rate bound; ``zeta`` the friction per unit length [rho d^2 sqrt(g/d)]; ``friction``
+    (2, cap) scratch that receives zeta_t and zeta_r of each rod.
+
+    Returns ``(max_overlap, max_rate)``: here the bound is on the largest *rate* (not its
+    square) of the linearised overlap relaxation, lambda = 1.5 k_n delta^(1/2) sum over
+    the bodies of (1/zeta_t + (h + d/2)^2/zeta_r) [sqrt(g/d)]; forward Euler is monotone
+    for dt lambda < 1 (docs/model.md, "Overdamped dynamics").
+    """
+    table, wall_law = walls
+    zt = friction[0]
+    zr = friction[1]
+    for i in range(n):
+        zt[i] = friction_translational(rods.length[i], zeta)
+        zr[i] = friction_rotational(rods.length[i], zeta)
+    return _forces_parallel(n, nchunks, rods.pos, rods.axis, rods.half, rods.vel, rods.omega, zt, zr,
+                            lists.nbr, lists.count, law, table, wall_law, 0.0, buffer, rods.force, rods.torque, 0.0)
 
 
 @njit(parallel=True, cache=True)
-def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_count, law, drag,
-           buffer, force, torque, dt):
+def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_count, law, table,
+                     wall_law, drag, buffer, force, torque, dt):
     """Contact forces and torques (eqs 2.5-2.7) plus Stokes drag, into ``force``/``torque``,
     then the second half kick of velocity Verlet, v += dt/2 F/m and omega += dt/2 T/I
     (fused here to spare a pass over the rods; ``dt = 0`` only evaluates).
 
     ``law = (diameter, stiffness, damping_normal, damping_tangential, friction)``;
+    ``table`` the (n_walls, 6) wall primitives (:mod:`sessile.physics.walls`; n_walls may
+    be 0) and ``wall_law`` the law with mu_cw: every rod is tested against every wall
+    (:func:`~sessile.physics.walls.rod_wall_force_2d`), after its pairs, in its own chunk;
     drag: F = -beta m v and T = -beta I omega (the rotational term is our choice,
     MODEL-NOTES). ``buffer`` is (nchunks, cap, 3) scratch space.
 
@@ -186,11 +313,14 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
     bound on the largest squared contact frequency omega^2 = k_eff / m_eff, with
     k_eff = 1.5 k_n delta^(1/2) the Hertz stiffness and 1/m_eff = sum over the
     two rods of 1/m + (h + d/2)^2 / I (lever arm bounded by the half-length plus
-    the cap). The driver uses the latter for automatic sub-stepping.
+    the cap). A wall contact counts the rod alone (the wall is immobile) and sums
+    1.5 k_n delta^(1/2) over the rod's spheres on that wall (a flat rod touches with two
+    in parallel). The driver uses the latter for automatic sub-stepping.
     """
     diameter = law[0]
     stiffness = law[1]
     radius = 0.5 * diameter
+    nwalls = table.shape[0]
     stats = np.zeros((nchunks, 2))
     tops = np.empty(nchunks, dtype=np.int64)
     for c in prange(nchunks):
@@ -240,6 +370,20 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
                 rate2 = 1.5 * stiffness * math.sqrt(overlap) * inv_m
                 if rate2 > max_rate2:
                     max_rate2 = rate2
+            for w in range(nwalls):
+                fx, fy, ti, overlap, stiff = rod_wall_force_2d(xi, yi, axis[i, 0], axis[i, 1], half[i], vel[i, 0],
+                                                               vel[i, 1], omega[i], mass_[i], table[w], wall_law)
+                if overlap <= 0.0:
+                    continue
+                buf[i, 0] += fx
+                buf[i, 1] += fy
+                buf[i, 2] += ti
+                if overlap > max_overlap:
+                    max_overlap = overlap
+                arm_i = half[i] + radius
+                rate2 = 1.5 * stiffness * stiff * (1.0 / mass_[i] + arm_i * arm_i / inertia[i])
+                if rate2 > max_rate2:
+                    max_rate2 = rate2
         stats[c, 0] = max_overlap
         stats[c, 1] = max_rate2
     for i in prange(n):
@@ -273,6 +417,15 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
 # taken from a tuple argument inside a prange loop (numba 0.68), so the public kernels
 # (at most 9 arguments) unpack the grouped arrays and call them.
 _drift_serial = serial_twin(_drift_parallel, "_drift_serial")
+_drift_overdamped_serial = serial_twin(_drift_overdamped_parallel, "_drift_overdamped_serial")
+_skin_moves_serial = serial_twin(_skin_moves, "_skin_moves_serial")
 _forces_serial = serial_twin(_forces_parallel, "_forces_serial")
-drift_serial = serial_twin(drift, "drift_serial", replace={"_drift_parallel": _drift_serial})
+drift_serial = serial_twin(drift, "drift_serial", replace={"_drift_parallel": _drift_serial,
+                                                          "_skin_moves": _skin_moves_serial})
+drift_overdamped_serial = serial_twin(drift_overdamped, "drift_overdamped_serial",
+                                      replace={"_drift_overdamped_parallel": _drift_overdamped_serial,
+                                               "_skin_moves": _skin_moves_serial})
 forces_serial = serial_twin(forces, "forces_serial", replace={"_forces_parallel": _forces_serial})
+forces_walls_serial = serial_twin(forces_walls, "forces_walls_serial", replace={"_forces_parallel": _forces_serial})
+forces_overdamped_serial = serial_twin(forces_overdamped, "forces_overdamped_serial",
+                                       replace={"_forces_parallel": _forces_serial})
