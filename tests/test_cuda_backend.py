@@ -210,3 +210,19 @@ def test_import_sessile_does_not_import_numba_cuda():
     p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     assert p.stdout.strip().splitlines()[-1] == "False"
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("dynamics", "overdamped", "physics.dynamics = 'overdamped': the CUDA backend runs the inertial model only"),
+    ("walls", "channel", "walls.kind = 'channel': the CUDA backend has no walls"),
+])
+def test_unsupported_model_is_refused(field, value, message):
+    from types import SimpleNamespace
+
+    from sessile.engine.cuda.backend import CUDABackend
+
+    physics = SimpleNamespace(**_physics().model_dump())
+    setattr(physics, field, SimpleNamespace(kind=value) if field == "walls" else value)
+    with pytest.raises(InputError, match="^" + message) as e:
+        CUDABackend(physics, skin=0.8)
+    assert "\n" not in str(e.value)

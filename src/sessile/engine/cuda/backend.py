@@ -119,7 +119,8 @@ class CUDABackend:
     the rods, while a refresh of a few rows would run as a handful of threads), and each
     contact pair is evaluated once per rod (a full list summed per rod, for a fixed
     summation order). The backend holds configuration only; ``threads`` is a CPU setting
-    and must be unset.
+    and must be unset. It runs the inertial model without walls and refuses anything else
+    (overdamped dynamics, walls) with one :class:`~sessile.errors.InputError` line.
     """
 
     name = "cuda"
@@ -128,6 +129,13 @@ class CUDABackend:
         if threads is not None:
             raise InputError(f"run.threads = {threads!r}: the CUDA backend runs no CPU threads; leave run.threads "
                              "unset with run.backend = 'cuda'")
+        dynamics = getattr(physics, "dynamics", "inertial")
+        if dynamics != "inertial":
+            raise InputError(f"physics.dynamics = {dynamics!r}: the CUDA backend runs the inertial model only; "
+                             "use run.backend = 'cpu'")
+        walls = getattr(getattr(physics, "walls", None), "kind", "none")
+        if walls != "none":
+            raise InputError(f"walls.kind = {walls!r}: the CUDA backend has no walls; use run.backend = 'cpu'")
         self.skin = float(skin)
         self.body = (float(physics.diameter), float(physics.density))
         self.law = (float(physics.diameter), float(physics.stiffness), float(physics.damping_normal),
