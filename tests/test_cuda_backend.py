@@ -226,3 +226,38 @@ def test_unsupported_model_is_refused(field, value, message):
     with pytest.raises(InputError, match="^" + message) as e:
         CUDABackend(physics, skin=0.8)
     assert "\n" not in str(e.value)
+
+
+def _sessile(*args, env):
+    return subprocess.run([sys.executable, "-m", "sessile", *args], env=env, capture_output=True, text=True,
+                          timeout=600)
+
+
+def test_cli_simulate_and_resume_under_the_simulator(tmp_path):
+    """``NUMBA_ENABLE_CUDASIM=1 sessile simulate --backend cuda`` runs (slowly) and resumes."""
+    out = tmp_path / "run.h5"
+    p = _sessile("simulate", "--backend", "cuda", "--steps", "30", "--frame-interval", "0.01", "-o", str(out), "-q",
+                 env=_env())
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "N = 2 cells at t = 0.03 (step 30" in p.stdout
+    p = _sessile("simulate", "--resume", str(out), "--backend", "cuda", "--steps", "20", "-q", env=_env())
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "(step 50" in p.stdout
+    from sessile.io.trajectory import Trajectory
+
+    with Trajectory(out) as traj:
+        assert len(traj) == 6  # t = 0, 0.01, 0.02, 0.03 and, resumed, 0.04, 0.05
+        assert json.loads(traj.config_json)["run"]["backend"] == "cuda"
+
+
+def test_cli_cuda_without_gpu_is_one_line(tmp_path):
+    from numba import cuda
+
+    if cuda.is_available():
+        pytest.skip("a GPU is present")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}
+    p = _sessile("simulate", "--backend", "cuda", "--steps", "5", "-o", str(tmp_path / "x.h5"), "-q", env=env)
+    assert p.returncode == 2
+    lines = [line for line in p.stderr.splitlines() if line.strip()]
+    assert lines == ["sessile: error: run.backend = 'cuda' is not available: numba.cuda reports no usable GPU "
+                     "(no CUDA driver or device; NUMBA_ENABLE_CUDASIM=1 runs the simulator)"]

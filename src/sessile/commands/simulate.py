@@ -76,6 +76,7 @@ def register(app: typer.Typer) -> None:
         frame_interval: Optional[float] = typer.Option(None, "--frame-interval",
                                                        help="simulated time between frames"),
         threads: Optional[int] = typer.Option(None, "--threads", help="numba threads"),
+        backend: Optional[str] = typer.Option(None, "--backend", help="compute backend: cpu, cuda or auto (run.backend)"),
         substeps: Optional[str] = typer.Option(None, "--substeps",
                                                help="sub-steps per step: an integer, or 'auto' (run.substeps)"),
         resume: Optional[Path] = typer.Option(None, "--resume", help="continue this trajectory from its last frame"),
@@ -105,7 +106,7 @@ def register(app: typer.Typer) -> None:
                 _check_threads(threads, "--threads")
             else:
                 _check_threads(stored.run.threads, f"{resume}: run.threads (stored; give --threads to change it)")
-            sim = Simulation.resume(resume, threads=threads)
+            sim = Simulation.resume(resume, threads=threads, backend=backend)
             path = resume
             run = sim.config.run
             sim.attach(TrajectoryOutput(path, interval=run.frame_interval, resume=True))
@@ -117,6 +118,8 @@ def register(app: typer.Typer) -> None:
                 overrides["run"]["frame_interval"] = frame_interval
             if threads is not None:
                 overrides["run"]["threads"] = threads
+            if backend is not None:
+                overrides["run"]["backend"] = backend
             if substeps is not None:
                 overrides["run"]["substeps"] = substeps if substeps == "auto" else _int_option("--substeps", substeps)
             if until_cells is not None or until_time is not None or steps is not None:
