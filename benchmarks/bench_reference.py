@@ -2,6 +2,7 @@
 
     python benchmarks/bench_reference.py             # 4,374-cell colony, 3 mappings x 20 c_t x 10 repeats
     python benchmarks/bench_reference.py --cells 100000 --skip-reference
+    python benchmarks/bench_reference.py --one-frame # one frame, default settings and outputs
     python benchmarks/bench_reference.py --smoke     # tiny size, for the test suite
 
 The **bare reference** is the least a user would write by hand for the same community
@@ -119,6 +120,32 @@ def run(n_cells: int, cts, repeats: int, skip_reference: bool = False, rounds: i
     return out
 
 
+def one_frame(n_cells: int, rounds: int) -> dict:
+    """Median seconds of one-frame ``sessile analyze`` with the default settings (linear,
+    c_t = 0.96, 10 repeats) and default outputs, in-process and warm (issue 10: < 3 s at
+    4,000 cells)."""
+    import statistics
+
+    from sessile.analysis.synthetic import patches_for_cells, planted_domains
+    from sessile.commands.analyze import analyze_file
+    from sessile.io.trajectory import write_colony
+
+    colony, _ = planted_domains(n_side=patches_for_cells(n_cells), patch_size=8.0, angle_noise=0.15, seed=0)
+    times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        write_colony(tmp / "colony.h5", colony)
+        analyze_file(tmp / "colony.h5", tmp / "warm", quiet=True)
+        for k in range(rounds):
+            t0 = time.perf_counter()
+            analyze_file(tmp / "colony.h5", tmp / f"out{k}", quiet=True)
+            times.append(time.perf_counter() - t0)
+    out = {"N": colony.n, "times": times, "median": statistics.median(times)}
+    print(f"one frame, default settings and outputs, N = {colony.n}: median {out['median']:.2f} s "
+          f"over {rounds} rounds ({', '.join(f'{t:.2f}' for t in times)})")
+    return out
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--smoke", action="store_true", help="tiny size")
@@ -127,7 +154,10 @@ def main(argv=None) -> dict:
     parser.add_argument("--skip-reference", action="store_true")
     parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds of reference and analyze")
     parser.add_argument("--workers", default="auto", help="sessile analyze --workers (default auto; 1: serial)")
+    parser.add_argument("--one-frame", action="store_true", help="time one-frame analyze with the default settings")
     args = parser.parse_args(argv)
+    if args.one_frame:
+        return one_frame(200 if args.smoke else args.cells, 2 if args.smoke else args.rounds)
     workers = args.workers if args.workers == "auto" else int(args.workers)
     if args.smoke:
         return run(200, CTS[::7], 2, rounds=2)

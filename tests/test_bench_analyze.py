@@ -26,3 +26,12 @@ def test_bench_reference_smoke(capsys):
     out = module.main(["--smoke"])
     assert out["reference"] > 0 and out["analyze"] > 0 and out["ratio"] > 0 and out["files"] > 5
     assert "ratio analyze / reference" in capsys.readouterr().out
+
+
+def test_bench_reference_one_frame_smoke(capsys):
+    spec = importlib.util.spec_from_file_location("bench_reference", BENCHMARKS / "bench_reference.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = module.main(["--smoke", "--one-frame"])
+    assert len(out["times"]) == 2 and out["median"] > 0
+    assert "one frame, default settings" in capsys.readouterr().out
