@@ -4,7 +4,10 @@
     python benchmarks/bench_engine.py --smoke      # tiny sizes, seconds (run in CI by the tests)
     python benchmarks/bench_engine.py --sizes 100000 --grow 100000   # the issue-8 comparison
     python benchmarks/bench_engine.py --sizes --grow 10000 --contended   # idle vs one busy competitor
-    python benchmarks/bench_engine.py --backend cuda --sizes 10000 100000 1000000 --grow 1000000
+    python benchmarks/bench_engine.py --backend cuda                # GPU: 1e4, 1e5, 1e6 cells, growth 2 -> 1e6,
+                                                                    # and the CPU figures beside them
+    NUMBA_ENABLE_CUDASIM=1 python benchmarks/bench_engine.py --backend cuda --sizes 20 --grow 3 --steps 2 \
+        --threads 1 --cpu-grow-limit 3                              # the same script under the simulator (no GPU)
 
 Dense colonies for the step benchmark are packed patches of aligned, touching rods
 (:func:`sessile.analysis.synthetic.planted_domains`), relaxed for a few steps; the
@@ -15,6 +18,14 @@ both per step of tau (``particle_steps_per_s``) and per sub-step (``..._substeps
 figure comparable with the step benchmark at one sub-step), the share of the wall time in
 drift, list upkeep, forces, division and the scheduled re-sorts, and the mean sub-step
 count. Kernel loading (and a first compilation) happens before any timer starts.
+
+``--backend cuda`` runs each size and growth target on the CUDA backend and then on the CPU
+backend (``--threads``; CPU growth capped at ``--cpu-grow-limit`` cells, since growing a
+CPU colony to 10^6 cells takes hours), and ends with one table of both. A growth run that
+stops on a blow-up (the default preset passes run.max_overlap near 4.9x10^4 cells,
+docs/model.md) is reported with the size it reached and its rate up to there; use
+``--preset thesis`` for larger colonies. Under the simulator the figures are not GPU
+figures: the script only proves that it runs end to end.
 
 ``--contended`` starts one busy-loop competitor process (bounded: it exits after
 ``--competitor-s`` seconds at most, and is killed when the benchmark ends) and reports the
@@ -34,6 +45,7 @@ import numpy as np
 
 from sessile import Colony, load_config
 from sessile.analysis.synthetic import patches_for_cells, planted_domains
+from sessile.errors import BlowUpError
 from sessile.simulation import Simulation
 
 
@@ -61,6 +73,7 @@ def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto", preset:
     n0 = sim.n
     b, s = sim.backend, sim.state
     before = b.counters(s)
+    _synchronize(backend)
     t0 = time.perf_counter()
     sim.run(steps=steps, progress=False)
     wall = time.perf_counter() - t0
@@ -70,13 +83,14 @@ def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto", preset:
     t1 = time.perf_counter()
     for _ in range(reps):
         b.rebuild(s, sort=False)
+    _synchronize(backend)
     t_list = (time.perf_counter() - t1) / reps
     t1 = time.perf_counter()
     for _ in range(reps):
         b.compute_forces(s)
     t_force = (time.perf_counter() - t1) / reps
     return {
-        "cells": int(n0), "threads": numba.get_num_threads(), "steps": steps, "wall_s": round(wall, 4),
+        "cells": int(n0), "threads": _threads(backend), "steps": steps, "wall_s": round(wall, 4),
         "particle_steps_per_s": sim.particle_steps / wall,
         "rebuilds_per_step": (after["rebuilds"] - before["rebuilds"]) / steps,
         "mean_substeps": round(sim.mean_substeps, 3),
@@ -90,13 +104,19 @@ def bench_grow(n_cells: int, threads: int | None = None, preset: str = "default"
     extra = {} if seed is None else {"seed": seed}
     sim = Simulation(_config(threads, preset, backend, **extra))
     timings = sim.backend.profile(sim.state) if hasattr(sim.backend, "profile") else None
+    stopped = None
     t0 = time.perf_counter()
-    sim.run(until_cells=n_cells, progress=False)
+    try:
+        sim.run(until_cells=n_cells, progress=False)
+    except BlowUpError as exc:  # report how far it got, at the rate it had
+        stopped = str(exc).split(". ", 1)[0]
     wall = time.perf_counter() - t0
     out = {"target": n_cells, "cells": sim.n, "t": round(sim.t, 4), "steps": sim.step, "wall_s": round(wall, 3),
            "particle_steps": sim.particle_steps, "particle_steps_per_s": sim.particle_steps / wall,
            "particle_substeps_per_s": sim.particle_substeps / wall,
-           "mean_substeps": round(sim.mean_substeps, 3), "threads": numba.get_num_threads()}
+           "mean_substeps": round(sim.mean_substeps, 3), "threads": _threads(backend)}
+    if stopped:
+        out["stopped"] = stopped
     if timings is not None:
         total = max(wall, 1e-12)
         out["share"] = {k: round(v / total, 3) for k, v in timings.items()}
@@ -104,6 +124,55 @@ def bench_grow(n_cells: int, threads: int | None = None, preset: str = "default"
     counters = sim.backend.counters(sim.state)
     out["rebuilds"], out["refreshes"] = counters["rebuilds"], counters["refreshes"]
     return out
+
+
+def _threads(backend: str):
+    return None if backend == "cuda" else numba.get_num_threads()
+
+
+def _synchronize(backend: str) -> None:
+    """Wait for the device (the CUDA backend's steps already end on a copy to the host)."""
+    if backend == "cuda":
+        from numba import cuda
+
+        cuda.synchronize()
+
+
+def device_line(backend: str) -> str:
+    """The GPU the CUDA figures come from (or that they come from the simulator)."""
+    if backend != "cuda":
+        return ""
+    if numba.config.ENABLE_CUDASIM:
+        return "; CUDA simulator (NUMBA_ENABLE_CUDASIM=1): NOT GPU figures"
+    from numba import cuda
+
+    dev = cuda.get_current_device()
+    name = dev.name.decode() if isinstance(dev.name, bytes) else str(dev.name)
+    return f"; GPU {name}, compute capability {dev.compute_capability}"
+
+
+def bench_cuda(sizes, grow, threads, steps, substeps, preset, cpu_grow_limit) -> list[dict]:
+    """Each size and growth target on the CUDA backend, then on the CPU backend (``threads``
+    settings; CPU growth to at most ``cpu_grow_limit`` cells), and a table of both."""
+    rows = []
+    for n in sizes:
+        for backend, th in [("cuda", None)] + [("cpu", t) for t in threads]:
+            r = bench_steps(n, th, steps, substeps, preset=preset, backend=backend)
+            rows.append({"bench": "steps", "preset": preset, "backend": backend, **r})
+            print(json.dumps(rows[-1]), flush=True)
+    for n in grow:
+        for backend, target in (("cuda", n), ("cpu", min(n, cpu_grow_limit))):
+            r = bench_grow(target, None, preset=preset, backend=backend)
+            rows.append({"bench": "grow", "preset": preset, "backend": backend, **r})
+            print(json.dumps(rows[-1]), flush=True)
+    print("\n# particle-steps/s (steps: one sub-step per step; grow: per step of tau, and per sub-step)")
+    print(f"# {'bench':6s} {'backend':8s} {'threads':>7s} {'cells':>9s} {'p-steps/s':>11s} {'p-substeps/s':>12s} "
+          f"{'wall_s':>8s}")
+    for r in rows:
+        print(f"  {r['bench']:6s} {r['backend']:8s} {str(r['threads']):>7s} {r['cells']:9d} "
+              f"{r['particle_steps_per_s']:11.4g} {r.get('particle_substeps_per_s', r['particle_steps_per_s']):12.4g} "
+              f"{r['wall_s']:8.3f}" + (f"  (stopped: {r['stopped']})" if r.get("stopped") else ""))
+    return rows
 
 
 #: The competitor: one core of pure-Python work that ends by itself after its time limit.
@@ -137,14 +206,18 @@ def bench_contended(n_cells: int, preset: str, repeats: int, competitor_s: float
 def main(argv=None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--smoke", action="store_true", help="tiny sizes for CI")
-    ap.add_argument("--sizes", type=int, nargs="*", default=[1_000, 10_000, 100_000])
+    ap.add_argument("--sizes", type=int, nargs="*", default=None,
+                    help="cells of the step benchmark (default 1e3 1e4 1e5; with --backend cuda 1e4 1e5 1e6)")
     ap.add_argument("--threads", type=int, nargs="*", default=[1, 2])
     ap.add_argument("--grow", type=int, nargs="*", default=None, help="targets for the growth benchmark")
     ap.add_argument("--steps", type=int, default=None)
     ap.add_argument("--substeps", default="1",
                     help="sub-steps for the step benchmark: 1 (default, cost of one step of dt) or 'auto'")
     ap.add_argument("--preset", default="default", help="config preset: default (fitted) or thesis (§2.3)")
-    ap.add_argument("--backend", default="cpu", help="cpu, cuda or auto")
+    ap.add_argument("--backend", default="cpu",
+                    help="cpu, cuda or auto; cuda: each size on the GPU and then on the CPU, side by side")
+    ap.add_argument("--cpu-grow-limit", type=int, default=100_000,
+                    help="with --backend cuda: the CPU growth run stops at this many cells at most")
     ap.add_argument("--grow-threads", type=int, default=None,
                     help="threads of the growth runs (default: the default setting, governed by the load)")
     ap.add_argument("--contended", action="store_true",
@@ -152,14 +225,21 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--repeats", type=int, default=3, help="repeats of each --contended run")
     ap.add_argument("--competitor-s", type=float, default=600.0, help="upper bound on the competitor's life [s]")
     args = ap.parse_args(argv)
+    cuda_run = args.backend == "cuda"
     if args.smoke:
         sizes, threads, grow = [200], [1], [200]
     else:
         sizes, threads = args.sizes, args.threads
-        grow = args.grow if args.grow is not None else [10_000, 100_000]
+        if sizes is None:
+            sizes = [10_000, 100_000, 1_000_000] if cuda_run else [1_000, 10_000, 100_000]
+        grow = args.grow if args.grow is not None else ([1_000_000] if cuda_run else [10_000, 100_000])
     print(f"# {platform.processor() or platform.machine()}, {numba.config.NUMBA_NUM_THREADS} hardware threads, "
-          f"numba {numba.__version__}, backend {args.backend}")
+          f"numba {numba.__version__}, backend {args.backend}{device_line(args.backend)}")
     results = []
+    substeps = args.substeps if args.substeps == "auto" else int(args.substeps)
+    if cuda_run and not args.contended:
+        return bench_cuda(sizes, grow, threads, args.steps or (20 if args.smoke else 200), substeps, args.preset,
+                          args.cpu_grow_limit)
     if args.contended:
         return bench_contended(grow[0] if grow else 10_000, args.preset, args.repeats, args.competitor_s)
     for n in sizes:

@@ -37,27 +37,36 @@ def _env(**extra) -> dict:
     return env
 
 
+BENCH = [str(Path(__file__).resolve().parents[1] / "benchmarks" / "bench_engine.py"), "--backend", "cuda",
+         "--sizes", "20", "--grow", "3", "--steps", "2", "--threads", "1", "--cpu-grow-limit", "3"]
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory) -> Path:
+    """Start every simulator run at once (they are single-threaded Python) and wait for all."""
     out = tmp_path_factory.mktemp("cuda_sim")
     jobs = [
-        (["forces", "trajectory", "resume"], _env()),
-        (["nevermiss", "determinism"], _env()),
-        (["geometry"], _env(SESSILE_CUDA_THREADS=str(GEOMETRY[0]), SESSILE_CUDA_BLOCKS=str(GEOMETRY[1]))),
+        ([str(SCRIPT), str(out), "forces", "trajectory", "resume"], _env()),
+        ([str(SCRIPT), str(out), "nevermiss", "determinism"], _env()),
+        ([str(SCRIPT), str(out), "geometry"],
+         _env(SESSILE_CUDA_THREADS=str(GEOMETRY[0]), SESSILE_CUDA_BLOCKS=str(GEOMETRY[1]))),
+        (BENCH, _env()),
     ]
-    procs = [subprocess.Popen([sys.executable, str(SCRIPT), str(out), *checks], env=env, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for checks, env in jobs]
+    procs = [subprocess.Popen([sys.executable, *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for args, env in jobs]
     failures = []
-    for (checks, _), p in zip(jobs, procs):
+    for (args, _), p in zip(jobs, procs):
         try:
             stdout, stderr = p.communicate(timeout=900)
         except subprocess.TimeoutExpired:
             p.kill()
             stdout, stderr = p.communicate()
         if p.returncode != 0:
-            failures.append(f"{checks}: exit {p.returncode}\n{stderr[-3000:]}")
+            failures.append(f"{args[1:]}: exit {p.returncode}\n{stderr[-3000:]}")
+        elif args is BENCH:
+            (out / "bench.txt").write_text(stdout)
         else:
-            print(checks, json.loads(stdout.strip().splitlines()[-1]))
+            print(args[2:], json.loads(stdout.strip().splitlines()[-1]))
     assert not failures, "\n".join(failures)
     return out
 
@@ -147,6 +156,25 @@ def test_deterministic_and_independent_of_launch_geometry(runs):
         for k in (15, 80):
             assert np.array_equal(d[f"0_{k}_{key}"], d[f"1_{k}_{key}"]), (k, key)
         assert np.array_equal(d[f"0_15_{key}"], g[f"0_15_{key}"]), key
+
+
+def test_gpu_bench_runs_end_to_end(runs):
+    """``bench_engine.py --backend cuda`` at tiny sizes under the simulator: CUDA and CPU rows
+    for the step benchmark and for growth, the table, and the simulator named as the device."""
+    text = (runs / "bench.txt").read_text()
+    assert "CUDA simulator (NUMBA_ENABLE_CUDASIM=1): NOT GPU figures" in text.splitlines()[0]
+    rows = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
+    assert sorted((r["bench"], r["backend"]) for r in rows) == [("grow", "cpu"), ("grow", "cuda"),
+                                                                ("steps", "cpu"), ("steps", "cuda")]
+    for r in rows:
+        assert r["particle_steps_per_s"] > 0 and r["cells"] >= 3
+        if r["bench"] == "grow":
+            assert r["cells"] >= r["target"] and "stopped" not in r
+            assert set(r["share"]) >= {"drift", "list", "forces", "division", "other"}
+    cuda_steps = next(r for r in rows if r["bench"] == "steps" and r["backend"] == "cuda")
+    cpu_steps = next(r for r in rows if r["bench"] == "steps" and r["backend"] == "cpu")
+    assert cuda_steps["cells"] == cpu_steps["cells"] and cuda_steps["mean_neighbours"] == cpu_steps["mean_neighbours"]
+    assert "# bench  backend  threads" in text
 
 
 # ---------------------------------------------------------------------- errors and selection
