@@ -127,3 +127,24 @@ def test_overdamped_runs_in_a_channel_with_walls():
     x = sim.backend.snapshot(sim.state, ("x",))["x"]
     assert np.abs(x[:, 1]).max() < 1.5 + 0.1 and np.abs(x[:, 0]).max() <= 10.0
     assert sim.next_id > sim.n + 10  # cells were born and left
+
+
+def test_every_overdamped_move_respects_the_bound():
+    """With run.substeps = "auto" every sub-step h of an overdamped run satisfies
+    h lambda <= 1 for the bound lambda of the forces it moves with, including the first
+    move after a contact appears (the rest of a step is re-split)."""
+    cfg = load_config(preset="thesis", overrides={
+        "physics": {"dynamics": "overdamped", "stiffness": 2e4, "friction_length": 1.0}, "run": {"threads": 1}})
+    sim = Simulation(cfg)
+    products = []
+    step = sim.backend.step
+
+    def recording(state, h, growth):
+        products.append(h * sim._rate2)
+        assert growth == 1.0 + cfg.growth.rate * h
+        return step(state, h, growth)
+
+    sim.backend.step = recording
+    sim.run(until_cells=40, progress=False)
+    assert max(products) <= 1.0 + 1e-12
+    assert max(products) > 0.5 and len(products) > 2 * sim.step  # the bound binds, sub-steps were taken

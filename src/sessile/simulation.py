@@ -382,16 +382,20 @@ class Simulation:
         if nsub != self._last_substeps:
             log.info("step %d (N = %d): %d sub-step(s) per step", self.step, self.n, nsub)
             self._last_substeps = nsub
-        self._substeps_taken += nsub
         self._steps_taken += 1
-        h = self.dt / nsub
-        growth = 1.0 + self.config.growth.rate * h  # eq 3.11
-        for _ in range(nsub):
-            rep = self.backend.step(self.state, h, growth)
-            if not rep.finite or rep.max_overlap > run.max_overlap:
-                self._blow_up(rep)
-            self._rate2 = rep.max_rate2
-        if self._stability(h) > 2.0 and not self._warned_unstable:
+        if self._overdamped and run.substeps == "auto":
+            h = self._advance_overdamped(nsub)
+        else:
+            self._substeps_taken += nsub
+            h = self.dt / nsub
+            growth = 1.0 + self.config.growth.rate * h  # eq 3.11
+            for _ in range(nsub):
+                rep = self.backend.step(self.state, h, growth)
+                if not rep.finite or rep.max_overlap > run.max_overlap:
+                    self._blow_up(rep)
+                self._rate2 = rep.max_rate2
+        adaptive = self._overdamped and run.substeps == "auto"  # the next move is re-split anyway
+        if not adaptive and self._stability(h) > 2.0 and not self._warned_unstable:
             # beyond the velocity-Verlet (forward-Euler) limit; "auto" catches up on the next step
             log.warning("step %d (N = %d): dt * %s = %.2g per sub-step exceeds the %s stability limit 2%s",
                         self.step, self.n, "lambda_max" if self._overdamped else "omega_max", self._stability(h),
@@ -410,6 +414,35 @@ class Simulation:
                                             and _sort_bucket(self.n) > _sort_bucket(n_before)):
             self.backend.rebuild(self.state, sort=True)
         return events
+
+    def _advance_overdamped(self, nsub: int) -> float:
+        """The sub-steps of one overdamped step with ``run.substeps = "auto"``; returns the last
+        sub-step's length.
+
+        Forward Euler moves the rods with the forces of the previous evaluation, so a contact
+        found by an evaluation acts only in the next sub-step. After every sub-step the rest of
+        the step is therefore re-split when the new bound lambda_max asks for shorter sub-steps
+        (never longer ones): the remaining time over ceil(rest lambda_max / OVERDAMPED_TARGET)
+        sub-steps. A fresh contact is so integrated with dt lambda <= 1 from its first move on
+        (docs/model.md, "Overdamped dynamics"). Each sub-step grows the rods by 1 + alpha h."""
+        run = self.config.run
+        rest, left, h = self.dt, nsub, self.dt / nsub
+        while left > 0:
+            h = rest / left
+            rep = self.backend.step(self.state, h, 1.0 + self.config.growth.rate * h)
+            if not rep.finite or rep.max_overlap > run.max_overlap:
+                self._blow_up(rep)
+            self._rate2 = rep.max_rate2
+            self._substeps_taken += 1
+            rest -= h
+            left -= 1
+            if left > 0:
+                need = rest * self._rate2 / checks.OVERDAMPED_TARGET
+                if need > left:
+                    if not need <= checks.MAX_SUBSTEPS:
+                        self._substeps()  # raises the too-stiff error, naming the parameters
+                    left = math.ceil(need)
+        return h
 
     def _check_state(self) -> None:
         """Stop with :class:`BlowUpError` when rods fly apart or move far faster than growth
