@@ -389,3 +389,44 @@ def test_parallel_3d_kernels_equal_their_serial_twins_bit_for_bit():
     assert np.abs(state.rods.force[:n]).max() > 1.0  # contacts acted
     for a, b in zip((*state.rods, *state.nlist.arrays), (*twin.rods, *twin.nlist.arrays)):
         assert np.array_equal(a, b)
+
+
+def test_a_3d_run_resumes_bit_for_bit_from_a_snapshot():
+    """Snapshot (x, u, q, v, omega, force, torque, lineage) after 150 steps, load it into a fresh
+    state and continue: the result equals the uninterrupted run exactly (rows are kept sorted and
+    pairs out of contact add nothing, so forces do not depend on when the list was built)."""
+    rng = np.random.default_rng(4)
+    n = 80
+    x, u, length = _dense_slab(rng, n, 12.0)
+    x[:, 2] = rng.uniform(0.45, 0.9, n)
+    backend = _backend(walls=substrate_walls(), stiffness=2e4)
+    state = _load(backend, x, u, length, rng.normal(0, 0.5, (n, 3)), rng.normal(0, 0.5, (n, 3)),
+                  l_split=rng.uniform(3.6, 4.4, n))
+    backend.compute_forces(state)
+    growth = 1.0 + 2 * math.log(2) * 1e-3
+
+    def advance(s, steps, first_id):
+        draws = np.random.default_rng(first_id)
+        next_id = first_id
+        for _ in range(steps):
+            backend.step(s, 1e-3, growth)
+            mothers = backend.dividing(s)
+            if len(mothers):
+                k = len(mothers)
+                backend.divide(s, mothers, draws.uniform(0.45, 0.55, k), draws.uniform(3.6, 4.4, 2 * k),
+                               np.arange(next_id, next_id + 2 * k), 0.0)
+                next_id += 2 * k
+
+    advance(state, 150, 1000)
+    a = backend.snapshot(state)
+    resumed = backend.allocate(8)
+    col = Colony(x=a["x"], u=a["u"], length=a["length"], id=a["id"], parent=a["parent"], l_split=a["l_split"],
+                 v=a["v"], omega=a["omega"], birth_time=a["birth_time"])
+    backend.load(resumed, col, quaternion=a["q"], force=a["force"], torque=a["torque"])
+    backend.rebuild(resumed, sort=False)
+    advance(state, 150, 5000)
+    advance(resumed, 150, 5000)
+    end, end_resumed = backend.snapshot(state), backend.snapshot(resumed)
+    assert state.n > n
+    for name in end:
+        assert np.array_equal(end[name], end_resumed[name]), name
