@@ -115,3 +115,57 @@ def test_bad_walls_and_inputs_are_refused_with_the_field_named():
                   birth_time=[0.0])
     with pytest.raises(InputError, match="3D colony"):
         backend.load(backend.allocate(2), flat)
+
+
+def _energy(backend, state, k=2e6):
+    """Kinetic (translation + rotation) + potential (weight) + Hertz elastic energy (2/5) k delta^(5/2)
+    of the substrate contacts [rho d^4 g]."""
+    a = backend.snapshot(state)
+    r, n = state.rods, state.n
+    m, ia, ip, h = r.mass[:n], r.inertia_axis[:n], r.inertia_perp[:n], r.half[:n]
+    u, w, v, x = a["u"], a["omega"], a["v"], a["x"]
+    L = ip[:, None] * w + ((ia - ip) * (u * w).sum(1))[:, None] * u
+    e = 0.5 * (m * (v * v).sum(1)).sum() + 0.5 * (w * L).sum() + (m * x[:, 2]).sum()
+    for sign in (-1.0, 1.0):
+        e += (0.4 * k * np.maximum(0.0, 0.5 - (x[:, 2] + sign * h * u[:, 2])) ** 2.5).sum()
+    return e
+
+
+def test_an_elastic_tumbling_rod_on_the_substrate_conserves_energy_to_second_order():
+    """No damping, friction or drag: a rod dropped tilted, sliding and spinning bounces on the plane
+    for 10 time units. The energy error is the integrator's, O(dt^2) during the contacts (no drift
+    from the end-sphere contacts switching on and off)."""
+    errors = []
+    for dt in (1e-3, 5e-4):
+        backend, state = _rod([0.0, 0.0, 1.4], [math.cos(0.5), 0.0, math.sin(0.5)], v=(1.0, 0.3, 0.0),
+                              w=(0.5, 1.0, 2.0), damping_normal=0.0, damping_tangential=0.0, friction_wall=0.0,
+                              drag=0.0)
+        e0 = _energy(backend, state)
+        worst = 0.0
+        bounces = 0
+        touching = False
+        for k in range(int(round(10.0 / dt))):
+            rep = backend.step(state, dt, 1.0)
+            if rep.max_overlap > 0 and not touching:
+                bounces += 1
+            touching = rep.max_overlap > 0
+            if k % 5 == 0:
+                worst = max(worst, abs(_energy(backend, state) - e0))
+        assert bounces >= 5
+        errors.append(worst / e0)
+    assert errors[0] < 0.03, errors
+    assert errors[1] < errors[0] / 3.0, errors  # second order: halving dt cuts it about fourfold
+
+
+def test_friction_and_damping_only_take_energy_out():
+    backend, state = _rod([0.0, 0.0, 1.4], [math.cos(0.5), 0.0, math.sin(0.5)], v=(1.0, 0.3, 0.0),
+                          w=(0.5, 1.0, 2.0), damping_normal=220.0, damping_tangential=220.0, drag=0.04)
+    e0 = _energy(backend, state)
+    trace = []
+    for k in range(6000):
+        backend.step(state, 1e-3, 1.0)
+        trace.append(_energy(backend, state))
+    trace = np.array(trace)
+    assert trace.max() < e0 + 1e-3 * e0  # never above the start (beyond the integrator's O(dt^2))
+    rest = bodies.mass(3.0, 1.0, 1.0) * (0.5 - _sag(3.0))  # lying flat at rest
+    assert trace[-1] - rest < 0.5 * (e0 - rest)  # and over half of the free energy is gone
