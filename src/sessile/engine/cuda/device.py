@@ -18,7 +18,7 @@ from ...jit import compile_functions
 from ...physics import bodies, contact, geometry
 
 __all__ = ["SIMULATOR", "THREADS", "launch", "pair_force_2d", "mass", "inertia_perp", "segment_parameters",
-           "distance_to_segment"]
+           "distance_to_segment", "mul_rn", "derived"]
 
 #: True under the CUDA simulator (``NUMBA_ENABLE_CUDASIM=1``), where every GPU thread is a
 #: Python thread and every ``syncthreads`` a round of polling: launches then default to one
@@ -58,6 +58,32 @@ segment_parameters = _compiled["segment_parameters"]
 pair_force_2d = _compiled["pair_force_2d"]
 mass = _compiled["mass"]
 inertia_perp = _compiled["inertia_perp"]
+
+
+if SIMULATOR:
+    @cuda.jit(device=True)
+    def mul_rn(a, b):
+        """a * b, rounded (the simulator's Python floats never fuse)."""
+        return a * b
+else:
+    from numba.cuda import libdevice
+
+    @cuda.jit(device=True)
+    def mul_rn(a, b):
+        """a * b rounded to nearest: ``mul.rn.f64``, which NVVM never contracts into a fused
+        multiply-add (it does contract a plain product that feeds an addition, by default)."""
+        return libdevice.dmul_rn(a, b)
+
+
+@cuda.jit(device=True)
+def derived(length, diameter, density):
+    """(half-length (l - d)/2 [d], mass [rho d^3], I_perp [rho d^5]) of a rod of length l.
+
+    The one place these are computed from a length, in every kernel (load, drift, division):
+    with the length itself a rounded value (:func:`mul_rn`), a loaded state and a running one
+    hold the same bits whatever the compiler fuses, so resume is exact on a device too."""
+    return (0.5 * (length - diameter), mass(length, diameter, density),
+            inertia_perp(length, diameter, density))
 
 
 def launch(items: int) -> tuple[int, int]:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import cuda
 
-from .device import inertia_perp, launch, mass
+from .device import derived, mul_rn
 from .neighbours import sort_row
 
 __all__ = ["flag_dividing", "take", "divide", "mark", "inherit_rows"]
@@ -63,19 +63,17 @@ def divide(mothers, draws, n, t, body, rods, lineage, ref_ends):
         i_mother = inertia[m]
         mother_id = ids[m]
         off2 = p * 0.5 * ll
-        l2 = (1.0 - p) * ll
+        l2 = mul_rn(1.0 - p, ll)  # rounded, as stored (see device.derived)
         pos[d2, 0] = x + off2 * ux
         pos[d2, 1] = y + off2 * uy
         theta[d2] = theta[m]
         axis[d2, 0] = ux
         axis[d2, 1] = uy
         length[d2] = l2
-        half[d2] = 0.5 * (l2 - diameter)
+        half[d2], mass_[d2], inertia[d2] = derived(l2, diameter, density)
         vel[d2, 0] = vel[m, 0] - w * off2 * uy
         vel[d2, 1] = vel[m, 1] + w * off2 * ux
         omega[d2] = w
-        mass_[d2] = mass(l2, diameter, density)
-        inertia[d2] = inertia_perp(l2, diameter, density)
         force[d2, 0] = force[m, 0] * mass_[d2] / m_mother
         force[d2, 1] = force[m, 1] * mass_[d2] / m_mother
         torque[d2] = torque[m] * inertia[d2] / i_mother
@@ -86,15 +84,13 @@ def divide(mothers, draws, n, t, body, rods, lineage, ref_ends):
         for c in range(5):
             ref_ends[d2, c] = ref_ends[m, c]
         off1 = -(1.0 - p) * 0.5 * ll
-        l1 = p * ll
+        l1 = mul_rn(p, ll)
         pos[m, 0] = x + off1 * ux
         pos[m, 1] = y + off1 * uy
         length[m] = l1
-        half[m] = 0.5 * (l1 - diameter)
+        half[m], mass_[m], inertia[m] = derived(l1, diameter, density)
         vel[m, 0] = vel[m, 0] - w * off1 * uy
         vel[m, 1] = vel[m, 1] + w * off1 * ux
-        mass_[m] = mass(l1, diameter, density)
-        inertia[m] = inertia_perp(l1, diameter, density)
         force[m, 0] = force[m, 0] * mass_[m] / m_mother
         force[m, 1] = force[m, 1] * mass_[m] / m_mother
         torque[m] = torque[m] * inertia[m] / i_mother

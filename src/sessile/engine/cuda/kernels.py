@@ -26,7 +26,7 @@ import math
 
 from numba import cuda, float64
 
-from .device import THREADS, distance_to_segment, inertia_perp, mass, pair_force_2d
+from .device import THREADS, derived, distance_to_segment, mul_rn, pair_force_2d
 from .reduce import block_max
 
 __all__ = ["reset_stats", "drift", "moves", "forces", "kick", "derive"]
@@ -42,14 +42,12 @@ def reset_stats(stats):
 
 @cuda.jit(cache=True)
 def derive(rods, body, n):
-    """half = (l - d)/2, mass and inertia from the length (the same device functions as
-    :func:`drift`, so a loaded state equals a running one bit for bit). ``body = (d, rho)``."""
+    """half = (l - d)/2, mass and inertia from the length, by :func:`~.device.derived` as in
+    :func:`drift` and division, so a loaded state equals a running one bit for bit.
+    ``body = (d, rho)``."""
     diameter, density = body
     for i in range(cuda.grid(1), n, cuda.gridsize(1)):
-        ll = rods.length[i]
-        rods.half[i] = 0.5 * (ll - diameter)
-        rods.mass[i] = mass(ll, diameter, density)
-        rods.inertia[i] = inertia_perp(ll, diameter, density)
+        rods.half[i], rods.mass[i], rods.inertia[i] = derived(rods.length[i], diameter, density)
 
 
 @cuda.jit(cache=True)
@@ -96,11 +94,9 @@ def drift(rods, ref_ends, body, centre, dt, growth, n, partial, stats):
         fix = 1.5 - 0.5 * (ux * ux + uy * uy)
         axis[i, 0] = ux * fix
         axis[i, 1] = uy * fix
-        ll = rods.length[i] * growth
+        ll = mul_rn(rods.length[i], growth)  # rounded: what is stored is what the rest is derived from
         rods.length[i] = ll
-        rods.half[i] = 0.5 * (ll - diameter)
-        rods.mass[i] = mass(ll, diameter, density)
-        rods.inertia[i] = inertia_perp(ll, diameter, density)
+        rods.half[i], rods.mass[i], rods.inertia[i] = derived(ll, diameter, density)
         partial[i, 0] = (x - cx) ** 2 + (y - cy) ** 2
         partial[i, 1] = (0.5 * (ref_ends[i, 0] + ref_ends[i, 2]) - cx) ** 2 + \
             (0.5 * (ref_ends[i, 1] + ref_ends[i, 3]) - cy) ** 2
