@@ -148,3 +148,15 @@ def test_every_overdamped_move_respects_the_bound():
     sim.run(until_cells=40, progress=False)
     assert max(products) <= 1.0 + 1e-12
     assert max(products) > 0.5 and len(products) > 2 * sim.step  # the bound binds, sub-steps were taken
+
+
+def test_the_speed_bound_of_an_overdamped_run_is_its_response_to_the_largest_overlap():
+    from sessile.checks import contact_speed
+
+    cfg = _config(physics={"friction_length": 2.0, "stiffness": 1e5})
+    length = max(cfg.growth.fraction_min * cfg.growth.split_min, 1.0)
+    force = 1e5 * cfg.run.max_overlap ** 1.5
+    expected = force * (1 / (2.0 * length) + (length / 2) ** 2 / (2.0 * length ** 3 / 12))
+    assert contact_speed(cfg) == pytest.approx(expected, rel=1e-12)
+    inertial = load_config(preset="thesis", overrides={"physics": {"stiffness": 1e5}})
+    assert contact_speed(inertial) < contact_speed(cfg)

@@ -72,11 +72,24 @@ def colony_scale(n: int, split_max: float, diameter: float) -> float:
 def contact_speed(config) -> float:
     """v_c = sqrt(0.8 k_n delta_max^(5/2) / m_min): the speed the elastic energy
     (2/5) k_n delta^(5/2) of the largest overlap the run allows (delta_max = run.max_overlap)
-    gives the lightest daughter. Any speed below it can come from a legal contact."""
-    from .physics import bodies
+    gives the lightest daughter. Any speed below it can come from a legal contact.
+
+    Overdamped (``physics.dynamics``): velocities follow the force at once, so v_c is the tip
+    speed the Hertz force of that overlap gives the lightest daughter, translation plus
+    rotation about its centre at lever arm l/2: k_n delta_max^(3/2) (1/zeta_t + (l/2)^2/zeta_r)."""
+    from .physics import bodies, overdamped
 
     p, g = config.physics, config.growth
     length = max(g.fraction_min * g.split_min, p.diameter)
+    if getattr(p, "dynamics", "inertial") == "overdamped":
+        zeta = overdamped_friction(config)
+        with np.errstate(all="ignore"):
+            try:
+                force = p.stiffness * (config.run.max_overlap * p.diameter) ** 1.5
+                return force * (1.0 / overdamped.friction_translational(length, zeta)
+                                + (0.5 * length) ** 2 / overdamped.friction_rotational(length, zeta))
+            except (ZeroDivisionError, OverflowError, ValueError):
+                return math.inf
     with np.errstate(all="ignore"):
         m = float(bodies.mass(np.array([length]), p.diameter, p.density)[0])
         try:
