@@ -169,3 +169,20 @@ def test_friction_and_damping_only_take_energy_out():
     assert trace.max() < e0 + 1e-3 * e0  # never above the start (beyond the integrator's O(dt^2))
     rest = bodies.mass(3.0, 1.0, 1.0) * (0.5 - _sag(3.0))  # lying flat at rest
     assert trace[-1] - rest < 0.5 * (e0 - rest)  # and over half of the free energy is gone
+
+
+def test_the_backend_takes_walls_and_gravity_from_the_engine_physics_and_refuses_the_rest():
+    from sessile.physics.contact3d import wall_overlaps_3d
+
+    physics = SimpleNamespace(**FITTED, dynamics="inertial", walls=SimpleNamespace(kind="substrate", top=4.0))
+    backend = CPU3DBackend(physics, skin=0.5, threads=1)
+    assert np.array_equal(backend.walls, substrate_walls(4.0)) and backend.field[0] == 1.0
+    assert CPU3DBackend(SimpleNamespace(**FITTED, gravity=0.5), skin=0.5, threads=1).walls.shape == (0, 7)
+    with pytest.raises(InputError, match="walls.kind = 'channel'"):
+        CPU3DBackend(SimpleNamespace(**FITTED, walls=SimpleNamespace(kind="channel")), skin=0.5, threads=1)
+    with pytest.raises(InputError, match="physics.dynamics = 'overdamped'"):
+        CPU3DBackend(SimpleNamespace(**FITTED, dynamics="overdamped"), skin=0.5, threads=1)
+    # the seed check's overlap: a flat rod at z = 0.4 reaches 0.1 d into the substrate, a tilted one more
+    depth = wall_overlaps_3d([[0, 0, 0.4], [5, 0, 1.0]], [[1, 0, 0], [0.6, 0, 0.8]], [3.0, 3.0],
+                             substrate_walls(4.0), 1.0)
+    assert depth == pytest.approx([0.1, 0.5 - (1.0 - 0.8)])

@@ -30,10 +30,12 @@ import math
 from .contact import contact_law
 from .geometry import segment_parameters
 
-__all__ = ["WALL_PLANE", "pair_force_3d", "sphere_wall_force"]
+__all__ = ["WALL_PLANE", "WALL_COLUMNS_3D", "pair_force_3d", "sphere_wall_force", "wall_overlaps_3d"]
 
 #: Wall primitive kinds, column 0 of a wall row (see :func:`sphere_wall_force`).
 WALL_PLANE = 0.0
+#: Columns of a row of the 3D wall table: kind, point (3), unit normal (3).
+WALL_COLUMNS_3D = 7
 
 
 def pair_force_3d(i, j, pos, axis, half, vel, omega, mass, law):
@@ -173,3 +175,25 @@ def sphere_wall_force(cx, cy, cz, xx, xy, xz, vx, vy, vz, wx, wy, wz, mass, wall
     fy = fn * ny + fty
     fz = fn * nz + ftz
     return fx, fy, fz, ay * fz - az * fy, az * fx - ax * fz, ax * fy - ay * fx, overlap
+
+
+def wall_overlaps_3d(x, u, length, table, diameter):
+    """Largest overlap [d] of each rod's end spheres with any wall, (N,), plain numpy (checks, tests).
+
+    ``x`` (N, 3) centres, ``u`` (N, 3) unit axes, ``length`` (N,) [d]; ``table`` the
+    (n_walls, 7) wall table. -inf when there are no walls. The 3D counterpart of
+    :func:`sessile.physics.walls.wall_overlaps`, for the check that seeds clear the walls.
+    """
+    import numpy as np
+
+    x = np.asarray(x, dtype=np.float64).reshape(-1, 3)
+    u = np.asarray(u, dtype=np.float64).reshape(-1, 3)
+    h = 0.5 * (np.asarray(length, dtype=np.float64) - diameter)
+    out = np.full(len(x), -np.inf)
+    for wall in np.asarray(table, dtype=np.float64).reshape(-1, WALL_COLUMNS_3D):
+        if wall[0] != WALL_PLANE:
+            raise ValueError(f"unknown 3D wall kind {wall[0]!r}")
+        for sign in (-1.0, 1.0):
+            c = x + sign * h[:, None] * u
+            out = np.maximum(out, 0.5 * diameter - (c - wall[1:4]) @ wall[4:7])
+    return out

@@ -23,7 +23,7 @@ from ..cpu.threads import ThreadGovernor
 from ..state3d import EngineState3
 from . import division, kernels, neighbours
 
-__all__ = ["CPU3DBackend", "substrate_walls", "PARALLEL_MIN_CELLS"]
+__all__ = ["CPU3DBackend", "substrate_walls", "walls_from_config", "PARALLEL_MIN_CELLS", "warm_up"]
 
 #: Below this many cells the serial twins of the kernels run (same results).
 PARALLEL_MIN_CELLS = 2048
@@ -50,6 +50,18 @@ def substrate_walls(top: float | None = None) -> np.ndarray:
     return np.array(rows, dtype=np.float64)
 
 
+def walls_from_config(walls) -> np.ndarray:
+    """The wall table of a ``[walls]`` section (any object with ``kind`` and, for a
+    substrate, an optional ``top``; None: no walls): kind "none" gives no walls, "substrate"
+    :func:`substrate_walls`; other kinds are refused in one line."""
+    kind = "none" if walls is None else getattr(walls, "kind", "none")
+    if kind == "none":
+        return np.zeros((0, 7))
+    if kind == "substrate":
+        return substrate_walls(getattr(walls, "top", None))
+    raise InputError(f"walls.kind = {kind!r}: the 3D backend has the substrate (with an optional top) only")
+
+
 def _check_walls(walls) -> np.ndarray:
     table = np.ascontiguousarray(np.asarray(walls, dtype=np.float64).reshape(-1, 7))
     for row in table:
@@ -73,8 +85,10 @@ class CPU3DBackend:
 
     ``physics`` needs diameter, density, stiffness, damping_normal, damping_tangential,
     friction_cell (mu_cc), friction_wall (mu_cw) and drag, as the config's physics
-    section. ``gravity`` g [g] acts along -z (1 in reduced units; 0 for free space);
-    ``walls`` is the (nwalls, 7) wall table (:func:`substrate_walls`; empty: no walls).
+    section (with ``dynamics``, if present, "inertial"). ``gravity`` g [g] acts along -z
+    (default ``physics.gravity`` if present, else 1 in reduced units; 0 for free space);
+    ``walls`` is the (nwalls, 7) wall table (:func:`substrate_walls`; empty: no walls),
+    default :func:`walls_from_config` of ``physics.walls`` if present, else none.
     ``threads`` and the fixed chunking are as in :class:`sessile.engine.cpu.backend.CPUBackend`:
     results are bit-for-bit reproducible for a chunk count.
     """
@@ -82,8 +96,16 @@ class CPU3DBackend:
     name = "cpu3d"
     dimensions = 3
 
-    def __init__(self, physics, *, skin: float, threads: int | None = None, gravity: float = 1.0,
+    def __init__(self, physics, *, skin: float, threads: int | None = None, gravity: float | None = None,
                  walls=None):
+        dynamics = getattr(physics, "dynamics", "inertial")
+        if dynamics != "inertial":
+            raise InputError(f"physics.dynamics = {dynamics!r}: the 3D backend integrates the inertial "
+                             "(Newtonian) dynamics only")
+        if walls is None:
+            walls = walls_from_config(getattr(physics, "walls", None))
+        if gravity is None:
+            gravity = getattr(physics, "gravity", 1.0)
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if threads is None else threads)
         self.nchunks = numba.get_num_threads()
         self.governor = ThreadGovernor(self.nchunks, adaptive=threads is None)
