@@ -97,7 +97,7 @@ class CPU3DBackend:
     dimensions = 3
 
     def __init__(self, physics, *, skin: float, threads: int | None = None, gravity: float | None = None,
-                 walls=None):
+                 walls=None, _warm: bool = True):
         dynamics = getattr(physics, "dynamics", "inertial")
         if dynamics != "inertial":
             raise InputError(f"physics.dynamics = {dynamics!r}: the 3D backend integrates the inertial "
@@ -106,6 +106,8 @@ class CPU3DBackend:
             walls = walls_from_config(getattr(physics, "walls", None))
         if gravity is None:
             gravity = getattr(physics, "gravity", 1.0)
+        if _warm:
+            warm_up()  # first: no compilation inside a timed run, and no thread count left behind
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if threads is None else threads)
         self.nchunks = numba.get_num_threads()
         self.governor = ThreadGovernor(self.nchunks, adaptive=threads is None)
@@ -267,17 +269,24 @@ class CPU3DBackend:
 
 
 _warm_lock = threading.Lock()
+_warm = False
 
 
 def warm_up() -> float:
-    """Compile (or load from numba's cache) every 3D kernel on a tiny state; returns the seconds spent."""
+    """Load (or, on the first run after an install, compile: ~25 s) every 3D kernel once per
+    process, on a tiny state with the engine's own types, so that no compilation falls inside
+    a timed run; returns the seconds spent (0 when already warm)."""
+    global _warm
     from types import SimpleNamespace
 
     with _warm_lock:
+        if _warm:
+            return 0.0
         t0 = time.perf_counter()
         physics = SimpleNamespace(diameter=1.0, density=1.0, stiffness=1e3, damping_normal=1.0,
                                   damping_tangential=1.0, friction_cell=0.1, friction_wall=0.8, drag=0.1)
-        backend = CPU3DBackend(physics, skin=0.8, threads=numba.get_num_threads(), walls=substrate_walls(3.0))
+        backend = CPU3DBackend(physics, skin=0.8, threads=numba.get_num_threads(), walls=substrate_walls(3.0),
+                               _warm=False)
         s = backend.allocate(8)
         s.n = 3
         r = s.rods
@@ -298,4 +307,5 @@ def warm_up() -> float:
         backend.rebuild(s)
         backend.divide(s, np.array([0], dtype=np.int64), np.array([0.5]), np.array([4.0, 4.0]),
                        np.array([10, 11], dtype=np.int64), 0.0)
+        _warm = True
         return time.perf_counter() - t0
