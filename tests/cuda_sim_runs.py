@@ -205,7 +205,16 @@ def check_geometry(out: Path) -> None:
     (out / "determinism.npz").rename(out / f"geometry_{device.THREADS}x{device.MAX_BLOCKS}.npz")
 
 
-CHECKS = {"forces": check_forces, "trajectory": check_trajectory, "nevermiss": check_nevermiss,
+def check_warmup(out: Path) -> None:
+    """The GPU's kernel warm-up (skipped under the simulator unless forced) runs its tiny state."""
+    from sessile.engine.cuda.backend import warm_up
+
+    assert warm_up() == 0.0  # nothing to compile under the simulator
+    spent = warm_up(force=True)
+    np.savez(out / "warmup.npz", spent=spent, again=warm_up(force=True))
+
+
+CHECKS = {"warmup": check_warmup, "forces": check_forces, "trajectory": check_trajectory, "nevermiss": check_nevermiss,
           "resume": check_resume, "determinism": check_determinism, "geometry": check_geometry}
 
 

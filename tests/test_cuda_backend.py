@@ -46,7 +46,7 @@ def runs(tmp_path_factory) -> Path:
     """Start every simulator run at once (they are single-threaded Python) and wait for all."""
     out = tmp_path_factory.mktemp("cuda_sim")
     jobs = [
-        ([str(SCRIPT), str(out), "forces", "trajectory", "resume"], _env()),
+        ([str(SCRIPT), str(out), "warmup", "forces", "trajectory", "resume"], _env()),
         ([str(SCRIPT), str(out), "nevermiss", "determinism"], _env()),
         ([str(SCRIPT), str(out), "geometry"],
          _env(SESSILE_CUDA_THREADS=str(GEOMETRY[0]), SESSILE_CUDA_BLOCKS=str(GEOMETRY[1]))),
@@ -73,6 +73,13 @@ def runs(tmp_path_factory) -> Path:
 
 def _load(runs: Path, name: str):
     return np.load(runs / f"{name}.npz")
+
+
+def test_warm_up_runs(runs):
+    """The warm-up a GPU run starts with (allocate, load, build, forces, a step, division,
+    snapshot) runs through, once per process."""
+    r = _load(runs, "warmup")
+    assert float(r["spent"]) > 0.0 and float(r["again"]) == 0.0
 
 
 def test_forces_equal_cpu(runs):

@@ -59,14 +59,14 @@ _warm_lock = threading.Lock()
 _warm = False
 
 
-def warm_up() -> float:
+def warm_up(*, force: bool = False) -> float:
     """Compile (or load from numba's disk cache) every kernel once per process on a tiny
     state, so that no compilation falls inside a timed run; logs one line when that takes
-    longer than :data:`COMPILE_NOTICE_AFTER`. Nothing to do under the simulator. Returns
-    the seconds spent (0 when already warm)."""
+    longer than :data:`COMPILE_NOTICE_AFTER`. Nothing to compile under the simulator, where
+    it runs only with ``force`` (the tests). Returns the seconds spent (0 when already warm)."""
     global _warm
     with _warm_lock:
-        if _warm or SIMULATOR:
+        if _warm or (SIMULATOR and not force):
             return 0.0
         t0 = time.perf_counter()
         done = threading.Event()

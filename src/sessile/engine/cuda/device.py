@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 
 from numba import config, cuda
 
@@ -26,20 +27,32 @@ __all__ = ["SIMULATOR", "THREADS", "launch", "pair_force_2d", "mass", "inertia_p
 SIMULATOR = bool(config.ENABLE_CUDASIM)
 
 
+#: Size of the shared-memory buffers of the block reductions: the most threads a block may
+#: have. The reductions read the block size at run time (``cuda.blockDim.x``), never
+#: :data:`THREADS`, so a kernel from numba's disk cache is right for any launch geometry.
+SHARED = 1024
+
+
+# the one-thread launches (resetting the step report, the last stage of a sum) are meant
+# (numba-cuda's NumbaPerformanceWarning, its own class: matched by the message)
+warnings.filterwarnings("ignore", message=r"Grid size \d+ will likely result in GPU under-utilization")
+
+
 def _geometry(name: str, default: int) -> int:
     raw = os.environ.get(name, str(default))
     try:
         value = int(raw)
     except ValueError:
         value = 0
-    if value < 1 or value & (value - 1):
+    if value < 1 or value & (value - 1) or (name == "SESSILE_CUDA_THREADS" and value > SHARED):
         from ...errors import InputError
 
-        raise InputError(f"{name} = {raw!r}: must be a power of two >= 1")
+        limit = f" and at most {SHARED}" if name == "SESSILE_CUDA_THREADS" else ""
+        raise InputError(f"{name} = {raw!r}: must be a power of two >= 1{limit}")
     return value
 
 
-#: Threads per block (a power of two: the shared-memory reductions assume it). The
+#: Threads per block (a power of two <= SHARED: the shared-memory reductions assume it). The
 #: environment variable SESSILE_CUDA_THREADS overrides it (the tests run other geometries
 #: to check that no result depends on it).
 THREADS = _geometry("SESSILE_CUDA_THREADS", 1 if SIMULATOR else 256)

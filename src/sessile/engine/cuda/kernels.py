@@ -26,7 +26,7 @@ import math
 
 from numba import cuda, float64
 
-from .device import THREADS, derived, distance_to_segment, mul_rn, pair_force_2d
+from .device import SHARED, derived, distance_to_segment, mul_rn, pair_force_2d
 from .reduce import block_max
 
 __all__ = ["reset_stats", "drift", "moves", "forces", "kick", "derive"]
@@ -61,7 +61,7 @@ def drift(rods, ref_ends, body, centre, dt, growth, n, partial, stats):
     segment (summed by :func:`sessile.engine.cuda.reduce.sum_columns` for the dilation
     lam) and sets ``stats[3]`` when a position is not finite.
     """
-    buf = cuda.shared.array(THREADS, float64)
+    buf = cuda.shared.array(SHARED, float64)
     diameter, density = body
     cx = centre[0]
     cy = centre[1]
@@ -116,7 +116,7 @@ def moves(rods, ref_ends, centre, lam_floor, sums, n, moved, stats):
     ends from its reference segment dilated by lam about ``centre`` [d]; ``stats[0]`` =
     its maximum.
     """
-    buf = cuda.shared.array(THREADS, float64)
+    buf = cuda.shared.array(SHARED, float64)
     cx = centre[0]
     cy = centre[1]
     sum_now = sums[0, 0]
@@ -157,7 +157,7 @@ def forces(rods, lists, law, drag, n, stats):
     the bound on the squared contact frequency 1.5 k delta^(1/2) (1/m_i + (h_i + d/2)^2/I_i
     + 1/m_j + (h_j + d/2)^2/I_j) [g/d] used for sub-stepping, as on the CPU.
     """
-    buf = cuda.shared.array(THREADS, float64)
+    buf = cuda.shared.array(SHARED, float64)
     diameter = law[0]
     stiffness = law[1]
     radius = 0.5 * diameter

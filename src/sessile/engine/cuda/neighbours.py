@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import cuda, float64, int64
 
-from .device import THREADS, launch, segment_parameters
+from .device import SHARED, launch, segment_parameters
 from .reduce import block_max, block_min, exclusive_scan
 
 __all__ = ["bounds", "cell_list", "build", "set_centre", "gather", "copy_prefix"]
@@ -34,7 +34,7 @@ __all__ = ["bounds", "cell_list", "build", "set_centre", "gather", "copy_prefix"
 @cuda.jit(cache=True)
 def _bounds(pos, half, n, box):
     """box = (min x, max x, min y, max y, max half) over the n live rods (box initialised by the caller)."""
-    buf = cuda.shared.array(THREADS, float64)
+    buf = cuda.shared.array(SHARED, float64)
     xmin = math.inf
     xmax = -math.inf
     ymin = math.inf
@@ -126,7 +126,7 @@ def _build(rods, n, cutoff, cells, ny, nx, lists, istats):
     rod i's, ascending; record rod i's reference segment. ``cells = (cell, start, order)``.
     Rows longer than ``nbr.shape[1]`` are truncated, ``count`` holds the true length and
     ``istats[0]`` the largest (the caller grows the rows and builds again)."""
-    ibuf = cuda.shared.array(THREADS, int64)
+    ibuf = cuda.shared.array(SHARED, int64)
     cell, start, order = cells
     pos, axis, half = rods.pos, rods.axis, rods.half
     nbr, count, ref_ends = lists.nbr, lists.count, lists.ref_ends

@@ -19,21 +19,22 @@ from __future__ import annotations
 import numpy as np
 from numba import cuda, float64
 
-from .device import MAX_BLOCKS, SIMULATOR, THREADS, launch
+from .device import MAX_BLOCKS, SHARED, SIMULATOR, THREADS, launch
 
 __all__ = ["block_max", "block_min", "sum_columns", "exclusive_scan"]
 
 
 @cuda.jit(device=True)
 def block_max(buf, value):
-    """The largest ``value`` over the block (every thread must call it); ``buf``: shared (THREADS,)."""
-    if THREADS == 1:
+    """The largest ``value`` over the block (every thread must call it); ``buf``: shared (SHARED,)."""
+    width = cuda.blockDim.x
+    if width == 1:
         return value
     tid = cuda.threadIdx.x
     cuda.syncthreads()  # an earlier reduction in the same buffer may still be read
     buf[tid] = value
     cuda.syncthreads()
-    s = THREADS // 2
+    s = width // 2
     while s > 0:
         if tid < s:
             buf[tid] = max(buf[tid], buf[tid + s])
@@ -44,14 +45,15 @@ def block_max(buf, value):
 
 @cuda.jit(device=True)
 def block_min(buf, value):
-    """The smallest ``value`` over the block (every thread must call it); ``buf``: shared (THREADS,)."""
-    if THREADS == 1:
+    """The smallest ``value`` over the block (every thread must call it); ``buf``: shared (SHARED,)."""
+    width = cuda.blockDim.x
+    if width == 1:
         return value
     tid = cuda.threadIdx.x
     cuda.syncthreads()
     buf[tid] = value
     cuda.syncthreads()
-    s = THREADS // 2
+    s = width // 2
     while s > 0:
         if tid < s:
             buf[tid] = min(buf[tid], buf[tid + s])
@@ -63,21 +65,22 @@ def block_min(buf, value):
 @cuda.jit(cache=True)
 def _sum2(values, n, out):
     """out[block] = the sums of values[:n, 0] and values[:n, 1] over this block's share."""
-    buf = cuda.shared.array((THREADS, 2), float64)
+    buf = cuda.shared.array((SHARED, 2), float64)
     tid = cuda.threadIdx.x
     a = 0.0
     b = 0.0
     for i in range(cuda.grid(1), n, cuda.gridsize(1)):
         a += values[i, 0]
         b += values[i, 1]
-    if THREADS == 1:
+    width = cuda.blockDim.x
+    if width == 1:
         out[cuda.blockIdx.x, 0] = a
         out[cuda.blockIdx.x, 1] = b
         return
     buf[tid, 0] = a
     buf[tid, 1] = b
     cuda.syncthreads()
-    s = THREADS // 2
+    s = width // 2
     while s > 0:
         if tid < s:
             buf[tid, 0] += buf[tid + s, 0]
