@@ -9,7 +9,8 @@ and a colony grown on the substrate (time to N, first extrusion into a second la
 fitted default); the 3D run starts from that very colony laid on the substrate (z = d/2 minus
 the Hertz sag of each cell, u_z = 0), with gravity and mu_cw = 0.8. Both backends then run
 ``--steps`` steps of dt = 1e-3 with growth and divisions (random draws as the driver makes
-them), one sub-step per step; kernel compilation happens before any timer starts. The 3D
+them), one sub-step per step, best of ``--repeats`` runs each (the machine may be shared);
+kernel compilation happens before any timer starts. The 3D
 figure includes the two substrate contacts of every cell.
 
 **Growth on the substrate.** Two flat seed cells (length 3, random in-plane orientations,
@@ -87,27 +88,31 @@ def _timed_steps(backend, state, cfg, steps, rng, next_id):
     return particle_steps / wall, wall
 
 
-def compare(n_cells: int, steps: int, threads: int, seed: int = 0) -> dict:
+def compare(n_cells: int, steps: int, threads: int, seed: int = 0, repeats: int = 3) -> dict:
     """2D and 3D particle-steps/s from the same colony of ~n_cells."""
     cfg = load_config(overrides={"run": {"seed": seed}})
     sim = Simulation(cfg)
     sim.run(until_cells=n_cells)
     colony = sim.colony()
-    out = {"N": colony.n, "threads": threads, "steps": steps}
-    b2 = CPUBackend(cfg.physics, skin=cfg.run.skin, threads=threads)
-    s2 = b2.allocate(64)
-    b2.load(s2, colony)
-    b2.rebuild(s2)
-    b2.compute_forces(s2)
-    out["ps_2d"], _ = _timed_steps(b2, s2, cfg, steps, np.random.default_rng(1), 10**9)
-    out["rebuilds_2d"] = b2.counters(s2)["rebuilds"]
-    b3 = backend_3d(cfg, threads)
-    s3 = b3.allocate(64)
-    b3.load(s3, lift(colony, cfg.physics.stiffness))
-    b3.rebuild(s3)
-    b3.compute_forces(s3)
-    out["ps_3d"], _ = _timed_steps(b3, s3, cfg, steps, np.random.default_rng(1), 10**9)
-    out["rebuilds_3d"] = b3.counters(s3)["rebuilds"]
+    out = {"N": colony.n, "threads": threads, "steps": steps, "repeats": repeats}
+    for label in ("2d", "3d"):
+        best = 0.0
+        for _ in range(repeats):  # best of the repeats: the machine may be shared
+            if label == "2d":
+                backend = CPUBackend(cfg.physics, skin=cfg.run.skin, threads=threads)
+                start = colony
+            else:
+                backend = backend_3d(cfg, threads)
+                start = lift(colony, cfg.physics.stiffness)
+            state = backend.allocate(64)
+            backend.load(state, start)
+            backend.rebuild(state)
+            backend.compute_forces(state)
+            rebuilds0 = backend.counters(state)["rebuilds"]
+            ps, _ = _timed_steps(backend, state, cfg, steps, np.random.default_rng(1), 10**9)
+            best = max(best, ps)
+        out[f"ps_{label}"] = best
+        out[f"rebuilds_{label}"] = backend.counters(state)["rebuilds"] - rebuilds0
     out["ratio_3d_over_2d"] = out["ps_3d"] / out["ps_2d"]
     return out
 
@@ -176,20 +181,22 @@ def main(argv=None) -> dict:
     ap.add_argument("--threads", type=int, nargs="*", default=[1, numba.config.NUMBA_NUM_THREADS])
     ap.add_argument("--grow", type=int, default=2000, help="grow 2 -> this many cells on the substrate (0: skip)")
     ap.add_argument("--grow-max-s", type=float, default=600.0)
+    ap.add_argument("--repeats", type=int, default=3, help="best of this many runs per backend and size")
     ap.add_argument("--smoke", action="store_true")
     args = ap.parse_args(argv)
     if args.smoke:
-        args.sizes, args.steps, args.threads, args.grow, args.grow_max_s = [30], 20, [1], 20, 30.0
+        args.sizes, args.steps, args.threads, args.grow, args.grow_max_s, args.repeats = [30], 20, [1], 20, 30.0, 1
     warm_up()
     Simulation(load_config()).run(until_cells=3)  # loads the 2D kernels
     results = {"machine": platform.processor() or platform.machine(), "python": sys.version.split()[0],
                "numba": numba.__version__, "compare": [], "grow": None}
     for n in args.sizes:
         for threads in sorted(set(args.threads)):
-            r = compare(n, args.steps, threads)
+            r = compare(n, args.steps, threads, repeats=args.repeats)
             results["compare"].append(r)
             print(f"N={r['N']:6d} threads={threads}: 2D {r['ps_2d']:.3g} particle-steps/s, "
-                  f"3D {r['ps_3d']:.3g} ({r['ratio_3d_over_2d']:.2f}x)", flush=True)
+                  f"3D {r['ps_3d']:.3g} ({r['ratio_3d_over_2d']:.2f}x); list rebuilds 2D {r['rebuilds_2d']}, "
+                  f"3D {r['rebuilds_3d']}", flush=True)
     if args.grow:
         results["grow"] = grow_on_substrate(args.grow, max(args.threads), max_time=args.grow_max_s)
         print("grow on substrate:", results["grow"], flush=True)

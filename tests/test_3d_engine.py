@@ -73,8 +73,11 @@ def _closest_parameters(r, ui, hi, uj, hj):
 
 
 def brute_force_pairs(x, u, h, cutoff):
-    """Every pair (i < j) whose axis segments come closer than ``cutoff``, over all N(N-1)/2 pairs."""
+    """Every pair (i < j) whose axis segments come closer than ``cutoff``, over all N(N-1)/2 pairs
+    (those whose centres are farther apart than h_i + h_j + cutoff cannot be, and are skipped)."""
     i, j = np.triu_indices(len(x), 1)
+    near = ((x[i] - x[j]) ** 2).sum(1) < (h[i] + h[j] + cutoff) ** 2
+    i, j = i[near], j[near]
     dist, _, _ = _closest_parameters(x[i] - x[j], u[i], h[i], u[j], h[j])
     hit = dist < cutoff
     return set(zip(i[hit].tolist(), j[hit].tolist()))
@@ -245,6 +248,70 @@ def test_the_verlet_list_never_misses_a_contact_while_rods_move_grow_and_divide(
     assert _grow_and_count_misses(400, rebuilds=False)[0] > 0
 
 
+def _expanding_colony_misses(steps, *, rebuilds=True):
+    """A dense colony of ~150 cells (grown by the 2D driver) laid on the substrate with mu_cw = 0.8,
+    growing and dividing: the expansion the dilated skin test absorbs. Returns (missed,
+    list rebuilds, largest dilation lam seen)."""
+    colony, cfg = _colony_2d(150)
+    n = colony.n
+    m = bodies.mass(colony.length, 1.0, 1.0)
+    z = 0.5 - (0.5 * m / cfg.physics.stiffness) ** (2.0 / 3.0)
+    lifted = Colony(x=np.column_stack([colony.x, z]), u=np.column_stack([colony.u, np.zeros(n)]),
+                    length=colony.length, id=colony.id, parent=colony.parent, l_split=colony.l_split,
+                    v=np.column_stack([colony.v, np.zeros(n)]),
+                    omega=np.column_stack([np.zeros((n, 2)), colony.omega[:, 0]]), birth_time=colony.birth_time)
+    backend = CPU3DBackend(SimpleNamespace(**cfg.physics.model_dump()), skin=cfg.run.skin, threads=1,
+                           walls=substrate_walls())
+    state = backend.allocate(64)
+    backend.load(state, lifted)
+    backend.rebuild(state)
+    backend.compute_forces(state)
+    from sessile.engine.cpu3d import kernels
+
+    lams = []
+    drift = kernels.drift_serial
+
+    def spy(*args):
+        out = drift(*args)
+        lams.append(out[1])
+        return out
+
+    kernels_drift, kernels.drift_serial = kernels.drift_serial, spy
+    if not rebuilds:
+        backend.rebuild = lambda state, sort=True: None
+    rng = np.random.default_rng(8)
+    next_id = 10**6
+    missed = 0
+    rebuilds0 = state.nlist.rebuilds
+    growth = 1.0 + cfg.growth.rate * cfg.run.dt
+    try:
+        for step in range(steps):
+            backend.step(state, cfg.run.dt, growth)
+            mothers = backend.dividing(state)
+            if len(mothers):
+                k = len(mothers)
+                backend.divide(state, mothers, rng.uniform(0.45, 0.55, k), rng.uniform(3.5, 4.5, 2 * k),
+                               np.arange(next_id, next_id + 2 * k), 0.0)
+                next_id += 2 * k
+            if step % 3 == 0:
+                a = backend.snapshot(state, ("x", "u", "length"))
+                contacts = brute_force_pairs(a["x"], a["u"], 0.5 * (a["length"] - 1.0), 1.0)
+                nl = state.nlist
+                rows = np.repeat(np.arange(state.n), nl.count[: state.n])
+                cols = np.concatenate([nl.nbr[i, : nl.count[i]] for i in range(state.n)])
+                missed += len(contacts - set(zip(rows[rows < cols].tolist(), cols[rows < cols].tolist())))
+    finally:
+        kernels.drift_serial = kernels_drift
+    return missed, state.nlist.rebuilds - rebuilds0, max(lams)
+
+
+def test_the_dilated_skin_test_never_misses_in_an_expanding_colony_on_the_substrate():
+    missed, rebuilds, lam = _expanding_colony_misses(450)
+    assert missed == 0
+    assert lam > 1.001 and rebuilds >= 2, (lam, rebuilds)  # the dilation was in use, and lists were rebuilt
+    assert _expanding_colony_misses(450, rebuilds=False)[0] > 0  # the comparison can fail
+
+
 def test_division_tiles_the_mother_and_keeps_momentum():
     backend = _backend(gravity=0.0, drag=0.0)
     u = np.array([[0.6, 0.0, 0.8]])
@@ -382,7 +449,8 @@ def test_parallel_3d_kernels_equal_their_serial_twins_bit_for_bit():
     for s, drift, forces, build in runs:
         buf = np.zeros((nchunks, s.capacity, 6))
         for _ in range(20):
-            drift(s.n, nchunks, 1e-3, 1.001, s.rods, backend.body, s.nlist.ref_ends, s.nlist.moves)
+            drift(s.n, nchunks, 1e-3, 1.001, s.rods, backend.body, s.nlist.ref_ends, s.nlist.moves,
+                  (7.0, 7.0, 1.0))
             build(s.n, s.rods, 1.0, backend.skin, s.nlist.arrays)
             forces(s.n, nchunks, s.rods, s.nlist.arrays, backend.law, (backend.walls, backend.wall_law),
                    backend.field, buf, 1e-3)

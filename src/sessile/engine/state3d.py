@@ -67,13 +67,15 @@ class NeighbourList3:
 
     ``nbr``/``count``/``ref_ends`` as in :data:`ListArrays3`; ``moves`` (cap,): for
     each rod, the largest distance of its current axis ends from its reference segment
-    [d] at the last step. ``rebuilds`` counts full builds.
+    dilated by the colony's expansion about ``centre`` (3,), the centroid at the last
+    build [d], at the last step. ``rebuilds`` counts full builds.
     """
 
     nbr: np.ndarray
     count: np.ndarray
     ref_ends: np.ndarray
     moves: np.ndarray
+    centre: tuple = (0.0, 0.0, 0.0)
     rebuilds: int = 0
 
     @classmethod

@@ -208,6 +208,8 @@ class CPU3DBackend:
                 break
             nl.grow_rows(int(largest * 1.25) + 1)
         nl.moves[:n] = 0.0
+        centre = r.pos[:n].mean(axis=0)
+        nl.centre = (float(centre[0]), float(centre[1]), float(centre[2]))
         nl.rebuilds += 1
 
     # ------------------------------------------------------------------ step
@@ -221,13 +223,14 @@ class CPU3DBackend:
     def step(self, state: EngineState3, dt: float, growth: float) -> StepReport:
         """One step of length dt [sqrt(d/g)] (kick, drift, free rotation, grow, forces, kick),
         lengths l -> growth * l. The list is rebuilt when a rod's axis moved more than
-        skin/2 from its reference (the never-miss rule of :mod:`.neighbours`)."""
+        skin/2 from its dilated reference (the never-miss rule of :mod:`.neighbours`)."""
         s = state
         n = s.n
         drift, forces, _ = _kernels(n)
         if n >= PARALLEL_MIN_CELLS:
             self.governor.tick()
-        max_move, finite = drift(n, self.nchunks, dt, growth, s.rods, self.body, s.nlist.ref_ends, s.nlist.moves)
+        max_move, _, finite = drift(n, self.nchunks, dt, growth, s.rods, self.body, s.nlist.ref_ends,
+                                    s.nlist.moves, s.nlist.centre)
         rebuilt = False
         if finite and max_move > 0.5 * self.skin:
             self.rebuild(s, sort=False)
@@ -303,7 +306,7 @@ def warm_up() -> float:
             build(s.n, r, 1.0, backend.skin, s.nlist.arrays)
             forces(s.n, backend.nchunks, r, s.nlist.arrays, backend.law, (backend.walls, backend.wall_law),
                    backend.field, backend._scratch(s), 1e-4)
-            drift(s.n, backend.nchunks, 1e-4, 1.0, r, backend.body, s.nlist.ref_ends, s.nlist.moves)
+            drift(s.n, backend.nchunks, 1e-4, 1.0, r, backend.body, s.nlist.ref_ends, s.nlist.moves, (0.0, 0.0, 0.0))
         backend.rebuild(s)
         backend.divide(s, np.array([0], dtype=np.int64), np.array([0.5]), np.array([4.0, 4.0]),
                        np.array([10, 11], dtype=np.int64), 0.0)

@@ -7,7 +7,7 @@ The step is the splitting of docs/model.md, "3D dynamics":
 1. :func:`drift`: half kick v += dt/2 F/m, omega += dt/2 I^-1 T; drift x += dt v;
    exact free rotation of the symmetric top for dt (:func:`sessile.physics.rigid.free_rotation`);
    growth l *= growth (eq 3.11) with m, I_axis, I_perp following l (omega is kept, as in 2D);
-   the skin test.
+   the skin test against the reference axes dilated by the colony's expansion (as in 2D).
 2. :func:`forces`: contacts (rod-rod and rod-wall), gravity and drag at the half-step
    velocities, then the second half kick with the grown m and I.
 
@@ -40,18 +40,19 @@ def distance_to_segment(px, py, pz, ax, ay, az, ex, ey, ez, inv_len2):
 
 
 @njit(cache=True)
-def drift(n, nchunks, dt, growth, rods, body, ref_ends, moves):
-    """First half of a step, then growth: see :func:`_drift_parallel`. ``body = (diameter,
-    density)``; ``ref_ends`` (cap, 7) and ``moves`` (cap,) of the
-    :class:`~sessile.engine.state3d.NeighbourList3`. Returns ``(max_move, finite)``."""
+def drift(n, nchunks, dt, growth, rods, body, ref_ends, moves, centre):
+    """First half of a step, then growth and the skin test: see :func:`_drift_parallel`.
+    ``body = (diameter, density)``; ``ref_ends`` (cap, 7) and ``moves`` (cap,) of the
+    :class:`~sessile.engine.state3d.NeighbourList3`, ``centre`` (cx, cy, cz) its dilation
+    centre. Returns ``(max_move, lam, finite)``."""
     return _drift_parallel(n, nchunks, dt, growth, rods.pos, rods.quat, rods.axis, rods.vel, rods.omega,
                            rods.force, rods.torque, rods.mass, rods.inertia_axis, rods.inertia_perp,
-                           rods.length, rods.half, ref_ends, body, moves)
+                           rods.length, rods.half, ref_ends, body, centre, moves)
 
 
 @njit(parallel=True, cache=True)
 def _drift_parallel(n, nchunks, dt, growth, pos, quat, axis, vel, omega, force, torque, mass_, i_axis, i_perp,
-                    length, half, ref_ends, body, moves):
+                    length, half, ref_ends, body, centre, moves):
     """Half kick, drift, exact free rotation, growth, and the skin test (3D).
 
     v += dt/2 F/m; omega += dt/2 I^-1 T (I at the current orientation and length);
@@ -60,17 +61,23 @@ def _drift_parallel(n, nchunks, dt, growth, pos, quat, axis, vel, omega, force, 
     l *= growth, and half-length, m, I_axis, I_perp follow l.
 
     ``moves[i]`` is the largest distance of rod i's current axis ends from its
-    reference segment (the axis at the last build). Every point of the current axis is
-    then within moves[i] of the reference axis (the distance to a segment is convex
-    along a segment), which is what the rebuild rule needs. Returns ``(max_move,
-    finite)``, finite False when a position or quaternion is not finite.
+    reference segment (the axis at the last build) **dilated by lam about
+    ``centre``**. Every point of the current axis is then within moves[i] of the
+    dilated reference axis (the distance to a segment is convex along a segment). lam
+    is the colony's measured expansion since the build (rms distance of the centres
+    from ``centre``, now over then), at least 1: a dilation by lam >= 1 only moves the
+    references apart, so any such lam keeps the never-miss bound of
+    :mod:`sessile.engine.cpu3d.neighbours`, and a growing colony, which expands almost
+    affinely, triggers far fewer rebuilds. Returns ``(max_move, lam, finite)``, finite
+    False when a position or quaternion is not finite.
     """
     diameter, density = body
+    cx, cy, cz = centre
     h = 0.5 * dt
-    largest = np.zeros(nchunks)
-    bad = np.zeros(nchunks)
+    sums = np.zeros((nchunks, 3))
     for c in prange(nchunks):
-        top = 0.0
+        r2_now = 0.0
+        r2_ref = 0.0
         flag = 0.0
         for i in range(c * n // nchunks, (c + 1) * n // nchunks):
             m = mass_[i]
@@ -102,26 +109,56 @@ def _drift_parallel(n, nchunks, dt, growth, pos, quat, axis, vel, omega, force, 
             omega[i, 2] = wz
             ll = length[i] * growth
             length[i] = ll
-            hh = 0.5 * (ll - diameter)
-            half[i] = hh
+            half[i] = 0.5 * (ll - diameter)
             mass_[i] = mass(ll, diameter, density)
             i_axis[i] = inertia_axis(ll, diameter, density)
             i_perp[i] = inertia_perp(ll, diameter, density)
-            ex = ref_ends[i, 3] - ref_ends[i, 0]
-            ey = ref_ends[i, 4] - ref_ends[i, 1]
-            ez = ref_ends[i, 5] - ref_ends[i, 2]
-            move = max(distance_to_segment(x - hh * ux, y - hh * uy, z - hh * uz, ref_ends[i, 0], ref_ends[i, 1],
-                                           ref_ends[i, 2], ex, ey, ez, ref_ends[i, 6]),
-                       distance_to_segment(x + hh * ux, y + hh * uy, z + hh * uz, ref_ends[i, 0], ref_ends[i, 1],
-                                           ref_ends[i, 2], ex, ey, ez, ref_ends[i, 6]))
-            moves[i] = move
-            top = max(top, move)
+            r2_now += (x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2
+            r2_ref += ((0.5 * (ref_ends[i, 0] + ref_ends[i, 3]) - cx) ** 2
+                       + (0.5 * (ref_ends[i, 1] + ref_ends[i, 4]) - cy) ** 2
+                       + (0.5 * (ref_ends[i, 2] + ref_ends[i, 5]) - cz) ** 2)
             if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(q0)
                     and math.isfinite(q1) and math.isfinite(q2) and math.isfinite(q3)):
                 flag = 1.0
+        sums[c, 0] = r2_now
+        sums[c, 1] = r2_ref
+        sums[c, 2] = flag
+    sum_now = 0.0
+    sum_ref = 0.0
+    finite = True
+    for c in range(nchunks):
+        sum_now += sums[c, 0]
+        sum_ref += sums[c, 1]
+        if sums[c, 2] > 0.0:
+            finite = False
+    lam = 1.0
+    if sum_ref > 0.0 and sum_now > sum_ref:
+        lam = math.sqrt(sum_now / sum_ref)
+    inv_lam2 = 1.0 / (lam * lam)
+    largest = np.zeros(nchunks)
+    for c in prange(nchunks):
+        top = 0.0
+        for i in range(c * n // nchunks, (c + 1) * n // nchunks):
+            hh = half[i]
+            x = pos[i, 0]
+            y = pos[i, 1]
+            z = pos[i, 2]
+            ux = axis[i, 0]
+            uy = axis[i, 1]
+            uz = axis[i, 2]
+            ax = cx + lam * (ref_ends[i, 0] - cx)
+            ay = cy + lam * (ref_ends[i, 1] - cy)
+            az = cz + lam * (ref_ends[i, 2] - cz)
+            ex = lam * (ref_ends[i, 3] - ref_ends[i, 0])
+            ey = lam * (ref_ends[i, 4] - ref_ends[i, 1])
+            ez = lam * (ref_ends[i, 5] - ref_ends[i, 2])
+            inv_len2 = ref_ends[i, 6] * inv_lam2
+            move = max(distance_to_segment(x - hh * ux, y - hh * uy, z - hh * uz, ax, ay, az, ex, ey, ez, inv_len2),
+                       distance_to_segment(x + hh * ux, y + hh * uy, z + hh * uz, ax, ay, az, ex, ey, ez, inv_len2))
+            moves[i] = move
+            top = max(top, move)
         largest[c] = top
-        bad[c] = flag
-    return largest.max(), bad.max() == 0.0
+    return largest.max(), lam, finite
 
 
 @njit(cache=True)

@@ -5,13 +5,15 @@
 list: row i holds, in ascending order, every rod whose axis segment came within
 d + skin of rod i's axis segment at the last build.
 
-**Never-miss rule** (docs/model.md, "3D dynamics"). With D_i the largest distance of
-rod i's current axis from its reference axis (the segment at the build, recorded in
-``ref_ends``), the axis distance of any pair satisfies r_ij(now) >= r_ij(build) - D_i
-- D_j. A pair left out of the list had r_ij(build) >= d + skin, so it cannot touch
-(r_ij < d) while max_i D_i <= skin/2. :func:`sessile.engine.cpu3d.kernels.drift`
-measures D_i exactly (at the axis ends: the distance to a segment is convex along a
-segment), growth included, and the backend rebuilds when max D_i > skin/2.
+**Never-miss rule** (docs/model.md, "3D dynamics"). Let the reference axes (the
+segments at the build, recorded in ``ref_ends``) be dilated by a common lam >= 1 about
+one centre, and D_i the largest distance of rod i's current axis from its dilated
+reference. A dilation by lam >= 1 multiplies every distance by lam, so a pair left out
+of the list, r_ij(build) >= d + skin, has dilated references at least d + skin apart,
+and r_ij(now) >= d + skin - D_i - D_j: it cannot touch (r_ij < d) while max_i D_i <=
+skin/2. :func:`sessile.engine.cpu3d.kernels.drift` measures D_i exactly (at the axis
+ends: the distance to a segment is convex along a segment), growth included, with lam
+the colony's measured expansion, and the backend rebuilds when max D_i > skin/2.
 """
 from __future__ import annotations
 
