@@ -255,7 +255,7 @@ def _cell_area(points, members, keys, cell, nx, ny, s, radius, cdx, cdy, cd2, px
     px[3] = -b; py[3] = -b
     nv = 4
     r2 = radius * radius
-    lim = 2.0 * r2  # 0.25 d2 must be below min(r^2, farthest vertex^2)
+    lim = 8.0 * r2  # farthest vertex^2 of the starting square; a bisector at (d/2)^2 >= min(this, r^2) cuts nothing
     prev = 0.0
     for level in range(4):
         upto = (0.0625, 0.25, 1.0, 4.0)[level] * r2
