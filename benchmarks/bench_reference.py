@@ -20,6 +20,8 @@ every partition's measures, NMI, tables, and the default outputs written to a fo
 The ratio ``analyze / reference`` is the number to quote (issue 10: at most 1): the
 machine is shared, so absolute times drift; both run in one process, interleaved over
 ``--rounds`` rounds (default 5), and the median of the per-round ratios is reported.
+Also reported: the ratio of CPU seconds (ours including the forked worker and figure
+processes), which a loaded machine disturbs less than wall time.
 The colony is :func:`sessile.analysis.synthetic.planted_domains` (aligned patches with
 0.15 rad orientation noise).
 """
@@ -35,6 +37,16 @@ import numpy as np
 
 CTS = [round(float(c), 4) for c in np.linspace(0.5, 0.99, 20)]
 MAPPINGS = ("heaviside", "signum", "linear")
+
+
+def _cpu_seconds() -> float:
+    """User + system CPU seconds of this process and of its ended child processes (the
+    analysis's forked workers and figure process are waited for, so they count)."""
+    import resource
+
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def reference(network, cts, repeats: int) -> float:
@@ -79,7 +91,7 @@ def run(n_cells: int, cts, repeats: int, skip_reference: bool = False, rounds: i
     config = AnalysisConfig(mappings=list(MAPPINGS), ct=list(cts), repeats=repeats)
     colony, _ = planted_domains(n_side=patches_for_cells(n_cells), patch_size=8.0, angle_noise=0.15, seed=0)
     small, _ = planted_domains(n_side=2, patch_size=8.0, angle_noise=0.15, seed=1)
-    out = {"N": colony.n, "reference_times": [], "analyze_times": []}
+    out = {"N": colony.n, "reference_times": [], "analyze_times": [], "reference_cpu": [], "analyze_cpu": []}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         write_colony(tmp / "small.h5", small)
@@ -89,17 +101,23 @@ def run(n_cells: int, cts, repeats: int, skip_reference: bool = False, rounds: i
         net = contact_network(colony)
         for k in range(rounds):
             if not skip_reference:
+                c0 = _cpu_seconds()
                 out["reference_times"].append(reference(net, cts, repeats))
+                out["reference_cpu"].append(_cpu_seconds() - c0)
+            c0 = _cpu_seconds()
             t0 = time.perf_counter()
             result = analyze_file(tmp / "colony.h5", tmp / f"out{k}", config=config, quiet=True, workers=workers)
             out["analyze_times"].append(time.perf_counter() - t0)
+            out["analyze_cpu"].append(_cpu_seconds() - c0)
             if k == 0:
                 out["files"] = sum(1 for p in (tmp / "out0").rglob("*") if p.is_file())
                 out["bytes"] = sum(p.stat().st_size for p in (tmp / "out0").rglob("*") if p.is_file())
             line = f"  round {k + 1}: analyze {out['analyze_times'][-1]:6.2f} s"
             if not skip_reference:
                 line += f", reference {out['reference_times'][-1]:6.2f} s, " \
-                        f"ratio {out['analyze_times'][-1] / out['reference_times'][-1]:.3f}"
+                        f"ratio {out['analyze_times'][-1] / out['reference_times'][-1]:.3f}; CPU seconds " \
+                        f"{out['analyze_cpu'][-1]:.2f} / {out['reference_cpu'][-1]:.2f} = " \
+                        f"{out['analyze_cpu'][-1] / out['reference_cpu'][-1]:.3f}"
             print(line, flush=True)
     out["analyze"] = statistics.median(out["analyze_times"])
     print(f"N = {colony.n}, contacts = {net.n_edges}, {len(MAPPINGS)} mappings x {len(cts)} c_t x {repeats} repeats, "
@@ -117,6 +135,10 @@ def run(n_cells: int, cts, repeats: int, skip_reference: bool = False, rounds: i
         out["ratios"] = ratios
         out["ratio"] = statistics.median(ratios)
         print(f"  ratio analyze / reference: median {out['ratio']:.3f}, range {min(ratios):.3f} .. {max(ratios):.3f}")
+        cpu = [a / r for a, r in zip(out["analyze_cpu"], out["reference_cpu"])]
+        out["cpu_ratio"] = statistics.median(cpu)
+        print(f"  CPU seconds analyze (with its worker processes) / reference: median {out['cpu_ratio']:.3f}, "
+              f"range {min(cpu):.3f} .. {max(cpu):.3f}")
     return out
 
 
