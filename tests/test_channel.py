@@ -188,3 +188,13 @@ def test_the_config_round_trips_with_walls_and_dynamics():
     again = type(cfg).from_json(cfg.to_json())
     assert again == cfg and json.loads(cfg.to_json())["walls"]["length"] == 24.0
     assert cfg.engine_physics().walls.kind == "channel" and cfg.engine_physics().dynamics == "inertial"
+
+
+def test_simulate_reports_the_cells_that_left(tmp_path, capsys):
+    path = tmp_path / "ch.toml"
+    path.write_text('preset = "thesis"\n[walls]\nkind = "channel"\nwidth = 5\nlength = 24\n[run]\nthreads = 1\n')
+    code, out, err = run_cli(capsys, "simulate", path, "--out", tmp_path / "ch.h5", "--steps", "2500", "-q")
+    assert code == 0, err
+    with Trajectory(tmp_path / "ch.h5") as traj:
+        left = int(traj.lineage()["exit_time"].notna().sum())
+    assert left > 20 and f"; {left} cells left the channel" in out

@@ -57,3 +57,30 @@ def test_alignment_in_time_one_row_per_frame():
     assert table["S_axis"].is_monotonic_decreasing and table["n_core"].tolist() == [1] * 4
     area = 2 * (3.0 - (1 - math.pi / 4))
     assert table["fill_channel"][0] == pytest.approx(area / 80.0) and table["extent"][0] == 2.0
+
+
+def _bench(name):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_bench_channel_smoke(capsys):
+    summary, series, profiles = _bench("bench_channel").main(["--smoke", "--threads", "1"])
+    assert sorted(summary["width"]) == [4.0, 8.0]
+    assert (summary["S_axis_late"] > 0.5).all()  # aligned along the channel once it is full
+    assert set(profiles["profile"]) == {"along", "across"} and series["t"].max() == pytest.approx(2.5)
+    assert "Late-state alignment by width" in capsys.readouterr().out
+
+
+def test_bench_overdamped_smoke(capsys):
+    table = _bench("bench_overdamped").main(["--smoke", "--threads", "1"])
+    assert set(table["dynamics"]) == {"inertial", "overdamped"} and (table["N"] >= 60).all()
+    sub = table.groupby("dynamics")["substeps"].mean()
+    assert sub["overdamped"] > 10 * sub["inertial"]
+    assert "silhouette_mean" in capsys.readouterr().out

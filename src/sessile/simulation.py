@@ -161,6 +161,7 @@ class Simulation:
         self.backend = get_backend(backend or run.backend, physics=config.engine_physics(), skin=run.skin,
                                    threads=run.threads)
         self._exits = config.walls.kind == "channel" and config.walls.length is not None
+        self.exited = 0  # cells removed through the channel's open ends since this Simulation was built
         self.rng = np.random.default_rng(run.seed)
         self.step = 0
         self.t0 = 0.0  # simulated time at step 0
@@ -471,6 +472,7 @@ class Simulation:
         leaving = self.backend.leaving(self.state)
         if leaving.size == 0:
             return None
+        self.exited += int(leaving.size)
         return self.backend.remove(self.state, leaving)
 
     def _divide(self):

@@ -87,7 +87,8 @@ def register(app: typer.Typer) -> None:
                                        help="replace an existing --out file (and an earlier analysis in "
                                             "--analyze); the old file stays until the run has written a frame"),
     ) -> None:
-        """Grow a 2D colony with the Volfson model and write an HDF5 trajectory."""
+        """Grow a 2D colony with the Volfson model and write an HDF5 trajectory (walls and the
+        overdamped mode: [walls] and physics.dynamics in the config)."""
         from ..analysis.report import check_analysis_folder
         from ..io.safe import WriterLock, check_output
         from ..simulation import Simulation, TrajectoryOutput
@@ -149,7 +150,8 @@ def register(app: typer.Typer) -> None:
         sim.run(**target, progress=False if quiet else None)
         typer.echo(f"{path}: N = {sim.n} cells at t = {sim.t:.4g} (step {sim.step}, "
                    f"{sim.mean_substeps:.2f} sub-steps per step); "
-                   f"{sim.particle_steps / max(sim.wall_time, 1e-9):.3g} particle-steps/s")
+                   f"{sim.particle_steps / max(sim.wall_time, 1e-9):.3g} particle-steps/s"
+                   + (f"; {sim.exited} cells left the channel" if sim.exited else ""))
         if sim.interrupted:
             from ..cli import interrupt_reported
 
