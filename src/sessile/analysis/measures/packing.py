@@ -205,7 +205,6 @@ def _clip_halfplane(px, py, n, dx, dy, c, qx, qy):
     return m
 
 
-
 @numba.njit(cache=True)
 def _cell_area(points, members, keys, cell, nx, ny, s, radius, cdx, cdy, cd2, px, py, qx, qy):
     """(clipped Voronoi area of point members[s] divided by its multiplicity, candidates found).
@@ -248,11 +247,11 @@ def _cell_area(points, members, keys, cell, nx, ny, s, radius, cdx, cdy, cd2, px
             cdy[m] = dy
             cd2[m] = d2
             m += 1
-    b = 2.0 * radius
-    px[0] = b; py[0] = -b
-    px[1] = b; py[1] = b
-    px[2] = -b; py[2] = b
-    px[3] = -b; py[3] = -b
+    b = 2.0 * radius  # the starting square, counter-clockwise
+    px[0], py[0] = b, -b
+    px[1], py[1] = b, b
+    px[2], py[2] = -b, b
+    px[3], py[3] = -b, -b
     nv = 4
     r2 = radius * radius
     lim = 8.0 * r2  # farthest vertex^2 of the starting square; a bisector at (d/2)^2 >= min(this, r^2) cuts nothing
@@ -308,17 +307,18 @@ def _direct_areas(points, radius, chunks):
     keys = cell[members]
     chunks = max(1, min(n, chunks))
     for c in numba.prange(chunks):
+        # scratch: candidates (cap), polygons (at most 4 + cap vertices after cap cuts)
         cap = 64
-        cdx = np.empty(cap); cdy = np.empty(cap); cd2 = np.empty(cap)
-        px = np.empty(cap + 5); py = np.empty(cap + 5); qx = np.empty(cap + 5); qy = np.empty(cap + 5)
+        cdx, cdy, cd2 = np.empty(cap), np.empty(cap), np.empty(cap)
+        px, py, qx, qy = np.empty(cap + 5), np.empty(cap + 5), np.empty(cap + 5), np.empty(cap + 5)
         for s in range(c * n // chunks, (c + 1) * n // chunks):
             while True:
                 area, m = _cell_area(points, members, keys, cell, nx, ny, s, radius, cdx, cdy, cd2, px, py, qx, qy)
                 if area >= 0.0:
                     break
                 cap *= 2
-                cdx = np.empty(cap); cdy = np.empty(cap); cd2 = np.empty(cap)
-                px = np.empty(cap + 5); py = np.empty(cap + 5); qx = np.empty(cap + 5); qy = np.empty(cap + 5)
+                cdx, cdy, cd2 = np.empty(cap), np.empty(cap), np.empty(cap)
+                px, py, qx, qy = np.empty(cap + 5), np.empty(cap + 5), np.empty(cap + 5), np.empty(cap + 5)
             out[members[s]] = area
     return out
 
