@@ -1,6 +1,6 @@
 """Benchmark: Volfson's alignment of a colony growing in an open channel (docs/model.md, "Walls and channels").
 
-    python benchmarks/bench_channel.py                 # widths 4, 8, 16 d, L = 60 d, t <= 7, 3 seeds
+    python benchmarks/bench_channel.py                 # widths 4, 8, 16, 32 d, L = 60 d, t <= 8, 3 seeds
     python benchmarks/bench_channel.py --smoke         # tiny, for a quick check
 
 A colony (default, fitted model; ``--preset thesis`` for §2.3) grows from two seed cells in a
@@ -64,9 +64,9 @@ def run_channel(width, length, until, seed, preset, interval=0.25, threads=None)
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--widths", type=float, nargs="+", default=[4.0, 8.0, 16.0])
+    ap.add_argument("--widths", type=float, nargs="+", default=[4.0, 8.0, 16.0, 32.0])
     ap.add_argument("--length", type=float, default=60.0)
-    ap.add_argument("--until", type=float, default=7.0)
+    ap.add_argument("--until", type=float, default=8.0)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--preset", default="default")
     ap.add_argument("--late", type=float, default=2.0, help="average the profiles over the last LATE time units")
