@@ -61,6 +61,8 @@ def kernels_and_args():
         ("take", division.take, (lineage.ids, i64, i64)),
         ("divide", division.divide, (i64, (f1, f1, i64), 4, 0.5, body, rods, lineage, lists.ref_ends)),
         ("mark", division.mark, (i64, 4, i64, 1)),
+        ("drop", division.drop, (i64, i64)),
+        ("survivors", division.survivors, (i64, i64, 4, i64)),
         ("inherit_rows", division.inherit_rows, ((lists.nbr, lists.count), i64, i64, 4,
                                                  (lists.nbr, lists.count), istats)),
     ]

@@ -66,7 +66,8 @@ def _config(backend, **run):
 
 
 def check_forces(out: Path) -> None:
-    """Forces, torques and list of a jammed state on both backends (no integration)."""
+    """Forces, torques and list of a jammed state on both backends (no integration), then
+    the same after removing four rods."""
     from sessile.engine.backend import get_backend
 
     colony = jammed_colony()
@@ -88,6 +89,14 @@ def check_forces(out: Path) -> None:
             rows[i, : count[i]] = nbr[i, : count[i]]
         res[f"{name}_rows"] = rows
         res[f"{name}_capacity"] = np.array(s.capacity)
+        # remove four rods (as a channel's open end would): the survivors keep their order
+        res[f"{name}_removed"] = b.remove(s, np.array([0, 5, 17, 40]))
+        res[f"{name}_leaving"] = b.leaving(s)
+        b.compute_forces(s)
+        for key, v in b.snapshot(s).items():
+            res[f"{name}_after_{key}"] = v
+        count = s.nlist.count if name == "cpu" else s.nlist.count.copy_to_host()
+        res[f"{name}_after_count"] = count[: s.n].copy()
     np.savez(out / "forces.npz", **res)
 
 

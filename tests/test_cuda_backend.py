@@ -99,6 +99,18 @@ def test_forces_equal_cpu(runs):
     assert r["cpu_stats"][0] > 0.5  # badly overlapping
 
 
+def test_remove_equals_cpu(runs):
+    """Removing rods (the channel's exits; here four slots of the jammed state) compacts the
+    survivors in order and rebuilds the list, exactly as on the CPU."""
+    r = _load(runs, "forces")
+    assert np.array_equal(r["cuda_removed"], r["cpu_removed"]) and r["cuda_removed"].size == 4
+    assert r["cuda_leaving"].size == 0
+    assert r["cuda_after_id"].size == r["cuda_force"].shape[0] - 4
+    for key in (*ALL, "count"):
+        np.testing.assert_allclose(r[f"cuda_after_{key}"], r[f"cpu_after_{key}"], rtol=0,
+                                   atol=1e-12 * max(1.0, np.abs(r[f"cpu_after_{key}"]).max()), err_msg=key)
+
+
 def test_trajectory_agrees_with_cpu(runs):
     """200 steps (dt = 1e-3, sub-steps 'auto') of a packed, growing colony of 22 rods that
     doubles to 44, on the CPU backend (1 thread) and the CUDA backend.

@@ -71,6 +71,12 @@ class Backend(Protocol):
                new_split: np.ndarray, new_ids: np.ndarray, t: float) -> np.ndarray:
         """Divide the rods in ``mothers`` (reserving capacity as needed); returns their ids."""
 
+    def leaving(self, state: EngineState) -> np.ndarray:
+        """Slots (ascending, int64, on the host) of the rods that left a channel through an open end."""
+
+    def remove(self, state: EngineState, slots: np.ndarray) -> np.ndarray:
+        """Remove the rods in ``slots`` (ascending), the others keeping their order; returns their ids."""
+
 
 def _cuda_unusable() -> str | None:
     """Why the CUDA backend cannot run here (None when it can: a GPU, or the simulator)."""

@@ -26,7 +26,7 @@ from ..backend import StepReport
 from ..state import EngineState, Lineage, ListArrays, NeighbourList, Rods, _LINEAGE_ARRAYS, _ROD_ARRAYS
 from . import division, kernels, neighbours
 from .device import MAX_BLOCKS, SIMULATOR, launch
-from .reduce import sum_columns
+from .reduce import exclusive_scan, sum_columns
 
 __all__ = ["CUDABackend", "warm_up"]
 
@@ -243,7 +243,8 @@ class CUDABackend:
 
     # ------------------------------------------------------------------ list
     def _permute(self, state: EngineState, order) -> None:
-        """Reorder the live slots by the device permutation ``order`` (the list must be rebuilt)."""
+        """Slot k takes the rod of slot ``order[k]``, for the ``state.n`` live slots (a
+        permutation, or the survivors of a removal); the list must be rebuilt."""
         n = state.n
         state.rods = Rods(*(neighbours.gather(a, order, n) for a in state.rods))
         state.lineage = Lineage(*(neighbours.gather(a, order, n) for a in state.lineage))
@@ -328,6 +329,35 @@ class CUDABackend:
         kernels.forces[launch(s.n)](s.rods, s.nlist.arrays, self.law, self.drag, s.n, stats)
         report = stats.copy_to_host()
         return float(report[1]), float(report[2])
+
+    # ------------------------------------------------------------------ removal
+    def leaving(self, state: EngineState) -> np.ndarray:
+        """Slots of the rods that left a channel: none (the CUDA backend runs without walls)."""
+        return np.zeros(0, dtype=np.int64)
+
+    def remove(self, state: EngineState, slots: np.ndarray) -> np.ndarray:
+        """Remove the rods in ``slots`` (ascending, distinct) on the device, the survivors
+        keeping their order (compacted by a scan and a gather), and rebuild the list without
+        re-sorting, as the CPU backend does; returns their ids (host)."""
+        s = state
+        slots = np.ascontiguousarray(slots, dtype=np.int64)
+        k = slots.size
+        if k == 0:
+            return np.zeros(0, dtype=np.int64)
+        n = s.n
+        d_slots = cuda.to_device(slots)
+        d_ids = cuda.device_array(k, dtype=np.int64)
+        division.take[launch(k)](s.lineage.ids, d_slots, d_ids)
+        keep = cuda.to_device(np.ones(n, dtype=np.int64))
+        division.drop[launch(k)](d_slots, keep)
+        rank = cuda.device_array(n, dtype=np.int64)
+        exclusive_scan(keep, n, rank)
+        order = cuda.device_array(n, dtype=np.int64)
+        division.survivors[launch(n)](keep, rank, n, order)
+        s.n = n - k
+        self._permute(s, order)
+        self.rebuild(s, sort=False)
+        return d_ids.copy_to_host()
 
     # ------------------------------------------------------------------ division
     def dividing(self, state: EngineState) -> np.ndarray:

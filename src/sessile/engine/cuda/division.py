@@ -19,7 +19,7 @@ from numba import cuda
 from .device import derived, mul_rn
 from .neighbours import sort_row
 
-__all__ = ["flag_dividing", "take", "divide", "mark", "inherit_rows"]
+__all__ = ["flag_dividing", "take", "divide", "mark", "inherit_rows", "drop", "survivors"]
 
 
 @cuda.jit(cache=True)
@@ -142,3 +142,19 @@ def inherit_rows(old, mothers, dau, n, new, istats):
             cuda.atomic.max(istats, 0, 1)
         else:
             sort_row(nbr_new, r, k)
+
+
+@cuda.jit(cache=True)
+def drop(slots, keep):
+    """keep[slots[q]] = 0 (``keep``: 1 for every live slot before)."""
+    for q in range(cuda.grid(1), slots.shape[0], cuda.gridsize(1)):
+        keep[slots[q]] = 0
+
+
+@cuda.jit(cache=True)
+def survivors(keep, rank, n, order):
+    """order[rank[i]] = i for every kept slot i < n (``rank``: exclusive scan of ``keep``):
+    the survivors in their old order, for a gather."""
+    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+        if keep[i]:
+            order[rank[i]] = i
