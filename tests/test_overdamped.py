@@ -160,3 +160,22 @@ def test_the_speed_bound_of_an_overdamped_run_is_its_response_to_the_largest_ove
     assert contact_speed(cfg) == pytest.approx(expected, rel=1e-12)
     inertial = load_config(preset="thesis", overrides={"physics": {"stiffness": 1e5}})
     assert contact_speed(inertial) < contact_speed(cfg)
+
+
+def test_a_resumed_overdamped_run_equals_a_straight_one_bit_for_bit(tmp_path):
+    from sessile.simulation import TrajectoryOutput
+
+    cfg = load_config(preset="thesis", overrides={
+        "physics": {"dynamics": "overdamped", "stiffness": 2e4, "friction_length": 1.0},
+        "walls": {"kind": "channel", "width": 4.0, "length": 16.0}, "run": {"threads": 1}})
+    full = Simulation(cfg)
+    full.run(steps=1800, progress=False)
+    part = Simulation(cfg)
+    part.attach(TrajectoryOutput(tmp_path / "od.h5", interval=0.1))
+    part.run(steps=977, progress=False)
+    resumed = Simulation.resume(tmp_path / "od.h5")
+    resumed.run(steps=1800 - 977, progress=False)
+    a, b = full.backend.snapshot(full.state), resumed.backend.snapshot(resumed.state)
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert full.exited > 0 and full.mean_substeps > 1
