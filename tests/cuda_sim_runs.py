@@ -2,6 +2,9 @@
 
     NUMBA_ENABLE_CUDASIM=1 python tests/cuda_sim_runs.py OUTDIR CHECK [CHECK ...]
 
+With SESSILE_CUDA_DEVICE_TESTS=1 and no simulator they run on a real GPU instead (the
+tests do that when SESSILE_CUDA_DEVICE_TESTS=1 is set for pytest).
+
 The simulator must be switched on before numba is imported, so these runs live in a
 script of their own that the tests start in a subprocess. Each CHECK writes OUTDIR/CHECK.npz
 (the CPU reference runs beside the CUDA ones, in the same process); the tests assert.
@@ -18,10 +21,14 @@ import numpy as np
 
 
 def _require_simulator():
+    """The simulator, or (SESSILE_CUDA_DEVICE_TESTS=1) a real GPU: the same checks on hardware."""
+    import os
+
     from numba import config
 
-    if not config.ENABLE_CUDASIM:
-        raise SystemExit("cuda_sim_runs.py: set NUMBA_ENABLE_CUDASIM=1 before starting it")
+    if not config.ENABLE_CUDASIM and os.environ.get("SESSILE_CUDA_DEVICE_TESTS") != "1":
+        raise SystemExit("cuda_sim_runs.py: set NUMBA_ENABLE_CUDASIM=1 before starting it "
+                         "(or SESSILE_CUDA_DEVICE_TESTS=1 to run it on a GPU)")
 
 
 def jammed_colony(n=48, seed=3):
@@ -217,8 +224,10 @@ def check_geometry(out: Path) -> None:
 def check_warmup(out: Path) -> None:
     """The GPU's kernel warm-up (skipped under the simulator unless forced) runs its tiny state."""
     from sessile.engine.cuda.backend import warm_up
+    from sessile.engine.cuda.device import SIMULATOR
 
-    assert warm_up() == 0.0  # nothing to compile under the simulator
+    if SIMULATOR:
+        assert warm_up() == 0.0  # nothing to compile under the simulator
     spent = warm_up(force=True)
     np.savez(out / "warmup.npz", spent=spent, again=warm_up(force=True))
 

@@ -2,8 +2,10 @@
 
 CI has no GPU. The simulator (NUMBA_ENABLE_CUDASIM=1) runs the same kernels as Python,
 one Python thread per GPU thread, and must be switched on before numba is imported, so
-the runs happen in subprocesses (tests/cuda_sim_runs.py, three at once; about 40-60 s on
-two cores) and the tests here assert on what they wrote. Sizes are tiny (20-50 rods).
+the runs happen in subprocesses (tests/cuda_sim_runs.py and the GPU bench, four at once;
+about 30-60 s on two cores) and the tests here assert on what they wrote. Sizes are tiny
+(20-100 rods). On a machine with a GPU, ``SESSILE_CUDA_DEVICE_TESTS=1 python -m pytest
+tests/test_cuda_backend.py`` runs the same checks on the hardware.
 """
 from __future__ import annotations
 
@@ -24,6 +26,8 @@ pytestmark = pytest.mark.skipif(importlib.util.find_spec("numba_cuda") is None,
                                 reason="numba-cuda is not installed (pip install -e '.[test]')")
 
 SCRIPT = Path(__file__).with_name("cuda_sim_runs.py")
+#: SESSILE_CUDA_DEVICE_TESTS=1: run the same checks on a real GPU instead of the simulator
+ON_DEVICE = os.environ.get("SESSILE_CUDA_DEVICE_TESTS") == "1"
 ALL = ("x", "u", "theta", "length", "v", "omega", "force", "torque", "l_split", "id", "parent", "birth_time")
 #: launch geometry of the second determinism run (threads per block, blocks): the default
 #: under the simulator is 1 x 1, so this one exercises the block reductions, the chunked scan
@@ -33,7 +37,12 @@ GEOMETRY = (2, 2)
 
 def _env(**extra) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith("SESSILE_CUDA_")}
-    env.update(NUMBA_ENABLE_CUDASIM="1", **extra)
+    if ON_DEVICE:
+        env.pop("NUMBA_ENABLE_CUDASIM", None)
+        env["SESSILE_CUDA_DEVICE_TESTS"] = "1"
+    else:
+        env["NUMBA_ENABLE_CUDASIM"] = "1"
+    env.update(**extra)
     return env
 
 
@@ -168,7 +177,7 @@ def test_deterministic_and_independent_of_launch_geometry(runs):
     of 1 x 1): no result depends on thread timing, block size or grid size."""
     d = _load(runs, "determinism")
     g = _load(runs, f"geometry_{GEOMETRY[0]}x{GEOMETRY[1]}")
-    assert int(d["threads"]) * int(d["blocks"]) == 1
+    assert (int(d["threads"]), int(d["blocks"])) != GEOMETRY
     assert (int(g["threads"]), int(g["blocks"])) == GEOMETRY
     assert d["0_80_id"].size > d["0_15_id"].size and int(d["0_rebuilds"]) >= 3
     for key in ALL:
@@ -181,7 +190,8 @@ def test_gpu_bench_runs_end_to_end(runs):
     """``bench_engine.py --backend cuda`` at tiny sizes under the simulator: CUDA and CPU rows
     for the step benchmark and for growth, the table, and the simulator named as the device."""
     text = (runs / "bench.txt").read_text()
-    assert "CUDA simulator (NUMBA_ENABLE_CUDASIM=1): NOT GPU figures" in text.splitlines()[0]
+    assert ("; GPU " if ON_DEVICE else "CUDA simulator (NUMBA_ENABLE_CUDASIM=1): NOT GPU figures") \
+        in text.splitlines()[0]
     rows = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
     assert sorted((r["bench"], r["backend"]) for r in rows) == [("grow", "cpu"), ("grow", "cuda"),
                                                                 ("steps", "cpu"), ("steps", "cuda")]
