@@ -112,7 +112,7 @@ def run(n_cells: int, cts, repeats: int, skip_reference: bool = False, rounds: i
             if k == 0:
                 out["files"] = sum(1 for p in (tmp / "out0").rglob("*") if p.is_file())
                 out["bytes"] = sum(p.stat().st_size for p in (tmp / "out0").rglob("*") if p.is_file())
-            line = f"  round {k + 1}: analyze {out['analyze_times'][-1]:6.2f} s"
+            line = f"  round {k + 1}: analyze {out['analyze_times'][-1]:6.2f} s ({out['analyze_cpu'][-1]:.2f} CPU s)"
             if not skip_reference:
                 line += f", reference {out['reference_times'][-1]:6.2f} s, " \
                         f"ratio {out['analyze_times'][-1] / out['reference_times'][-1]:.3f}; CPU seconds " \
