@@ -198,3 +198,41 @@ def test_simulate_reports_the_cells_that_left(tmp_path, capsys):
     with Trajectory(tmp_path / "ch.h5") as traj:
         left = int(traj.lineage()["exit_time"].notna().sum())
     assert left > 20 and f"; {left} cells left the channel" in out
+
+
+def test_a_writer_without_add_exits_is_refused_before_the_run():
+    class Old:
+        interval = 0.1
+
+        def open(self, sim):
+            raise AssertionError("must not open")
+
+        def add_lineage(self, *a):
+            pass
+
+        def add_divisions(self, *a):
+            pass
+
+        def write(self, sim):
+            pass
+
+        def close(self):
+            pass
+
+    sim = Simulation(_config())
+    sim.attach(Old())
+    with pytest.raises(InputError, match="writer Old: has no add_exits"):
+        sim.run(steps=10, progress=False)
+    assert sim.step == 0
+
+
+def test_a_backend_that_cannot_remove_cells_is_refused(monkeypatch):
+    from sessile.engine.cpu import backend as cpu
+
+    class NoExits(cpu.CPUBackend):
+        name = "noexits"
+        leaving = property(lambda self: (_ for _ in ()).throw(AttributeError("leaving")))
+
+    monkeypatch.setattr(cpu, "CPUBackend", NoExits)
+    with pytest.raises(InputError, match=r"walls.length = 24: the noexits backend cannot remove"):
+        Simulation(_config())

@@ -161,6 +161,9 @@ class Simulation:
         self.backend = get_backend(backend or run.backend, physics=config.engine_physics(), skin=run.skin,
                                    threads=run.threads)
         self._exits = config.walls.kind == "channel" and config.walls.length is not None
+        if self._exits and not (hasattr(self.backend, "leaving") and hasattr(self.backend, "remove")):
+            raise InputError(f"walls.length = {config.walls.length:g}: the {self.backend.name} backend cannot "
+                             "remove the cells that leave the channel (no leaving/remove); use run.backend = 'cpu'")
         self.exited = 0  # cells removed through the channel's open ends since this Simulation was built
         self.rng = np.random.default_rng(run.seed)
         self.step = 0
@@ -492,12 +495,8 @@ class Simulation:
         if self._exits:
             events, exits = events
             if exits is not None:
-                for w in writers:
-                    add = getattr(w, "add_exits", None)
-                    if add is None:
-                        raise InputError(f"writer {type(w).__name__}: has no add_exits(ids, time) for the cells "
-                                         "that leave the channel")
-                    add(exits, np.full(exits.size, self.t))
+                for w in writers:  # run() checked that each has add_exits
+                    w.add_exits(exits, np.full(exits.size, self.t))
         if events is None:
             return
         new_ids, parents, mother_ids = events
@@ -550,6 +549,11 @@ class Simulation:
         fresh, opened = [], []
         failed = True
         try:
+            if self._exits:
+                lacking = [type(w).__name__ for w in self.writers if not hasattr(w, "add_exits")]
+                if lacking:
+                    raise InputError(f"writer {lacking[0]}: has no add_exits(ids, time) for the cells that leave "
+                                     "the channel (walls.length)")
             for w in self.writers:
                 w.open(self)
                 opened.append(w)
