@@ -192,8 +192,37 @@ def validate_physics(config) -> None:
                      "or the time step, or raise the density")
 
 
+def _validate_dimensions(config) -> None:
+    """Options of one dimension asked for in the other: a substrate in 2D; in 3D a channel or a
+    well, the overdamped dynamics or the CUDA backend (the 3D engine has none of them yet), or a
+    top surface no higher than one cell."""
+    w, d = config.walls, config.physics.diameter
+    dims = getattr(config.run, "dimensions", 2)
+    if dims == 2:
+        if w.kind == "substrate":
+            raise _error("walls.kind = 'substrate' needs run.dimensions = 3 (a 2D colony has no substrate; "
+                         "use kind = 'channel', 'well' or 'none')")
+        return
+    if w.kind in ("channel", "well"):
+        raise _error(f"walls.kind = '{w.kind}' with run.dimensions = 3: the 3D engine has the substrate only "
+                     "(kind = 'substrate', optional top = h); channels and wells are 2D")
+    if w.kind == "none" and config.physics.gravity > 0:
+        raise _error(f"run.dimensions = 3 with walls.kind = 'none' and physics.gravity = {config.physics.gravity:g}: "
+                     "the cells would fall for ever; add [walls] kind = 'substrate' (or set physics.gravity = 0)")
+    if config.physics.dynamics != "inertial":
+        raise _error(f"physics.dynamics = '{config.physics.dynamics}' with run.dimensions = 3: the 3D engine "
+                     "integrates the inertial dynamics only")
+    if config.run.backend == "cuda":
+        raise _error("run.backend = 'cuda' with run.dimensions = 3: the 3D engine runs on the CPU only "
+                     "(use run.backend = 'cpu' or 'auto')")
+    if w.kind == "substrate" and w.top is not None and not w.top > d:
+        raise _error(f"walls.top = {w.top:g} is not above one cell (physics.diameter = {d:g}): the top surface "
+                     "must lie higher than the cells on the substrate")
+
+
 def _validate_walls(config) -> None:
     """A channel no wider than a cell, or a well too small to hold one."""
+    _validate_dimensions(config)
     w, d = config.walls, config.physics.diameter
     if w.kind == "channel" and not w.width > d:
         raise _error(f"walls.width = {w.width:g} is not wider than one cell (physics.diameter = {d:g}): "
@@ -219,6 +248,9 @@ def check_walls_clear(x, u, length, config, where: str = "seed") -> None:
     w = config.walls
     if w.kind == "none" or len(x) == 0:
         return
+    if w.kind == "substrate":
+        _check_substrate_clear(x, u, length, config, where)
+        return
     depth = wall_overlaps(x, u, length, wall_table(w), config.physics.diameter)
     worst = float(np.max(depth))
     if worst > WALL_SEED_TOLERANCE:
@@ -229,6 +261,28 @@ def check_walls_clear(x, u, length, config, where: str = "seed") -> None:
     if w.kind == "channel" and w.length is not None and float(np.max(np.abs(np.asarray(x)[:, 0]))) > 0.5 * w.length:
         raise InputError(f"config: walls.length = {w.length:g}: a {where} cell lies beyond the channel's open end "
                          f"|x| = {0.5 * w.length:g}")
+
+
+def _check_substrate_clear(x, u, length, config, where: str) -> None:
+    """The 3D check of :func:`check_walls_clear`: the starting cells (``x`` (N, 3), ``u`` (N, 3)
+    [d]) must lie above the substrate z = 0 and below the top z = h, each end sphere overlapping
+    a plane by at most WALL_SEED_TOLERANCE (:func:`sessile.physics.contact3d.wall_overlaps_3d`)."""
+    from .engine.cpu3d.backend import substrate_walls
+    from .physics.contact3d import wall_overlaps_3d
+
+    w, d = config.walls, config.physics.diameter
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise InputError(f"config: walls.kind = 'substrate': the {where} cells must be 3D (got {x.shape[-1]}D)")
+    for table, field in ((substrate_walls(None), "walls.kind = 'substrate'"),
+                         (substrate_walls(w.top)[1:], f"walls.top = {w.top:g}" if w.top is not None else "")):
+        if not len(table):
+            continue
+        worst = float(np.max(wall_overlaps_3d(x, u, length, table, d)))
+        if worst > WALL_SEED_TOLERANCE:
+            side = "the substrate z = 0 cuts" if table[0, 6] > 0 else "the top surface lies below"
+            raise InputError(f"config: {field}: {side} the {where} cells (overlap {worst:.3g} d); "
+                             + ("place the cells above z = 0" if table[0, 6] > 0 else "raise walls.top"))
 
 
 def frame_bounds(n: int, config, reference: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:
@@ -282,13 +336,17 @@ def check_start_spread(colony, config, where: str) -> None:
 
 
 def state_extent(pos, vel, omega, length) -> tuple[float, float]:
-    """(fastest tip speed |v| + |omega| l / 2, largest distance of a centre from the centroid)."""
+    """(fastest tip speed |v| + |omega| l / 2 [d/sqrt(d/g)], largest distance of a centre from
+    the centroid [d]) of centres ``pos`` and velocities ``vel`` (N, 2) or (N, 3), angular
+    velocities ``omega`` (N,) in 2D or (N, 3) in 3D, lengths (N,) [d]."""
     if len(pos) == 0:
         return 0.0, 0.0
+    n = len(pos)
     with np.errstate(all="ignore"):
-        tip = np.hypot(vel[:, 0], vel[:, 1]) + np.abs(omega) * 0.5 * length
-        centre = pos.mean(axis=0)
-        dist = np.hypot(pos[:, 0] - centre[0], pos[:, 1] - centre[1])
+        # norms over the last axis: (N, 2) or (N, 3) vectors, omega (N,), (N, 1) or (N, 3)
+        spin = np.sqrt(np.sum(np.square(np.reshape(omega, (n, -1))), axis=1))
+        tip = np.sqrt(np.sum(np.square(vel), axis=1)) + spin * 0.5 * length
+        dist = np.sqrt(np.sum(np.square(pos - pos.mean(axis=0)), axis=1))
         return float(np.max(tip)), float(np.max(dist))
 
 

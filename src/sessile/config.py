@@ -37,6 +37,7 @@ THESIS_PHYSICS: dict = {
     "diameter": 1.0, "density": 1.0, "stiffness": 2e6, "damping_normal": 2.2e2, "damping_tangential": 2.2e2,
     "friction_cell": 0.1, "friction_wall": 0.8, "drag": 0.04,
     "dynamics": "inertial", "friction_length": None,  # the thesis integrates Newton's equations
+    "gravity": 1.0,  # the g of the reduced units (3D runs)
 }
 #: The literal thesis §2.3 growth and division model.
 THESIS_GROWTH: dict = {
@@ -128,23 +129,31 @@ class PhysicsConfig(_Section):
     friction_length: float | None = Field(
         None, gt=0, description="overdamped friction per unit length zeta [rho d^2 (g/d)^(1/2)]; default "
                                 "drag * density * pi d^2 / 4 (the inertial drag per length of a long rod)")
+    gravity: float = Field(
+        1.0, ge=0, description="weight factor g_eff [g]: gravity -g_eff m e_z presses 3D cells onto the substrate "
+                               "(1 in reduced units; less for buoyancy, 0 for none); unused in 2D")
 
 
 class WallsConfig(_Section):
-    """Walls of a 2D colony (docs/model.md, "Walls and channels"): none, a channel, or a well.
+    """Walls (docs/model.md, "Walls and channels", "3D dynamics"): none, a channel or a well
+    (2D), or a substrate with an optional top (3D, ``run.dimensions = 3``).
 
     The walls are centred on the origin, where the seed cells are placed. Cell-wall
     contacts use the Hertz law of the cells with mu_cw = ``physics.friction_wall``.
     """
 
-    kind: Literal["none", "channel", "well"] = Field(
+    kind: Literal["none", "channel", "well", "substrate"] = Field(
         "none", description="'none'; 'channel': walls y = -width/2 and y = +width/2, open at both ends along x; "
-                            "'well': a circular wall of the given radius")
+                            "'well': a circular wall of the given radius; 'substrate' (3D): the plane z = 0, "
+                            "cells pressed onto it by physics.gravity")
     width: float | None = Field(None, gt=0, description="channel width w [d] (kind = 'channel')")
     length: float | None = Field(
         None, gt=0, description="channel length L [d]: cells whose centre leaves |x| > L/2 are removed and "
                                 "their exit time recorded; default: endless (kind = 'channel')")
     radius: float | None = Field(None, gt=0, description="well radius R [d] (kind = 'well')")
+    top: float | None = Field(
+        None, gt=0, description="height h [d] of a confining top plane z = h (an agar overlay; a Hertzian wall "
+                                "with the cells' stiffness), above one diameter (kind = 'substrate')")
 
     @model_validator(mode="after")
     def _fields(self):
@@ -152,7 +161,8 @@ class WallsConfig(_Section):
             raise ValueError("kind = 'channel' needs width = w (the distance of the two walls, in d)")
         if self.kind == "well" and self.radius is None:
             raise ValueError("kind = 'well' needs radius = R (in d)")
-        for name, kinds in (("width", ("channel",)), ("length", ("channel",)), ("radius", ("well",))):
+        for name, kinds in (("width", ("channel",)), ("length", ("channel",)), ("radius", ("well",)),
+                            ("top", ("substrate",))):
             if getattr(self, name) is not None and self.kind not in kinds:
                 raise ValueError(f"{name} = {getattr(self, name):g} is for kind = '{kinds[0]}', not "
                                  f"kind = '{self.kind}'")
@@ -225,6 +235,9 @@ class RunConfig(_Section):
     max_overlap: float = Field(0.5, gt=0, description="overlap (in d) above which the run is stopped as a blow-up")
     threads: int | None = Field(None, ge=1, description="numba threads; default: all cores")
     backend: Literal["cpu", "cuda", "auto"] = Field("cpu", description="compute backend")
+    dimensions: Literal[2, 3] = Field(
+        2, description="2: rods in the plane; 3: rods in space, on [walls] kind = 'substrate' (docs/model.md, "
+                       "'3D dynamics'; CPU backend, inertial dynamics)")
 
     @model_validator(mode="after")
     def _substeps(self):
@@ -273,8 +286,8 @@ class Config(_Section):
 
     def engine_physics(self):
         """What a backend is configured with (its ``physics`` argument): the fields of
-        :class:`PhysicsConfig` as attributes (``dynamics`` among them) plus ``walls``, this
-        config's :class:`WallsConfig`. A backend that cannot honour the walls or the
+        :class:`PhysicsConfig` as attributes (``dynamics`` and ``gravity`` among them) plus
+        ``walls``, this config's :class:`WallsConfig`. A backend that cannot honour the walls or the
         dynamics refuses them with one :class:`~sessile.errors.InputError` line."""
         from types import SimpleNamespace
 

@@ -61,6 +61,11 @@ def _sort_bucket(n: int) -> int:
 #: this many steps, and before every frame is written.
 CHECK_EVERY = 10
 
+#: The stored orientation of a frame, by dimension: (name in the backend's snapshot and the
+#: trajectory's extras, keyword of ``backend.load``). 2D keeps the unwrapped angle theta (N,),
+#: 3D the unit quaternion q (N, 4), scalar first (docs/model.md, "3D dynamics").
+_ORIENTATION = {2: ("theta", "theta"), 3: ("q", "quaternion")}
+
 
 class TrajectoryOutput:
     """Write frames to an HDF5 trajectory every ``interval`` of simulated time.
@@ -88,7 +93,7 @@ class TrajectoryOutput:
         from .io.trajectory import TrajectoryWriter
 
         publish_after = 2 if not self.resume and Path(self.path).exists() else 1
-        self._writer = TrajectoryWriter(self.path, config_json=sim.config.to_json(), dim=2, resume=self.resume,
+        self._writer = TrajectoryWriter(self.path, config_json=sim.config.to_json(), dim=sim.dim, resume=self.resume,
                                         overwrite=self.overwrite, publish_after=publish_after)
 
     def add_lineage(self, ids, parents, birth_time) -> None:
@@ -102,9 +107,13 @@ class TrajectoryOutput:
 
     def write(self, sim: "Simulation") -> None:
         arrays = sim.backend.snapshot(sim.state)
+        n = len(arrays["length"])
+        orientation = _ORIENTATION[sim.dim][0]
+        # 2D: force (N, 2), torque (N, 1), theta (N,); 3D: force, torque (N, 3), q (N, 4)
         self._writer.append_frame(
             sim.colony(arrays),
-            extra={"force": arrays["force"], "torque": arrays["torque"][:, None], "theta": arrays["theta"]},
+            extra={"force": arrays["force"], "torque": arrays["torque"].reshape(n, -1),
+                   orientation: arrays[orientation]},
             state=sim.resume_state(),
         )
 
@@ -139,7 +148,8 @@ def _close_writers(writers, failed: bool) -> None:
 
 
 class Simulation:
-    """A growing 2D colony under the Volfson model.
+    """A growing colony under the Volfson model, in 2D or (``run.dimensions = 3``) in 3D on a
+    substrate (docs/model.md, "3D dynamics").
 
     Parameters
     ----------
@@ -158,13 +168,17 @@ class Simulation:
         run = config.run
         # the backend gets the walls and the dynamics with the physics, and refuses what it
         # cannot run with one InputError line
+        self.dim = int(run.dimensions)
         self.backend = get_backend(backend or run.backend, physics=config.engine_physics(), skin=run.skin,
-                                   threads=run.threads)
+                                   threads=run.threads, dimensions=self.dim)
         self._exits = config.walls.kind == "channel" and config.walls.length is not None
         if self._exits and not (hasattr(self.backend, "leaving") and hasattr(self.backend, "remove")):
             raise InputError(f"walls.length = {config.walls.length:g}: the {self.backend.name} backend cannot "
                              "remove the cells that leave the channel (no leaving/remove); use run.backend = 'cpu'")
         self.exited = 0  # cells removed through the channel's open ends since this Simulation was built
+        #: 3D: {"step", "t", "n"} at the first check (every CHECK_EVERY steps) that found a cell out
+        #: of the first layer (axis wholly above z = 1 d, :mod:`sessile.analysis.measures.layers`)
+        self.first_extrusion: dict | None = None
         self.rng = np.random.default_rng(run.seed)
         self.step = 0
         self.t0 = 0.0  # simulated time at step 0
@@ -182,15 +196,17 @@ class Simulation:
         self.particle_substeps = 0  # the same, times the sub-steps of each step
         self.state = self.backend.allocate(64)
         if _restore is not None:
-            # the integrated angle itself, not atan2(u): theta is unwrapped, and
-            # cos/sin of a wrapped angle differ in the last bit; the axis is the frame's u
-            self._load(_restore["colony"], theta=_restore["theta"], force=_restore["force"],
-                       torque=_restore["torque"])
+            # the integrated orientation itself, not one computed from u: theta is unwrapped,
+            # and cos/sin of a wrapped angle differ in the last bit (3D: the quaternion q); the
+            # axis is the frame's u
+            self._load(_restore["colony"], force=_restore["force"], torque=_restore["torque"],
+                       **{_ORIENTATION[self.dim][1]: _restore["orientation"]})
             self.step = int(_restore["state"]["step"])
             self.t0 = float(_restore["state"].get("t0", 0.0))
             self.rng.bit_generator.state = _restore["state"]["rng"]
             self.next_id = int(_restore["state"]["next_id"])
             self._rate2 = float(_restore["state"].get("rate2", 0.0))
+            self.first_extrusion = _restore["state"].get("first_extrusion")
             self.backend.rebuild(self.state, sort=False)  # keep the slot order of the frame
         else:
             if colony is None:
@@ -242,14 +258,14 @@ class Simulation:
             from .io.trajectory import read_colony
 
             col = read_colony(seed.file)
-            if col.dim != 2:
-                raise InputError(f"seed.file: {seed.file} holds a {col.dim}D colony; the engine is 2D")
+            if col.dim != self.dim:
+                raise InputError(f"seed.file: {seed.file} holds a {col.dim}D colony; run.dimensions = {self.dim}")
             return col
         walls = self.config.walls
-        table = wall_table(walls)
+        table = wall_table(walls) if walls.kind in ("channel", "well") else None
 
-        def clear(x, theta):  # the seeds fit inside the walls (always, without walls)
-            if walls.kind == "none":
+        def clear(x, theta):  # the seeds fit inside the walls (always, without 2D walls)
+            if table is None:
                 return True
             u = np.column_stack([np.cos(theta), np.sin(theta)])
             return bool(np.all(wall_overlaps(x, u, np.full(len(x), seed.length), table, d) <= 0.0))
@@ -276,16 +292,32 @@ class Simulation:
                     raise InputError("seed: could not place two non-overlapping seed cells; widen separation_max")
         # seeds that cannot be placed inside the walls fail the wall check of the caller
         k = len(theta)
-        return Colony(x=x, u=np.column_stack([np.cos(theta), np.sin(theta)]), length=np.full(k, seed.length),
-                      id=np.arange(k), parent=np.full(k, -1), l_split=self._draw_split(k),
-                      birth_time=np.zeros(k), diameter=d)
+        u = np.column_stack([np.cos(theta), np.sin(theta)])
+        length = np.full(k, seed.length)
+        if self.dim == 3:  # the same draws, laid flat on the substrate (at z = 0 without one)
+            x = np.column_stack([x, np.full(k, self._resting_height(seed.length) if walls.kind == "substrate"
+                                               else 0.0)])
+            u = np.column_stack([u, np.zeros(k)])
+        return Colony(x=x, u=u, length=length, id=np.arange(k), parent=np.full(k, -1),
+                      l_split=self._draw_split(k), birth_time=np.zeros(k), diameter=d)
+
+    def _resting_height(self, length: float) -> float:
+        """Centre height [d] at which a rod of ``length`` [d] lies at rest on the substrate:
+        z = d/2 - (m g/2 k_n)^(2/3), each of its two end spheres carrying half its weight m g
+        (m = :func:`sessile.physics.bodies.mass` [rho d^3], g = physics.gravity; docs/model.md,
+        "3D dynamics"). Seeds placed at z = d/2 would ring by ~1e-4 d until drag damps them."""
+        from .physics import bodies
+
+        p = self.config.physics
+        m = float(bodies.mass(np.array([float(length)]), p.diameter, p.density)[0])
+        return 0.5 * p.diameter - (m * p.gravity / (2.0 * p.stiffness)) ** (2.0 / 3.0)
 
     def _load(self, colony: Colony, **stored) -> None:
         """Hand ``colony`` to the backend, with missing split lengths drawn (in slot order)
-        and missing birth times set to the colony's time; ``stored``: theta, force, torque
-        of a frame (resume)."""
-        if colony.dim != 2:
-            raise InputError(f"colony: the engine is 2D, got a {colony.dim}D colony")
+        and missing birth times set to the colony's time; ``stored``: the orientation (theta
+        in 2D, quaternion in 3D), force, torque of a frame (resume)."""
+        if colony.dim != self.dim:
+            raise InputError(f"colony: a {colony.dim}D colony, but run.dimensions = {self.dim}")
         colony.validate_finite()
         split = colony.l_split.copy()
         missing = ~np.isfinite(split)
@@ -320,17 +352,23 @@ class Simulation:
                 "colony": traj.frame(-1),
                 "force": traj.extra(-1, "force"),
                 "torque": traj.extra(-1, "torque"),
-                "theta": traj.extra(-1, "theta"),
+                "orientation": traj.extra(-1, _ORIENTATION[traj.dim][0]),
                 "state": traj.state(-1),
             }
+            if traj.dim != config.run.dimensions:
+                raise InputError(f"{path}: a {traj.dim}D trajectory, but its config has run.dimensions = "
+                                 f"{config.run.dimensions}")
         sim = cls(config, backend=backend, _restore=restore)
         sim._resume_path = path
         return sim
 
     def resume_state(self) -> dict:
         """The JSON-able part of the dynamic state that is not in the Colony arrays."""
-        return {"step": self.step, "t0": self.t0, "rng": self.rng.bit_generator.state,
-                "next_id": self.next_id, "rate2": self._rate2}
+        state = {"step": self.step, "t0": self.t0, "rng": self.rng.bit_generator.state,
+                 "next_id": self.next_id, "rate2": self._rate2}
+        if self.dim == 3:
+            state["first_extrusion"] = self.first_extrusion
+        return state
 
     # ------------------------------------------------------------------ output
     def attach(self, writer) -> None:
@@ -341,8 +379,10 @@ class Simulation:
         """The current snapshot (copies of the live slots); ``arrays``: a fresh
         ``backend.snapshot`` of the current state to build it from."""
         a = self.backend.snapshot(self.state) if arrays is None else arrays
+        # omega: (N,) in 2D -> (N, 1); (N, 3) in 3D
         return Colony(x=a["x"], u=a["u"], length=a["length"], id=a["id"], parent=a["parent"],
-                      l_split=a["l_split"], v=a["v"], omega=a["omega"][:, None], birth_time=a["birth_time"],
+                      l_split=a["l_split"], v=a["v"], omega=a["omega"].reshape(len(a["length"]), -1),
+                      birth_time=a["birth_time"],
                       t=self.t, step=self.step, diameter=self.config.physics.diameter)
 
     # ------------------------------------------------------------------ stepping
@@ -414,6 +454,8 @@ class Simulation:
         events = self._divide()
         if self._exits:
             events = (events, self._remove_exits())
+        if self.dim == 3 and self.first_extrusion is None and self.step % CHECK_EVERY == 0:
+            self._note_extrusion()
         if self.step % SORT_EVERY == 0 or (SORT_GROWTH and self.n >= SORT_MIN_CELLS
                                             and _sort_bucket(self.n) > _sort_bucket(n_before)):
             self.backend.rebuild(self.state, sort=True)
@@ -447,6 +489,14 @@ class Simulation:
                         self._substeps()  # raises the too-stiff error, naming the parameters
                     left = math.ceil(need)
         return h
+
+    def _note_extrusion(self) -> None:
+        """Record step, time and N the first time a cell is out of the first layer (3D)."""
+        from .analysis.measures.layers import out_of_first_layer
+
+        a = self.backend.snapshot(self.state, ("x", "u", "length"), copy=False)
+        if np.any(out_of_first_layer(a["x"], a["u"], a["length"], self.config.physics.diameter)):
+            self.first_extrusion = {"step": self.step, "t": self.t, "n": self.n}
 
     def _check_state(self) -> None:
         """Stop with :class:`BlowUpError` when rods fly apart or move far faster than growth

@@ -92,7 +92,18 @@ class ColonyMeasures:
             "packing_fraction_mean": float(self.packing.eta.mean()),
             "bulk_packing_fraction_mean": float(bulk_eta.mean()) if bulk_eta.size else math.nan,
             "contact_distance": network.contact_distance, "bulk_margin": self.margin,
+            **(_layer_columns(colony) if colony.dim == 3 else {}),
         }
+
+
+def _layer_columns(colony: Colony) -> dict:
+    """3D only: cells out of the first layer (axis wholly above z = 1 d), count and fraction
+    (:mod:`sessile.analysis.measures.layers`)."""
+    from .measures.layers import layer_summary
+
+    s = layer_summary(colony)
+    return {"n_out_of_first_layer": s["n_out_of_first_layer"],
+            "fraction_out_of_first_layer": s["fraction_out_of_first_layer"]}
 
 
 @dataclass(eq=False)

@@ -164,8 +164,18 @@ def analyze_file(path, out_dir, *, frame: int = -1, config: AnalysisConfig | Non
         written = ", ".join(["domains.h5", *(["domains.csv"] if csv else []), "summary.csv",
                              *(["figures/"] if figures else [])])
         typer.echo(f"{out}: {colony.n} cells (t = {colony.t:g}), {result.network.n_edges} contacts; "
-                   f"{len(cfg.mappings)} mapping(s) x {len(cfg.ct)} c_t x {cfg.repeats} repeats; {written}")
+                   f"{len(cfg.mappings)} mapping(s) x {len(cfg.ct)} c_t x {cfg.repeats} repeats; {written}"
+                   + (_layer_text(colony) if colony.dim == 3 else ""))
     return result
+
+
+def _layer_text(colony) -> str:
+    """The 3D line's tail: the fraction of cells out of the first layer (axis wholly above z = 1 d)."""
+    from ..analysis.measures.layers import layer_summary
+
+    s = layer_summary(colony)
+    return (f"; 3D: {s['n_out_of_first_layer']} of {s['n_cells']} cells out of the first layer "
+            f"(fraction {s['fraction_out_of_first_layer']:.3g}; axis wholly above z = 1 d)")
 
 
 def _workers(text: str | None):

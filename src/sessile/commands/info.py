@@ -15,10 +15,15 @@ __all__ = ["trajectory_info", "format_info", "check_trajectory", "format_check",
 
 def trajectory_info(path) -> dict:
     """A JSON-able summary of a trajectory: file attributes, ``frames`` ({index, step, t, n}
-    per complete frame), extra arrays, lineage size and the resolved config."""
+    per complete frame), extra arrays, lineage size and the resolved config; for a 3D run also
+    ``first_extrusion``: {step, t, n} when a cell first left the first layer (its axis wholly
+    above z = 1 d; checked every 10 steps by the run), or None if none has yet."""
     with Trajectory(path) as traj:
         lineage = traj.lineage()
-        return {
+        extra = {}
+        if traj.dim == 3 and len(traj):
+            extra["first_extrusion"] = traj.state(-1).get("first_extrusion")
+        return {**extra,
             "file": str(path), "format": traj.attrs["format"], "format_version": int(traj.attrs["format_version"]),
             "version": traj.version, "dim": traj.dim, "created": traj.attrs.get("created"),
             "source": traj.attrs.get("source"), "n_frames": len(traj), "frames": traj.frames_info(),
@@ -50,6 +55,10 @@ def format_info(info: dict) -> str:
         lines.append("frames: 0")
     lines.append(f"extra arrays: {', '.join(info['extra']) or 'none'}")
     lines.append(f"lineage: {info['lineage_cells']} cells, {info['divisions']} divisions")
+    if "first_extrusion" in info:
+        fe = info["first_extrusion"]
+        lines.append("first extrusion (a cell's axis wholly above z = 1 d): "
+                     + (f"N = {fe['n']} at t = {fe['t']:.4g} (step {fe['step']})" if fe else "none yet"))
     lines.append("config:")
     lines.append(json.dumps(info["config"], indent=2))
     return "\n".join(lines)
@@ -107,7 +116,7 @@ def check_trajectory(path) -> dict:
             frames.append({**info, "ok": problem is None, "problem": problem})
         lineage_problem = _try(traj.lineage, path) if len(traj) else None
         last_ok = bool(frames) and frames[-1]["ok"]
-        resumable = last_ok and {"force", "torque", "theta"} <= set(traj.extra_names)
+        resumable = last_ok and {"force", "torque", "q" if traj.dim == 3 else "theta"} <= set(traj.extra_names)
     recoverable = [fr["index"] for fr in frames if fr["ok"]]
     return {"file": str(path), "n_frames": len(frames), "frames": frames,
             "lineage": {"ok": lineage_problem is None, "problem": lineage_problem},

@@ -1,7 +1,8 @@
 """``sessile render run.h5 [--frame -1] --out colony.png [--movie out.gif --every K]``.
 
 Cells are drawn as capsules to scale, coloured by orientation theta mod pi (thesis Fig 5.1),
-by :func:`sessile.viz.colony.plot_colony`.
+by :func:`sessile.viz.colony.plot_colony`. A 3D colony is drawn in two panels: the top view
+(xy projection) over the side view (xz projection), both coloured by the centre height z [d].
 """
 from __future__ import annotations
 
@@ -21,25 +22,36 @@ __all__ = ["render_frame", "render_movie", "register"]
 log = logging.getLogger(__name__)
 
 
-def _figure(size: float):
+def _figure(size: float, dim: int = 2):
+    """A figure and its axes: one panel in 2D; in 3D the top view over the side view."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    if dim == 3:
+        fig = Figure(figsize=(size, 1.4 * size), layout="constrained")
+        FigureCanvasAgg(fig)
+        return fig, list(fig.subplots(2, 1, height_ratios=[3, 1]))
     fig = Figure(figsize=(size, size), layout="constrained")
     FigureCanvasAgg(fig)  # no screen: draw with Agg
-    return fig, fig.add_subplot()
+    return fig, [fig.add_subplot()]
 
 
-def _draw(ax, colony, limits=None, rate=None):
+def _draw(axes, colony, limits=None, rate=None):
+    """Draw ``colony`` into ``axes`` (one panel in 2D; top and side view in 3D); ``limits``:
+    per panel (xlim, ylim) to keep."""
     from ..viz.colony import plot_colony
 
-    ax.clear()
-    plot_colony(colony, color_by="orientation", ax=ax)
-    if limits is not None:
-        ax.set_xlim(*limits[0])
-        ax.set_ylim(*limits[1])
+    views = ("top", "side") if colony.dim == 3 else ("top",)
+    for k, (ax, view) in enumerate(zip(axes, views)):
+        ax.clear()
+        plot_colony(colony, color_by="height" if colony.dim == 3 else "orientation", ax=ax, view=view)
+        if limits is not None:
+            ax.set_xlim(*limits[k][0])
+            ax.set_ylim(*limits[k][1])
     generation = f"   g = {generation_of(colony.t, rate):.2f}" if rate else ""  # g = t alpha / ln 2
-    ax.set_title(f"t = {colony.t:.4g}{generation}   N = {colony.n}")
+    axes[0].set_title(f"t = {colony.t:.4g}{generation}   N = {colony.n}" + ("   (top view)" if colony.dim == 3 else ""))
+    if colony.dim == 3:
+        axes[1].set_title("side view (looking along +y)")
 
 
 def _growth_rate(traj):
@@ -79,12 +91,12 @@ def render_frame(path, out, frame: int = -1, *, size: float = 6.0, dpi: int = 15
         colony = traj.frame(frame)
         rate = _growth_rate(traj)
     _check_drawable(colony, path, frame)
-    fig, ax = _figure(size)
-    _draw(ax, colony, rate=rate)
-    coll = ax.collections[-1] if ax.collections else None
+    fig, axes = _figure(size, colony.dim)
+    _draw(axes, colony, rate=rate)
+    coll = axes[0].collections[-1] if axes[0].collections else None
     if coll is not None and colony.n:
-        cbar = fig.colorbar(coll, ax=ax, shrink=0.8)
-        cbar.set_label("orientation theta mod pi [rad]")
+        cbar = fig.colorbar(coll, ax=axes, shrink=0.8)
+        cbar.set_label("height z [d]" if colony.dim == 3 else "orientation theta mod pi [rad]")
     with atomic_path(out, keep_suffix=True) as tmp:
         fig.savefig(tmp, dpi=dpi, format=fmt)
     return Path(out)
@@ -109,10 +121,10 @@ def render_movie(path, out, *, every: int = 1, fps: int = 10, size: float = 6.0,
         rate = _growth_rate(traj)
     for k, colony in zip(indices, colonies):
         _check_drawable(colony, path, k)
-    fig, ax = _figure(size)
-    _draw(ax, colonies[-1], rate=rate)
-    limits = (ax.get_xlim(), ax.get_ylim())
-    anim = FuncAnimation(fig, lambda i: _draw(ax, colonies[i], limits, rate), frames=len(colonies), blit=False)
+    fig, axes = _figure(size, colonies[-1].dim)
+    _draw(axes, colonies[-1], rate=rate)
+    limits = [(ax.get_xlim(), ax.get_ylim()) for ax in axes]
+    anim = FuncAnimation(fig, lambda i: _draw(axes, colonies[i], limits, rate), frames=len(colonies), blit=False)
     with atomic_path(out, keep_suffix=True) as tmp:
         anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
     log.info("wrote %d frames to %s", len(colonies), out)
@@ -131,7 +143,8 @@ def register(app: typer.Typer) -> None:
         dpi: int = typer.Option(150, "--dpi", help="image resolution"),
         overwrite: bool = typer.Option(False, "--overwrite", help="replace existing image files"),
     ) -> None:
-        """Draw the colony as capsules to scale, coloured by orientation."""
+        """Draw the colony as capsules to scale, coloured by orientation (3D: a top and a side
+        view, coloured by height)."""
         if movie is not None and movie.suffix.lower() != ".gif":
             raise InputError(f"--movie: {movie} must be a .gif file (Pillow GIF writer)")
         if out is None and movie is None:

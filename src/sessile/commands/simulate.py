@@ -61,6 +61,13 @@ def _check_mappings(cfg) -> None:
                          f"{', '.join(sorted(MAPPINGS))}")
 
 
+def _extrusion_text(first) -> str:
+    """The 3D report: the cell number at the first extrusion (a cell's axis wholly above z = 1 d)."""
+    if first is None:
+        return "; no cell out of the first layer yet"
+    return f"; first extrusion at N = {first['n']} (t = {first['t']:.4g}, step {first['step']})"
+
+
 def register(app: typer.Typer) -> None:
     @app.command("simulate")
     def simulate(
@@ -87,8 +94,9 @@ def register(app: typer.Typer) -> None:
                                        help="replace an existing --out file (and an earlier analysis in "
                                             "--analyze); the old file stays until the run has written a frame"),
     ) -> None:
-        """Grow a 2D colony with the Volfson model and write an HDF5 trajectory (walls and the
-        overdamped mode: [walls] and physics.dynamics in the config)."""
+        """Grow a colony with the Volfson model and write an HDF5 trajectory (walls and the
+        overdamped mode: [walls] and physics.dynamics in the config; 3D on a substrate:
+        run.dimensions = 3 with [walls] kind = "substrate")."""
         from ..analysis.report import check_analysis_folder
         from ..io.safe import WriterLock, check_output
         from ..simulation import Simulation, TrajectoryOutput
@@ -151,7 +159,8 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"{path}: N = {sim.n} cells at t = {sim.t:.4g} (step {sim.step}, "
                    f"{sim.mean_substeps:.2f} sub-steps per step); "
                    f"{sim.particle_steps / max(sim.wall_time, 1e-9):.3g} particle-steps/s"
-                   + (f"; {sim.exited} cells left the channel" if sim.exited else ""))
+                   + (f"; {sim.exited} cells left the channel" if sim.exited else "")
+                   + (_extrusion_text(sim.first_extrusion) if sim.dim == 3 else ""))
         if sim.interrupted:
             from ..cli import interrupt_reported
 

@@ -106,14 +106,29 @@ def _real_gpu() -> bool:
 _auto_logged = False
 
 
-def get_backend(name: str, *, physics, skin: float, threads: int | None = None) -> Backend:
+def get_backend(name: str, *, physics, skin: float, threads: int | None = None, dimensions: int = 2) -> Backend:
     """The backend called ``name`` ("cpu", "cuda" or "auto"), configured for ``physics``.
 
     "auto" takes CUDA when a real GPU is usable (never the simulator) and says which, once
     per process, in the log; otherwise the CPU. Asking for "cuda" where it cannot run
     raises :class:`InputError` with the reason; nothing is swapped silently.
+
+    ``dimensions`` = 3 gives the 3D engine (:class:`~sessile.engine.cpu3d.backend.CPU3DBackend`,
+    which reads ``physics.walls``, ``physics.gravity`` and ``physics.dynamics``); it runs on the
+    CPU only, so "auto" takes the CPU and "cuda" is refused in one line.
     """
     global _auto_logged
+    if dimensions not in (2, 3):
+        raise InputError(f"run.dimensions: must be 2 or 3, got {dimensions!r}")
+    if dimensions == 3:
+        if name not in ("cpu", "auto", "cuda"):
+            raise InputError(f"run.backend: unknown backend {name!r} (choose cpu, cuda or auto)")
+        if name == "cuda":
+            raise InputError("run.backend = 'cuda' with run.dimensions = 3: the 3D engine runs on the CPU only "
+                             "(use run.backend = 'cpu' or 'auto')")
+        from .cpu3d.backend import CPU3DBackend
+
+        return CPU3DBackend(physics, skin=skin, threads=threads)
     if name == "auto":
         use_cuda = _real_gpu()
         if not _auto_logged:

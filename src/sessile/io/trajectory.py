@@ -42,7 +42,13 @@ log = logging.getLogger(__name__)
 FORMAT_NAME = "sessile-trajectory"
 #: 2 added the exits table (``/exits/id``, ``/exits/exit_time``) and ``/frames/exit_rows``;
 #: version 1 files (no exits) are still read, and resumed as version 2.
-FORMAT_VERSION = 2
+#: 3 added 3D runs (``dim = 3``): the frames' extras hold the unit quaternion ``q`` (N, 4),
+#: scalar first, where 2D holds ``theta``, and ``force``/``torque`` (N, 3); omega is (N, 3).
+#: The layout is that of version 2, so 2D files are still written as version 2 (readable by
+#: an older sessile) and only 3D files carry version 3 (which an older sessile refuses).
+FORMAT_VERSION = 3
+#: The version a 2D file is written with (see :data:`FORMAT_VERSION`).
+FORMAT_VERSION_2D = 2
 
 # (name, dtype, trailing shape as a function of dim)
 _CELL_FIELDS = (
@@ -203,7 +209,8 @@ class TrajectoryWriter:
         self._cursor = {"cells": 0, "lineage": 0, "divisions": 0, "exits": 0, "state": 0}
         self._extra_spec: dict[str, tuple] | None = None
         self.last_frame = -1
-        root_attrs = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "sessile_version": __version__,
+        version = FORMAT_VERSION if self.dim == 3 else FORMAT_VERSION_2D
+        root_attrs = {"format": FORMAT_NAME, "format_version": version, "sessile_version": __version__,
                       "dim": self.dim, "config_json": str(config_json),
                       "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
         root_attrs.update(attrs or {})

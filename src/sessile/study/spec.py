@@ -4,8 +4,9 @@ A study names
 
 - ``[model]``: the model config, a preset (``"default"``: fitted to K-12; ``"thesis"``:
   the literal §2.3 parameters), an optional sessile config file ``config = "my.toml"``,
-  and ``[model.physics]`` / ``[model.growth]`` / ``[model.run]`` / ``[model.seed]``
-  overrides on top;
+  and ``[model.physics]`` / ``[model.growth]`` / ``[model.run]`` / ``[model.seed]`` /
+  ``[model.walls]`` overrides on top (a 3D study: ``[model.run] dimensions = 3`` with
+  ``[model.walls] kind = "substrate"``);
 - ``[ensemble]``: the number of colonies, their base seed (colony s uses run.seed =
   seed + s) and the generation they are grown to;
 - ``[frames]``: the generations of the sweep figures (thesis: 7, 9 and 11), the
@@ -107,6 +108,8 @@ class ModelSpec(_Section):
     growth: dict = Field(default_factory=dict, description="[growth] overrides")
     run: dict = Field(default_factory=dict, description="[run] overrides (dt, substeps, skin, ...)")
     seed: dict = Field(default_factory=dict, description="[seed] overrides")
+    walls: dict = Field(default_factory=dict, description="[walls] overrides (a channel or well; in 3D, "
+                                                          "with run.dimensions = 3, the substrate)")
 
 
 class EnsembleSpec(_Section):
@@ -268,7 +271,7 @@ class StudySpec(_Section):
             if base_dir is not None and not path.is_absolute():
                 path = base_dir / path
         overrides = {k: dict(v) for k, v in (("physics", m.physics), ("growth", m.growth), ("run", m.run),
-                                               ("seed", m.seed)) if v}
+                                               ("seed", m.seed), ("walls", m.walls)) if v}
         try:
             cfg = load_config(path, overrides, preset=m.preset)
         except ConfigError as exc:
