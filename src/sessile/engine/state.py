@@ -33,10 +33,11 @@ from __future__ import annotations
 
 from collections import namedtuple
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
-__all__ = ["EngineState", "Rods", "Lineage", "NeighbourList", "ListArrays"]
+__all__ = ["EngineState", "Rods", "Lineage", "NeighbourList", "ListArrays", "VerletRows"]
 
 #: per-slot mechanics: name -> (trailing shape, dtype)
 _ROD_ARRAYS = {
@@ -80,8 +81,24 @@ def _grown(arr: np.ndarray, capacity: int, live: int) -> np.ndarray:
     return out
 
 
+class VerletRows:
+    """Capacity handling shared by the neighbour lists of every dimension: the per-slot arrays
+    named in ``PER_SLOT`` grow with the state, and the rows ``nbr`` can be widened."""
+
+    PER_SLOT: ClassVar[tuple] = ()
+
+    def reserve(self, capacity: int, live: int) -> None:
+        """Grow every per-slot array to ``capacity`` slots, keeping the first ``live``."""
+        for name in self.PER_SLOT:
+            setattr(self, name, _grown(getattr(self, name), capacity, live))
+
+    def grow_rows(self, max_neighbours: int) -> None:
+        """Reallocate the rows with ``max_neighbours`` columns (their contents are rebuilt)."""
+        self.nbr = np.zeros((self.nbr.shape[0], max_neighbours), dtype=np.int32)
+
+
 @dataclass
-class NeighbourList:
+class NeighbourList(VerletRows):
     """The Verlet list with skin, and the state of its exact skin test.
 
     ``nbr``/``count``/``ref_ends`` as in :data:`ListArrays`. ``moves`` (cap,): distance
@@ -112,18 +129,11 @@ class NeighbourList:
                    count=np.zeros(capacity, dtype=np.int32), ref_ends=np.zeros((capacity, 5)),
                    moves=np.zeros(capacity), stale=np.zeros(capacity, dtype=np.bool_))
 
+    PER_SLOT: ClassVar[tuple] = ("nbr", "count", "ref_ends", "moves", "stale")
+
     @property
     def arrays(self) -> ListArrays:
         return ListArrays(self.nbr, self.count, self.ref_ends)
-
-    def reserve(self, capacity: int, live: int) -> None:
-        """Grow every per-slot array to ``capacity`` slots, keeping the first ``live``."""
-        for name in ("nbr", "count", "ref_ends", "moves", "stale"):
-            setattr(self, name, _grown(getattr(self, name), capacity, live))
-
-    def grow_rows(self, max_neighbours: int) -> None:
-        """Reallocate the rows with ``max_neighbours`` columns (their contents are rebuilt)."""
-        self.nbr = np.zeros((self.nbr.shape[0], max_neighbours), dtype=np.int32)
 
 
 @dataclass
@@ -155,8 +165,8 @@ class EngineState:
         while cap < needed:
             cap *= 2
         n = self.n
-        self.rods = Rods(*(_grown(a, cap, n) for a in self.rods))
-        self.lineage = Lineage(*(_grown(a, cap, n) for a in self.lineage))
+        self.rods = type(self.rods)(*(_grown(a, cap, n) for a in self.rods))
+        self.lineage = type(self.lineage)(*(_grown(a, cap, n) for a in self.lineage))
         self.nlist.reserve(cap, n)
 
     def permute(self, order: np.ndarray) -> None:

@@ -29,11 +29,12 @@ Capacity grows by doubling, as in 2D.
 from __future__ import annotations
 
 from collections import namedtuple
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from .state import _LINEAGE_ARRAYS, Lineage, _grown, _zeros
+from .state import _LINEAGE_ARRAYS, EngineState, Lineage, VerletRows, _zeros
 
 __all__ = ["EngineState3", "Rods3", "NeighbourList3", "ListArrays3"]
 
@@ -62,7 +63,7 @@ ListArrays3 = namedtuple("ListArrays3", ["nbr", "count", "ref_ends"])
 
 
 @dataclass
-class NeighbourList3:
+class NeighbourList3(VerletRows):
     """The 3D Verlet list with skin (docs/model.md, "3D dynamics").
 
     ``nbr``/``count``/``ref_ends`` as in :data:`ListArrays3`; ``moves`` (cap,): for
@@ -84,30 +85,21 @@ class NeighbourList3:
                    count=np.zeros(capacity, dtype=np.int32), ref_ends=np.zeros((capacity, 7)),
                    moves=np.zeros(capacity))
 
+    PER_SLOT: ClassVar[tuple] = ("nbr", "count", "ref_ends", "moves")
+
     @property
     def arrays(self) -> ListArrays3:
         return ListArrays3(self.nbr, self.count, self.ref_ends)
 
-    def reserve(self, capacity: int, live: int) -> None:
-        """Grow every per-slot array to ``capacity`` slots, keeping the first ``live``."""
-        for name in ("nbr", "count", "ref_ends", "moves"):
-            setattr(self, name, _grown(getattr(self, name), capacity, live))
-
-    def grow_rows(self, max_neighbours: int) -> None:
-        """Reallocate the rows with ``max_neighbours`` columns (their contents are rebuilt)."""
-        self.nbr = np.zeros((self.nbr.shape[0], max_neighbours), dtype=np.int32)
-
 
 @dataclass
-class EngineState3:
+class EngineState3(EngineState):
     """A 3D colony in the engine: ``n`` live slots of :class:`Rods3` and
-    :class:`~sessile.engine.state.Lineage`, and its :class:`NeighbourList3`."""
+    :class:`~sessile.engine.state.Lineage`, and its :class:`NeighbourList3`; capacity,
+    reserve and permute as in 2D."""
 
-    n: int
     rods: Rods3
-    lineage: Lineage
     nlist: NeighbourList3
-    extra: dict = field(default_factory=dict)  # backend scratch space (force buffers)
     dimensions: int = 3
 
     @classmethod
@@ -116,25 +108,3 @@ class EngineState3:
         rods.quat[:, 0] = 1.0  # identity in spare slots, so a stray read is a valid rotation
         return cls(n=0, rods=rods, lineage=Lineage(**_zeros(_LINEAGE_ARRAYS, capacity)),
                    nlist=NeighbourList3.allocate(capacity, max_neighbours))
-
-    @property
-    def capacity(self) -> int:
-        return self.rods.pos.shape[0]
-
-    def reserve(self, needed: int) -> None:
-        """Make room for ``needed`` live slots, doubling the capacity as often as required."""
-        cap = self.capacity
-        if needed <= cap:
-            return
-        while cap < needed:
-            cap *= 2
-        n = self.n
-        self.rods = Rods3(*(_grown(a, cap, n) for a in self.rods))
-        self.lineage = Lineage(*(_grown(a, cap, n) for a in self.lineage))
-        self.nlist.reserve(cap, n)
-
-    def permute(self, order: np.ndarray) -> None:
-        """Reorder the live slots (``order`` is a permutation of ``range(n)``); the list must be rebuilt."""
-        n = self.n
-        for arr in (*self.rods, *self.lineage):
-            arr[:n] = arr[order]
