@@ -348,3 +348,25 @@ def test_study_spec_passes_3d_model_and_grow_task_runs(tmp_path):
     assert record["frames"][-1]["N"] > 2
     with Trajectory(tmp_path / "out" / "tasks" / "grow" / "k3d.h5") as traj:
         assert traj.dim == 3 and "q" in traj.extra_names
+
+
+def test_3d_auto_substeps_and_blow_up_detection(tmp_path):
+    """At dt = 4e-3 (seed 1) the substrate and cell contacts need ~1.5 sub-steps: "auto" takes
+    them and the run goes on; one sub-step blows up, which stops the run with every good frame
+    kept. (At dt >= 5e-3 "auto" itself can blow up: its count follows the last step's bound.)"""
+    from sessile.errors import BlowUpError
+    from sessile.simulation import TrajectoryOutput
+
+    cfg = _config(tmp_path)
+    auto = Simulation(load_config(cfg, {"run": {"dt": 4e-3, "seed": 1}}))
+    auto.run(steps=600, progress=False)
+    assert auto.mean_substeps > 1.3 and auto.n > 30
+    one = Simulation(load_config(cfg, {"run": {"dt": 4e-3, "seed": 1, "substeps": 1}}))
+    path = tmp_path / "blown.h5"
+    one.attach(TrajectoryOutput(path, interval=0.4))
+    with pytest.raises(BlowUpError, match="blow-up at step"):
+        one.run(steps=600, progress=False)
+    with Trajectory(path) as traj:
+        assert len(traj) >= 2 and traj.dim == 3
+        assert traj.frame(-1).step < one.step + 1
+        assert np.all(np.isfinite(traj.frame(-1).x))
