@@ -13,6 +13,7 @@ from ...errors import InputError
 from ...physics import overdamped, walls as wall_physics
 from ..backend import StepReport
 from ..state import EngineState
+from ..warmup import compile_with_notice
 from . import division, kernels, neighbours
 from .threads import ThreadGovernor
 
@@ -61,75 +62,80 @@ def _kernels(n: int, mode: str = "plain"):
 
 
 _warm_lock = threading.Lock()
-_warm = False
+_warm = False  # the plain kernels, list upkeep and division are loaded in this process
+_warm_modes: set = set()  # and these kernel families: "walls" (with channel exits), "overdamped"
 
 
-def warm_up() -> float:
-    """Load (or, on the first run after an install, compile) every kernel once per process,
-    on a tiny state with the engine's own types, so that no compilation falls inside a
-    timed run. Logs one line when that takes longer than :data:`COMPILE_NOTICE_AFTER`
-    (a compilation, ~10-20 s; loading from numba's disk cache takes well under 1 s).
-    Returns the seconds spent (0 when already warm)."""
+def _modes_for(dynamics: str, wall_table: np.ndarray) -> tuple:
+    """The kernel families a backend with this dynamics and wall table runs besides the plain ones."""
+    if dynamics == "overdamped":
+        return ("overdamped",)
+    return ("walls",) if wall_table.shape[0] else ()
+
+
+def warm_up(modes=()) -> float:
+    """Load (or, on the first run after an install, compile) the plain kernels and those of
+    ``modes`` ("walls", "overdamped") once per process, on a tiny state with the engine's own
+    types, so that no compilation falls inside a timed run. A run without walls in inertial
+    dynamics compiles only the plain kernels (about 60 % of the set). Logs one line when that
+    takes longer than :data:`COMPILE_NOTICE_AFTER` (a compilation, ~10-30 s; loading from
+    numba's disk cache takes well under 1 s). Returns the seconds spent (0 when already warm)."""
     global _warm
     with _warm_lock:
-        if _warm:
+        todo = [m for m in modes if m not in _warm_modes]
+        if _warm and not todo:
             return 0.0
-        t0 = time.perf_counter()
-        done = threading.Event()
-
-        def notice():
-            if not done.wait(COMPILE_NOTICE_AFTER):
-                log.warning("compiling kernels (first run only)...")
-
-        watcher = threading.Thread(target=notice, daemon=True)
-        watcher.start()
-        try:
-            from types import SimpleNamespace
-
-            physics = SimpleNamespace(diameter=1.0, density=1.0, stiffness=1e3, damping_normal=1.0,
-                                      damping_tangential=1.0, friction_cell=0.1, drag=0.1)
-            backend = CPUBackend(physics, skin=0.8, threads=numba.get_num_threads(), _warm=False)
-            s = backend.allocate(8)
-            s.n = 4
-            r = s.rods
-            r.pos[:4] = [[0.0, 0.0], [0.0, 1.0], [3.0, 0.0], [0.0, 2.0]]
-            r.axis[:4, 0] = 1.0
-            r.length[:4] = 3.0
-            r.half[:4] = 1.0
-            r.mass[:4] = 1.0
-            r.inertia[:4] = 1.0
-            s.lineage.l_split[:4] = 4.0
-            body, law, drag = backend.body, backend.law, backend.drag
-            walls = (np.array([[0.0, 0.0, -3.0, 0.0, 1.0, 0.0]]), law)
-            overdamped_body = (body[0], body[1], 1.0)
-            friction = np.zeros((2, s.capacity))
-            for size in (0, PARALLEL_MIN_CELLS):
-                drift, forces, build = _kernels(size)
-                build(s.n, r, body[0], backend.skin, s.nlist.arrays)
-                forces(s.n, backend.nchunks, r, s.nlist.arrays, law, drag, backend._scratch(s), 1e-4)
-                drift(s.n, backend.nchunks, 1e-4, 1.0, r, body, s.nlist.ref_ends, s.nlist.moves,
-                      (0.0, 0.0, 1.0))
-                _kernels(size, "walls")[1](s.n, backend.nchunks, r, s.nlist.arrays, law, walls, drag,
-                                           backend._scratch(s), 1e-4)
-                drift, forces, _ = _kernels(size, "overdamped")
-                forces(s.n, backend.nchunks, r, s.nlist.arrays, law, walls, 1.0, backend._scratch(s), friction)
-                drift(s.n, backend.nchunks, 1e-6, 1.0, r, overdamped_body, s.nlist.arrays, s.nlist.moves,
-                      (0.0, 0.0, 1.0))
-            division.leaving(s.n, r.pos, 1e300)
-            backend.remove(s, np.array([3], dtype=np.int64))
-            backend.rebuild(s)
-            backend._refresh(s, 1.0, np.array([0], dtype=np.int64))
-            backend.divide(s, backend.dividing(s), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64), 0.0)
-            backend.divide(s, np.array([0], dtype=np.int64), np.array([0.5]), np.array([4.0, 4.0]),
-                           np.array([10, 11], dtype=np.int64), 0.0)
-        finally:
-            done.set()
-            watcher.join()
+        plain = not _warm
+        spent = compile_with_notice(lambda: _load_kernels(plain, todo), "kernels", COMPILE_NOTICE_AFTER, log)
         _warm = True
-        spent = time.perf_counter() - t0
-        if spent > COMPILE_NOTICE_AFTER:
-            log.info("kernels ready after %.1f s", spent)
+        _warm_modes.update(todo)
         return spent
+
+
+def _load_kernels(plain: bool, modes) -> None:
+    """Call each kernel of the plain set (if ``plain``) and of ``modes`` once, serial and parallel."""
+    from types import SimpleNamespace
+
+    physics = SimpleNamespace(diameter=1.0, density=1.0, stiffness=1e3, damping_normal=1.0,
+                              damping_tangential=1.0, friction_cell=0.1, drag=0.1)
+    backend = CPUBackend(physics, skin=0.8, threads=numba.get_num_threads(), _warm=False)
+    s = backend.allocate(8)
+    s.n = 4
+    r = s.rods
+    r.pos[:4] = [[0.0, 0.0], [0.0, 1.0], [3.0, 0.0], [0.0, 2.0]]
+    r.axis[:4, 0] = 1.0
+    r.length[:4] = 3.0
+    r.half[:4] = 1.0
+    r.mass[:4] = 1.0
+    r.inertia[:4] = 1.0
+    s.lineage.l_split[:4] = 4.0
+    body, law, drag = backend.body, backend.law, backend.drag
+    walls = (np.array([[0.0, 0.0, -3.0, 0.0, 1.0, 0.0]]), law)
+    overdamped_body = (body[0], body[1], 1.0)
+    friction = np.zeros((2, s.capacity))
+    for size in (0, PARALLEL_MIN_CELLS):
+        drift, forces, build = _kernels(size)
+        if plain:
+            build(s.n, r, body[0], backend.skin, s.nlist.arrays)
+            forces(s.n, backend.nchunks, r, s.nlist.arrays, law, drag, backend._scratch(s), 1e-4)
+            drift(s.n, backend.nchunks, 1e-4, 1.0, r, body, s.nlist.ref_ends, s.nlist.moves, (0.0, 0.0, 1.0))
+        if "walls" in modes:
+            _kernels(size, "walls")[1](s.n, backend.nchunks, r, s.nlist.arrays, law, walls, drag,
+                                       backend._scratch(s), 1e-4)
+        if "overdamped" in modes:
+            drift, forces, _ = _kernels(size, "overdamped")
+            forces(s.n, backend.nchunks, r, s.nlist.arrays, law, walls, 1.0, backend._scratch(s), friction)
+            drift(s.n, backend.nchunks, 1e-6, 1.0, r, overdamped_body, s.nlist.arrays, s.nlist.moves,
+                  (0.0, 0.0, 1.0))
+    if "walls" in modes:  # channel exits
+        division.leaving(s.n, r.pos, 1e300)
+        backend.remove(s, np.array([3], dtype=np.int64))
+    if plain:
+        backend.rebuild(s)
+        backend._refresh(s, 1.0, np.array([0], dtype=np.int64))
+        backend.divide(s, backend.dividing(s), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64), 0.0)
+        backend.divide(s, np.array([0], dtype=np.int64), np.array([0.5]), np.array([4.0, 4.0]),
+                       np.array([10, 11], dtype=np.int64), 0.0)
 
 
 class CPUBackend:
@@ -155,8 +161,10 @@ class CPUBackend:
     name = "cpu"
 
     def __init__(self, physics, *, skin: float, threads: int | None = None, _warm: bool = True):
-        if _warm:
-            warm_up()  # first: it must not leave its own thread count behind
+        walls = getattr(physics, "walls", None)
+        wall_table = np.ascontiguousarray(wall_physics.wall_table(walls), dtype=np.float64)
+        if _warm:  # first: it must not leave its own thread count behind
+            warm_up(_modes_for(getattr(physics, "dynamics", "inertial"), wall_table))
         # the chunk count fixes the results; a thread count left behind by an earlier
         # governor in this process must not change it
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if threads is None else threads)
@@ -170,8 +178,7 @@ class CPUBackend:
         self.dynamics = getattr(physics, "dynamics", "inertial")
         if self.dynamics not in ("inertial", "overdamped"):
             raise InputError(f"physics.dynamics: unknown dynamics {self.dynamics!r} (choose inertial or overdamped)")
-        walls = getattr(physics, "walls", None)
-        self.wall_table = np.ascontiguousarray(wall_physics.wall_table(walls), dtype=np.float64)
+        self.wall_table = wall_table
         friction_wall = float(getattr(physics, "friction_wall", 0.0))
         self.wall_law = self.law[:4] + (friction_wall,)
         length = getattr(walls, "length", None) if walls is not None and walls.kind == "channel" else None

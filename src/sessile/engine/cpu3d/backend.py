@@ -7,9 +7,9 @@ and the external field: gravity g along -z and a table of wall primitives.
 """
 from __future__ import annotations
 
+import logging
 import math
 import threading
-import time
 
 import numba
 import numpy as np
@@ -21,9 +21,15 @@ from ..backend import StepReport
 from ..cpu import division as division2d
 from ..cpu.threads import ThreadGovernor
 from ..state3d import EngineState3
+from ..warmup import compile_with_notice
 from . import division, kernels, neighbours
 
+log = logging.getLogger(__name__)
+
 __all__ = ["CPU3DBackend", "substrate_walls", "walls_from_config", "PARALLEL_MIN_CELLS", "warm_up"]
+
+#: The "compiling 3D kernels" line is logged when loading the kernels takes longer than this [s].
+COMPILE_NOTICE_AFTER = 1.0
 
 #: Below this many cells the serial twins of the kernels run (same results).
 PARALLEL_MIN_CELLS = 2048
@@ -278,37 +284,42 @@ _warm = False
 def warm_up() -> float:
     """Load (or, on the first run after an install, compile: ~25 s) every 3D kernel once per
     process, on a tiny state with the engine's own types, so that no compilation falls inside
-    a timed run; returns the seconds spent (0 when already warm)."""
+    a timed run; logs one line when that takes longer than :data:`COMPILE_NOTICE_AFTER`.
+    Returns the seconds spent (0 when already warm)."""
     global _warm
-    from types import SimpleNamespace
-
     with _warm_lock:
         if _warm:
             return 0.0
-        t0 = time.perf_counter()
-        physics = SimpleNamespace(diameter=1.0, density=1.0, stiffness=1e3, damping_normal=1.0,
-                                  damping_tangential=1.0, friction_cell=0.1, friction_wall=0.8, drag=0.1)
-        backend = CPU3DBackend(physics, skin=0.8, threads=numba.get_num_threads(), walls=substrate_walls(3.0),
-                               _warm=False)
-        s = backend.allocate(8)
-        s.n = 3
-        r = s.rods
-        r.pos[:3] = [[0.0, 0.0, 0.5], [0.0, 1.0, 0.5], [3.0, 0.0, 0.5]]
-        r.quat[:3] = rigid.quat_from_axis(1.0, 0.0, 0.0)
-        r.axis[:3, 0] = 1.0
-        r.length[:3] = 3.0
-        r.half[:3] = 1.0
-        r.mass[:3] = 1.0
-        r.inertia_axis[:3] = 1.0
-        r.inertia_perp[:3] = 1.0
-        s.lineage.l_split[:3] = 4.0
-        for drift, forces, build in (_kernels(0), _kernels(PARALLEL_MIN_CELLS)):
-            build(s.n, r, 1.0, backend.skin, s.nlist.arrays)
-            forces(s.n, backend.nchunks, r, s.nlist.arrays, backend.law, (backend.walls, backend.wall_law),
-                   backend.field, backend._scratch(s), 1e-4)
-            drift(s.n, backend.nchunks, 1e-4, 1.0, r, backend.body, s.nlist.ref_ends, s.nlist.moves, (0.0, 0.0, 0.0))
-        backend.rebuild(s)
-        backend.divide(s, np.array([0], dtype=np.int64), np.array([0.5]), np.array([4.0, 4.0]),
-                       np.array([10, 11], dtype=np.int64), 0.0)
+        spent = compile_with_notice(_load_kernels, "3D kernels", COMPILE_NOTICE_AFTER, log)
         _warm = True
-        return time.perf_counter() - t0
+        return spent
+
+
+def _load_kernels() -> None:
+    """Call every 3D kernel once, serial and parallel, on a tiny state."""
+    from types import SimpleNamespace
+
+    physics = SimpleNamespace(diameter=1.0, density=1.0, stiffness=1e3, damping_normal=1.0,
+                              damping_tangential=1.0, friction_cell=0.1, friction_wall=0.8, drag=0.1)
+    backend = CPU3DBackend(physics, skin=0.8, threads=numba.get_num_threads(), walls=substrate_walls(3.0),
+                           _warm=False)
+    s = backend.allocate(8)
+    s.n = 3
+    r = s.rods
+    r.pos[:3] = [[0.0, 0.0, 0.5], [0.0, 1.0, 0.5], [3.0, 0.0, 0.5]]
+    r.quat[:3] = rigid.quat_from_axis(1.0, 0.0, 0.0)
+    r.axis[:3, 0] = 1.0
+    r.length[:3] = 3.0
+    r.half[:3] = 1.0
+    r.mass[:3] = 1.0
+    r.inertia_axis[:3] = 1.0
+    r.inertia_perp[:3] = 1.0
+    s.lineage.l_split[:3] = 4.0
+    for drift, forces, build in (_kernels(0), _kernels(PARALLEL_MIN_CELLS)):
+        build(s.n, r, 1.0, backend.skin, s.nlist.arrays)
+        forces(s.n, backend.nchunks, r, s.nlist.arrays, backend.law, (backend.walls, backend.wall_law),
+               backend.field, backend._scratch(s), 1e-4)
+        drift(s.n, backend.nchunks, 1e-4, 1.0, r, backend.body, s.nlist.ref_ends, s.nlist.moves, (0.0, 0.0, 0.0))
+    backend.rebuild(s)
+    backend.divide(s, np.array([0], dtype=np.int64), np.array([0.5]), np.array([4.0, 4.0]),
+                   np.array([10, 11], dtype=np.int64), 0.0)

@@ -23,7 +23,8 @@ from numba import cuda
 
 from ...errors import InputError
 from ..backend import StepReport
-from ..state import EngineState, Lineage, ListArrays, NeighbourList, Rods, _LINEAGE_ARRAYS, _ROD_ARRAYS
+from ..state import EngineState, Lineage, NeighbourList, Rods, _LINEAGE_ARRAYS, _ROD_ARRAYS
+from ..warmup import compile_with_notice
 from . import division, kernels, neighbours
 from .device import MAX_BLOCKS, SIMULATOR, launch
 from .reduce import exclusive_scan, sum_columns
@@ -68,46 +69,35 @@ def warm_up(*, force: bool = False) -> float:
     with _warm_lock:
         if _warm or (SIMULATOR and not force):
             return 0.0
-        t0 = time.perf_counter()
-        done = threading.Event()
-
-        def notice():
-            if not done.wait(COMPILE_NOTICE_AFTER):
-                log.warning("compiling CUDA kernels (first run only)...")
-
-        watcher = threading.Thread(target=notice, daemon=True)
-        watcher.start()
-        try:
-            from types import SimpleNamespace
-
-            from ...colony import Colony
-
-            physics = SimpleNamespace(diameter=1.0, density=1.0, stiffness=1e3, damping_normal=1.0,
-                                      damping_tangential=1.0, friction_cell=0.1, drag=0.1)
-            backend = CUDABackend(physics, skin=0.8, _warm=False)
-            s = backend.allocate(4)
-            x = np.array([[0.0, 0.0], [0.0, 1.0], [3.0, 0.0], [0.0, 2.0]])
-            u = np.tile([1.0, 0.0], (4, 1))
-            backend.load(s, Colony(x=x, u=u, length=np.full(4, 3.0), l_split=np.array([2.0, 4.0, 4.0, 4.0]),
-                                   birth_time=np.zeros(4)))
-            backend.rebuild(s)
-            backend.compute_forces(s)
-            backend.step(s, 1e-4, 1.0)
-            backend.rebuild(s, sort=False)
-            mothers = backend.dividing(s)
-            backend.divide(s, mothers, np.full(mothers.size, 0.5), np.full(2 * mothers.size, 4.0),
-                           np.arange(10, 10 + 2 * mothers.size, dtype=np.int64), 0.0)
-            backend.snapshot(s)
-            backend.counters(s)
-            cuda.synchronize()
-        finally:
-            done.set()
-            watcher.join()
+        spent = compile_with_notice(_load_kernels, "CUDA kernels", COMPILE_NOTICE_AFTER, log)
         _warm = True
-        spent = time.perf_counter() - t0
-        if spent > COMPILE_NOTICE_AFTER:
-            log.info("CUDA kernels ready after %.1f s", spent)
         return spent
+
+
+def _load_kernels() -> None:
+    """Call every kernel once on a tiny state."""
+    from types import SimpleNamespace
+
+    from ...colony import Colony
+
+    physics = SimpleNamespace(diameter=1.0, density=1.0, stiffness=1e3, damping_normal=1.0,
+                              damping_tangential=1.0, friction_cell=0.1, drag=0.1)
+    backend = CUDABackend(physics, skin=0.8, _warm=False)
+    s = backend.allocate(4)
+    x = np.array([[0.0, 0.0], [0.0, 1.0], [3.0, 0.0], [0.0, 2.0]])
+    u = np.tile([1.0, 0.0], (4, 1))
+    backend.load(s, Colony(x=x, u=u, length=np.full(4, 3.0), l_split=np.array([2.0, 4.0, 4.0, 4.0]),
+                           birth_time=np.zeros(4)))
+    backend.rebuild(s)
+    backend.compute_forces(s)
+    backend.step(s, 1e-4, 1.0)
+    backend.rebuild(s, sort=False)
+    mothers = backend.dividing(s)
+    backend.divide(s, mothers, np.full(mothers.size, 0.5), np.full(2 * mothers.size, 4.0),
+                   np.arange(10, 10 + 2 * mothers.size, dtype=np.int64), 0.0)
+    backend.snapshot(s)
+    backend.counters(s)
+    cuda.synchronize()
 
 
 class CUDABackend:
