@@ -370,3 +370,21 @@ def test_3d_auto_substeps_and_blow_up_detection(tmp_path):
         assert len(traj) >= 2 and traj.dim == 3
         assert traj.frame(-1).step < one.step + 1
         assert np.all(np.isfinite(traj.frame(-1).x))
+
+
+def test_get_backend_gives_the_3d_engine_on_the_cpu_only():
+    from types import SimpleNamespace
+
+    from sessile.engine.backend import get_backend
+    from sessile.engine.cpu3d.backend import CPU3DBackend
+    from sessile.errors import InputError
+
+    physics = load_config(None, {"run": {"dimensions": 3}, "walls": {"kind": "substrate", "top": 3.0}}).engine_physics()
+    assert physics.gravity == 1.0 and physics.walls.top == 3.0
+    for name in ("cpu", "auto"):
+        backend = get_backend(name, physics=physics, skin=0.8, threads=1, dimensions=3)
+        assert isinstance(backend, CPU3DBackend) and backend.walls.shape == (2, 7) and backend.field[0] == 1.0
+    with pytest.raises(InputError, match="run.backend = 'cuda' with run.dimensions = 3"):
+        get_backend("cuda", physics=physics, skin=0.8, dimensions=3)
+    with pytest.raises(InputError, match="run.dimensions"):
+        get_backend("cpu", physics=SimpleNamespace(), skin=0.8, dimensions=4)
