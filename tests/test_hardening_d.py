@@ -220,6 +220,15 @@ def test_bad_mappings_are_reported_before_the_run(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- Ctrl-C while importing
+def _default_sigint():
+    """Give the child the default SIGINT disposition: a test suite started in the background
+    by a non-interactive shell inherits SIGINT ignored, and so would every child, which then
+    never sees the Ctrl-C these tests send (a user's terminal delivers it to a foreground job)."""
+    import signal as _signal
+
+    _signal.signal(_signal.SIGINT, _signal.SIG_DFL)
+
+
 CTRL_C = r"""
 import importlib.abc, os, signal, sys
 target, args = sys.argv[1], sys.argv[2:]
@@ -242,7 +251,7 @@ main(args)
 def test_ctrl_c_while_modules_import_is_one_line_and_status_130(good_run, tmp_path, target, args):
     subs = {"{h5}": str(good_run), "{out}": str(tmp_path / "r.h5")}
     res = subprocess.run([sys.executable, "-c", CTRL_C, target, *[subs.get(a, a) for a in args]],
-                         capture_output=True, text=True, timeout=120)
+                         capture_output=True, text=True, timeout=120, preexec_fn=_default_sigint)
     assert res.returncode == 130, (res.returncode, res.stderr)
     assert res.stderr.strip() == "sessile: interrupted", res.stderr
     assert not (tmp_path / "r.h5").exists()
@@ -448,7 +457,7 @@ def test_ctrl_c_guard_covers_import_sessile_only_for_the_command():
     for argv, guarded in ((["/venv/bin/sessile", "study"], True), (["-m", "sessile", "info"], True),
                           (["-m", "pytest"], False), (["myscript.py"], False)):
         out = subprocess.run([_sys.executable, "-c", probe.format(argv=argv)], capture_output=True, text=True,
-                             timeout=120)
+                             timeout=120, preexec_fn=_default_sigint)
         assert out.returncode == 0, out.stderr
         first, restored = out.stdout.split()
         assert (first == "_interrupted_while_importing") == guarded, (argv, first)
