@@ -40,13 +40,14 @@ from .network.contacts import ContactNetwork, contact_network
 from .growth import growth_rate as _trajectory_growth_rate, insert_generation
 from .network.mappings import Mapping, check_ct, get_mapping
 from .measures.order import nematic_order, radial_nematic_order
-from .measures.packing import PackingFraction, packing_fraction, radial_packing_fraction
+from .measures.density import (
+    PackingFraction, RadialDistribution, packing_fraction, radial_distribution, radial_packing_fraction,
+)
+from .measures.correlation import PairCorrelation, polar_pair_correlation
 from .detection.resampling import resampled_network_test
 from .detection.similarity import consensus_matrix, consensus_order
-from .measures.structure import (
-    ContactStatistics, PairCorrelation, RadialDistribution, RadialProfile, bulk_contact_statistics,
-    checked_colony, default_margin, polar_pair_correlation, radial_distribution,
-)
+from .measures.structure import ContactStatistics, bulk_contact_statistics
+from .geometry import RadialProfile, checked_colony, default_margin
 from .summary import PARTITION_COLUMNS, mean_pairwise_nmi, measure_partitions, summarise_repeats
 
 __all__ = ["ColonyMeasures", "AnalysisResult", "TrajectoryAnalysis", "build_mappings", "representative_ct",

@@ -1,3 +1,11 @@
-"""Measures of a colony and of its partitions: orientational order (:mod:`.order`: S, S_sigma, S_r), pair structure and correlation (:mod:`.structure`: g(r), C2(r), contact statistics, Pearson), density (:mod:`.packing`: eta), domains (:mod:`.domains`: sizes, enclosing radii, silhouette).
+"""Measures of a colony and of its partitions, by family:
 
-The old names ``sessile.analysis.<module>`` stay aliases of these modules."""
+- order (:mod:`.order`): S, S_sigma, the radial order S_r;
+- density (:mod:`.density`): g(r) and the packing fraction eta (its kernels in :mod:`.packing`);
+- correlation (:mod:`.correlation`): C2(r), its zero crossing, Pearson's r;
+- contact structure (:mod:`.structure`): contact numbers and contact-angle statistics of the bulk;
+- domains (:mod:`.domains`): sizes, enclosing radii, silhouette;
+- layers (:mod:`.layers`, 3D): the fraction of cells out of the first layer.
+
+The old names ``sessile.analysis.<module>`` stay aliases of these modules, and
+:mod:`.structure` still re-exports g(r) and C2(r) under their old home."""
