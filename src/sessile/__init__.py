@@ -48,8 +48,8 @@ from .errors import BlowUpError, InputError, SessileError  # noqa: E402
 
 _LAZY = {
     "Simulation": ("sessile.simulation", "Simulation"),
-    "analyze_colony": ("sessile.analysis.pipeline", "analyze_colony"),
-    "analyze_trajectory": ("sessile.analysis.pipeline", "analyze_trajectory"),
+    "analyze_colony": ("sessile.reporting.pipeline", "analyze_colony"),
+    "analyze_trajectory": ("sessile.reporting.pipeline", "analyze_trajectory"),
     "Trajectory": ("sessile.io.trajectory", "Trajectory"),
 }
 

@@ -1,7 +1,7 @@
 """Microdomain analysis (thesis chapters 4-5): contact networks, community detection,
 measures. The entry points, imported lazily (``from sessile.analysis import ...``):
 :func:`analyze_colony`, :func:`analyze_trajectory`, :class:`AnalysisResult`,
-:class:`TrajectoryAnalysis` (from :mod:`sessile.analysis.pipeline`), and
+:class:`TrajectoryAnalysis` (from :mod:`sessile.reporting.pipeline`, the layer above), and
 :func:`write_outputs`, which is :func:`sessile.viz.report.write_outputs` (the analysis
 folder with its figures; figures are drawn in :mod:`sessile.viz`, and no module of this
 package imports it: this name is resolved on first use, for the callers of the old
@@ -15,11 +15,13 @@ Module families:
   :mod:`.similarity` (NMI, consensus), :mod:`.resampling`;
 - geometry and input checks: :mod:`.geometry` (the one colony/network validator, cell
   areas, centre of mass, enclosing circles, bulk mask, radial profiles);
-- measures: :mod:`.order` (S, S_sigma, S_r), :mod:`.structure` (density and correlation:
-  g(r), C2(r), contact statistics, Pearson), :mod:`.packing` (eta), :mod:`.domains`
-  (sizes, radii, silhouette);
-- the pipeline and its outputs: :mod:`.pipeline`, :mod:`.summary`, :mod:`.report`
-  (data files, no drawing), :mod:`.growth`; test colonies: :mod:`.synthetic`.
+- measures (:mod:`.measures`): order (S, S_sigma, S_r), density (g(r), eta), correlation
+  (C2(r), Pearson), contact structure, domains (sizes, radii, silhouette), layers (3D);
+- :mod:`.growth` (generation, growth rate), :mod:`.channel` (alignment in a channel);
+  test colonies: :mod:`.synthetic`.
+
+The pipeline and its outputs (``pipeline``, ``summary``, ``report``: data files, no
+drawing) live one layer up, in :mod:`sessile.reporting`; their old names here are aliases.
 """
 from __future__ import annotations
 
@@ -32,7 +34,7 @@ def __getattr__(name):
 
         return write_outputs
     if name in __all__:
-        from . import pipeline
+        from ..reporting import pipeline
 
         return getattr(pipeline, name)
     raise AttributeError(f"module 'sessile.analysis' has no attribute {name!r}")

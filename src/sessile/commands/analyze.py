@@ -149,8 +149,8 @@ def analyze_file(path, out_dir, *, frame: int = -1, config: AnalysisConfig | Non
     :data:`~sessile.analysis.pipeline.PARALLEL_MIN_WORK` cells x groups x repeats, this
     process only below; the partitions do not depend on it; docs/performance.md).
     """
-    from ..analysis.pipeline import analyze_colony
-    from ..analysis.report import check_analysis_folder
+    from ..reporting.pipeline import analyze_colony
+    from ..reporting.report import check_analysis_folder
     from ..viz.report import write_outputs
 
     out = check_analysis_folder(out_dir, overwrite=overwrite, inputs=[path])

@@ -97,7 +97,7 @@ def register(app: typer.Typer) -> None:
         """Grow a colony with the Volfson model and write an HDF5 trajectory (walls and the
         overdamped mode: [walls] and physics.dynamics in the config; 3D on a substrate:
         run.dimensions = 3 with [walls] kind = "substrate")."""
-        from ..analysis.report import check_analysis_folder
+        from ..reporting.report import check_analysis_folder
         from ..io.safe import WriterLock, check_output
         from ..simulation import Simulation, TrajectoryOutput
 

@@ -276,7 +276,7 @@ def analysis_domains(analysis_dir, mapping: str | None = None, ct: float | None 
         names = [str(n) for n in f.attrs["datasets"]]
         mapping = mapping or names[0].rsplit("/", 1)[0]
         ct = info.get("representative_ct") if ct is None else ct
-        from ..analysis.report import ct_key
+        from ..reporting.report import ct_key
 
         key = f"{mapping}/{ct_key(ct)}"
         if key not in f:

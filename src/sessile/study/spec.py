@@ -283,7 +283,7 @@ class StudySpec(_Section):
 
     def settings(self) -> dict:
         """The plain settings the figures, claims and report read."""
-        from ..analysis.pipeline import representative_ct
+        from ..reporting.pipeline import representative_ct
 
         return {
             "sweep_generations": list(self.frames.generations),

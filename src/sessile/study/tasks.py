@@ -141,7 +141,7 @@ def analyse_snapshot(colony: Colony, meta: dict, common: dict, opts: dict) -> di
     resample_n and resample_ct, nmi, consensus_ct, memberships_ct.
     """
     from ..analysis.domains import enclosing_radius, smallest_enclosing_circle
-    from ..analysis.pipeline import analyze_colony
+    from ..reporting.pipeline import analyze_colony
     from ..analysis.resampling import resampled_network_test
     from ..analysis.similarity import consensus_matrix, consensus_order, nmi
     from ..analysis.structure import cell_area, centre_of_mass, polar_pair_correlation

@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from ..analysis.report import PNG_DPI, save_figure  # noqa: F401 - re-exported (writing files is the outputs' job)
+from ..reporting.report import PNG_DPI, save_figure  # noqa: F401 - re-exported (writing files is the outputs' job)
 from ..errors import InputError
 from .colony import plot_colony
 

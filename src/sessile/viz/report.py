@@ -20,7 +20,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from scipy import sparse
 
-from ..analysis import report as _outputs
+from ..reporting import report as _outputs
 from ..errors import InputError
 from .figures import (
     colony_figure, consensus_matrix_figure, contact_angle_figure, fixed_axes, packing_figure,
@@ -28,7 +28,7 @@ from .figures import (
 )
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..analysis.pipeline import AnalysisResult
+    from ..reporting.pipeline import AnalysisResult
 
 __all__ = ["CONSENSUS_MAX_PIXELS", "SUMMARY_PLOTS", "consensus_image", "summary_figure", "analysis_figures",
            "write_outputs"]
