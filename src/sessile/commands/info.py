@@ -2,11 +2,11 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import typer
 
+from ..analysis.growth import generation, growth_rate
 from ..errors import InputError, SessileError
 from ..io.trajectory import Trajectory
 
@@ -43,10 +43,11 @@ def format_info(info: dict) -> str:
         ns = [f["n"] for f in frames]
         lines.append(f"frames: {len(frames)}  t = {frames[0]['t']:g} .. {frames[-1]['t']:g}  "
                      f"steps {frames[0]['step']} .. {frames[-1]['step']}  cells {min(ns)} .. {max(ns)}")
-        rate = (info.get("config") or {}).get("growth", {}).get("rate")
-        if rate:  # generation g = t alpha / ln 2 (MODEL-NOTES: always next to N)
+        # generation g = t alpha / ln 2 next to N (MODEL-NOTES), as analyze and render give it
+        rate = None if info.get("source") else growth_rate(info.get("config") or {})
+        if rate:
             lines.append(f"{'index':>7} {'step':>10} {'t':>12} {'g':>8} {'n':>8}")
-            lines += [f"{f['index']:>7} {f['step']:>10} {f['t']:>12.6g} {f['t'] * rate / math.log(2):>8.3f} "
+            lines += [f"{f['index']:>7} {f['step']:>10} {f['t']:>12.6g} {generation(f['t'], rate):>8.3f} "
                       f"{f['n']:>8}" for f in frames]
         else:
             lines.append(f"{'index':>7} {'step':>10} {'t':>12} {'n':>8}")
