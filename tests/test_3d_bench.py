@@ -2,9 +2,12 @@
 import importlib.util
 from pathlib import Path
 
+import pytest
+
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
+@pytest.mark.slow  # among the slowest of the suite: `pytest -m 'not slow'` skips them
 def test_bench_engine3d_smoke(capsys):
     spec = importlib.util.spec_from_file_location("bench_engine3d", BENCHMARKS / "bench_engine3d.py")
     module = importlib.util.module_from_spec(spec)

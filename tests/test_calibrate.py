@@ -164,6 +164,7 @@ def test_a_second_run_resumes_from_the_trial_store(tmp_path, real_small):
     assert set(stats["statistic"]) == set(statistic_names())
 
 
+@pytest.mark.slow  # among the slowest of the suite: `pytest -m 'not slow'` skips them
 def test_parameter_recovery_of_drag_and_split_mean(tmp_path):
     """Calibrate drag and split_mean at once on a colony grown at drag 3, split_mean 4.6.
 

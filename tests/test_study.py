@@ -94,6 +94,7 @@ def test_rerun_recomputes_nothing(tiny):
     pd.testing.assert_frame_equal(pd.read_csv(out / "tables/partitions.csv"), before)
 
 
+@pytest.mark.slow  # among the slowest of the suite: `pytest -m 'not slow'` skips them
 def test_changed_setting_recomputes_only_its_dependents(tiny, tmp_path):
     study, out, _ = tiny
     text = (out / "study.toml").read_text()
@@ -175,6 +176,7 @@ def test_aggregates_match_direct_computation(tiny):
                                                      ("linear", "linear")}
 
 
+@pytest.mark.slow  # among the slowest of the suite: `pytest -m 'not slow'` skips them
 def test_local_pool_and_dask_give_identical_tables(tiny, tmp_path):
     from sessile.study.executor import open_executor
 
@@ -188,6 +190,7 @@ def test_local_pool_and_dask_give_identical_tables(tiny, tmp_path):
         pd.testing.assert_frame_equal(a, b, check_exact=True, obj=name)
 
 
+@pytest.mark.slow  # among the slowest of the suite: `pytest -m 'not slow'` skips them
 def test_kill_9_loses_only_running_tasks(tmp_path):
     """SIGKILL the driver mid-run: finished tasks stay, the rerun does only the rest."""
     study = _write(tmp_path, TINY.replace("colonies = 2", "colonies = 3"))

@@ -31,6 +31,7 @@ def _no_data_stems(caplog) -> set[str]:
     return {r.args[0] for r in caplog.records if r.name == "sessile.study.figures" and "no data" in r.msg}
 
 
+@pytest.mark.slow  # among the slowest of the suite: `pytest -m 'not slow'` skips them
 def test_every_figure_is_written_with_data(study, tmp_path, caplog):
     tables, files = study
     caplog.set_level("INFO", logger="sessile.study.figures")
