@@ -79,6 +79,29 @@ def drift_overdamped(n, nchunks, dt, growth, rods, body, lists, moves, reference
 
 
 @njit(inline="always", cache=True)
+def _expansion_terms(i, x, y, ref_ends, cx, cy):
+    """Rod i's terms of the expansion measure: squared distances from the dilation centre of
+    its centre (x, y) now and of its reference midpoint."""
+    now = (x - cx) ** 2 + (y - cy) ** 2
+    ref = (0.5 * (ref_ends[i, 0] + ref_ends[i, 2]) - cx) ** 2 + (0.5 * (ref_ends[i, 1] + ref_ends[i, 3]) - cy) ** 2
+    return now, ref
+
+
+@njit(inline="always", cache=True)
+def _chunk_sums(sums, nchunks):
+    """(sum_now, sum_ref, finite) of a drift's per-chunk (r2_now, r2_ref, bad) rows, in chunk order."""
+    sum_now = 0.0
+    sum_ref = 0.0
+    finite = True
+    for c in range(nchunks):
+        sum_now += sums[c, 0]
+        sum_ref += sums[c, 1]
+        if sums[c, 2] > 0.0:
+            finite = False
+    return sum_now, sum_ref, finite
+
+
+@njit(inline="always", cache=True)
 def _move_rod(i, vx, vy, w, dt, growth, pos, theta, axis, vel, omega, length, half, mass_, inertia, diameter,
               density):
     """Set rod i's velocities to (vx, vy, w), move it by dt, rotate its axis by dt w and grow
@@ -143,23 +166,15 @@ def _drift_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force,
             w = omega[i] + 0.5 * dt * torque[i] / inertia[i]
             x, y, th = _move_rod(i, vx, vy, w, dt, growth, pos, theta, axis, vel, omega, length, half, mass_,
                                  inertia, diameter, density)
-            r2_now += (x - cx) ** 2 + (y - cy) ** 2
-            r2_ref += (0.5 * (ref_ends[i, 0] + ref_ends[i, 2]) - cx) ** 2 + \
-                (0.5 * (ref_ends[i, 1] + ref_ends[i, 3]) - cy) ** 2
+            now, ref = _expansion_terms(i, x, y, ref_ends, cx, cy)
+            r2_now += now
+            r2_ref += ref
             if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
                 bad = 1.0
         sums[c, 0] = r2_now
         sums[c, 1] = r2_ref
         sums[c, 2] = bad
-    sum_now = 0.0
-    sum_ref = 0.0
-    finite = True
-    for c in range(nchunks):
-        sum_now += sums[c, 0]
-        sum_ref += sums[c, 1]
-        if sums[c, 2] > 0.0:
-            finite = False
-    return sum_now, sum_ref, finite
+    return _chunk_sums(sums, nchunks)
 
 
 @njit(parallel=True, cache=True)
@@ -184,23 +199,15 @@ def _drift_overdamped_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, om
             zr = friction_rotational(length[i], zeta)
             x, y, th = _move_rod(i, force[i, 0] / zt, force[i, 1] / zt, torque[i] / zr, dt, growth, pos, theta,
                                  axis, vel, omega, length, half, mass_, inertia, diameter, density)
-            r2_now += (x - cx) ** 2 + (y - cy) ** 2
-            r2_ref += (0.5 * (ref_ends[i, 0] + ref_ends[i, 2]) - cx) ** 2 + \
-                (0.5 * (ref_ends[i, 1] + ref_ends[i, 3]) - cy) ** 2
+            now, ref = _expansion_terms(i, x, y, ref_ends, cx, cy)
+            r2_now += now
+            r2_ref += ref
             if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
                 bad = 1.0
         sums[c, 0] = r2_now
         sums[c, 1] = r2_ref
         sums[c, 2] = bad
-    sum_now = 0.0
-    sum_ref = 0.0
-    finite = True
-    for c in range(nchunks):
-        sum_now += sums[c, 0]
-        sum_ref += sums[c, 1]
-        if sums[c, 2] > 0.0:
-            finite = False
-    return sum_now, sum_ref, finite
+    return _chunk_sums(sums, nchunks)
 
 
 @njit(parallel=True, cache=True)
