@@ -71,7 +71,7 @@ def _blank(tables, files, caplog) -> set[str]:
     return blank
 
 
-BLANKED_BY = {"growth": {"fig5_01_colonies", "fig5_02_growth_synchrony"},
+BLANKED_BY = {"growth": {"fig5_02_growth_synchrony"},  # Fig 5.1 reads its frames from the trajectory
               "frames": {"fig5_12_c2", "fig5_14_correlation"},
               "partitions": {"fig5_10_nematic_order", "fig5_11_silhouette", "fig5_13_domain_size",
                              "fig5_14_correlation"},

@@ -250,15 +250,19 @@ def _lookup(mapping: dict, key):
         return None
 
 
-def _frame_near(ctx: _Context, colony, generation: float) -> tuple[int, float, int]:
-    """(frame, generation, N) of colony's trajectory frame nearest ``generation`` (table growth)."""
-    growth = ctx.table("growth", ("colony", "frame", "generation", "N"))
-    rows = growth[growth["colony"].astype(str) == str(colony)]
-    if rows.empty:
-        raise _Missing(f"no growth rows of colony {colony}")
-    k = int(np.argmin(np.abs(rows["generation"].to_numpy(float) - generation)))
-    row = rows.iloc[k]
-    return int(row["frame"]), float(row["generation"]), int(row["N"])
+def _frame_near(path, generation: float) -> tuple[int, float, int]:
+    """(frame, generation, N) of the frame of the trajectory at ``path`` nearest ``generation``
+    (g = t alpha / ln 2 with the trajectory's own growth rate)."""
+    from ..analysis.growth import generation as generation_of, growth_rate
+    from ..io.trajectory import Trajectory
+
+    with Trajectory(path) as traj:
+        rate, frames = growth_rate(traj), traj.frames_info()
+    if rate is None or not frames:
+        raise _Missing(f"{path}: no frames with a simulated time")
+    gens = np.array([generation_of(f["t"], rate) for f in frames])
+    k = int(np.argmin(np.abs(gens - generation)))
+    return frames[k]["index"], float(gens[k]), frames[k]["n"]
 
 
 # --------------------------------------------------------------------------- figures
@@ -266,7 +270,6 @@ def fig_colonies(ctx: _Context) -> Figure:
     """Fig 5.1: colony 0 at the sweep generations, coloured by orientation."""
     from ..viz.colony import plot_colony
 
-    ctx.table("growth", ("colony", "frame", "generation", "N"))
     path = _lookup(ctx.trajectories, 0)
     if path is None:
         raise _Missing("no trajectory of colony 0 given")
@@ -278,7 +281,7 @@ def fig_colonies(ctx: _Context) -> Figure:
     coll = None
     for ax, g in zip(axes, gens):
         try:
-            frame, g_found, n = _frame_near(ctx, 0, float(g))
+            frame, g_found, n = _frame_near(path, float(g))
             colony = _open_colony(path, frame)
         except Exception as exc:  # noqa: BLE001 - a missing frame or bad file is drawn as a note
             _no_data(ax, str(exc))
