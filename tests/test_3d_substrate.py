@@ -178,8 +178,8 @@ def test_the_backend_takes_walls_and_gravity_from_the_engine_physics_and_refuses
     backend = CPU3DBackend(physics, skin=0.5, threads=1)
     assert np.array_equal(backend.walls, substrate_walls(4.0)) and backend.field[0] == 1.0
     assert CPU3DBackend(SimpleNamespace(**FITTED, gravity=0.5), skin=0.5, threads=1).walls.shape == (0, 7)
-    with pytest.raises(InputError, match="walls.kind = 'channel'"):
-        CPU3DBackend(SimpleNamespace(**FITTED, walls=SimpleNamespace(kind="channel")), skin=0.5, threads=1)
+    with pytest.raises(InputError, match="walls.kind = 'box'"):
+        CPU3DBackend(SimpleNamespace(**FITTED, walls=SimpleNamespace(kind="box")), skin=0.5, threads=1)
     with pytest.raises(InputError, match="physics.dynamics = 'overdamped'"):
         CPU3DBackend(SimpleNamespace(**FITTED, dynamics="overdamped"), skin=0.5, threads=1)
     # the seed check's overlap: a flat rod at z = 0.4 reaches 0.1 d into the substrate, a tilted one more

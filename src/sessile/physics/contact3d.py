@@ -10,15 +10,28 @@ axis segments, overlap delta = d - r_ij, n_ij from j to i, reduced mass
 m_i m_j/(m_i + m_j), friction mu_cc, force applied at the midpoint of the sphere
 centres, relative velocity there including omega x a for both bodies.
 
-Rod-wall (MODEL-NOTES, "3D, substrate, walls"): a wall is a plane primitive with a
-point p and a unit normal n pointing into the half-space where the cells live. The
-closest point of an axis segment to a plane is one of its ends (the whole segment
-when it is parallel), so each end sphere of a rod is tested against the plane: a
-tilted rod touches with its lower end, a rod lying flat with both, and the two
-contacts fade out continuously as the rod tilts. The wall has infinite mass
-(reduced mass m_i), is at rest, and uses mu_cw. Overlap delta = d/2 - (c - p)·n for
-the sphere centre c; the force acts at the middle of the overlap,
-c - (d/2 - delta/2) n, the same rule as the midpoint of two sphere centres.
+Rod-wall (MODEL-NOTES, "3D, substrate, walls"): walls are rows of a (n_walls, 7) table
+(:data:`WALL_COLUMNS_3D`), two kinds of primitive:
+
+- ``WALL_PLANE`` = 0: columns 1-6 a point p (3) and the unit normal n (3); the cells
+  live where (x - p)·n > 0.
+- ``WALL_CYLINDER_INSIDE`` = 1: columns 1-3 a point p on the axis, columns 4-6 the
+  vector a = R e, the unit axis direction e scaled by the radius R [d]; the cells live
+  inside, closer than R to the axis.
+
+The 3D substrate, its top, a channel's side walls are planes; a well is the inside of
+a vertical cylinder, a = (0, 0, R). For both kinds the depth of a point of the rod's
+axis segment is largest at an end of the segment: the height above a plane is linear
+along the segment, and the distance from a cylinder's axis is the norm of an affine
+function of the segment parameter, hence convex (the 2D argument for
+:data:`sessile.physics.walls.CIRCLE_INSIDE`). So each end sphere of a rod is tested on
+its own: a tilted rod touches with its deeper end, a rod lying flat with both, and the
+two contacts fade out continuously as the rod tilts. The wall has infinite mass
+(reduced mass m_i), is at rest, and uses mu_cw. For the sphere centre c the overlap is
+delta = d/2 - (c - p)·n (plane) or rho + d/2 - R (cylinder, rho = |c_perp| the distance
+of c from the axis, c_perp = (c - p) - ((c - p)·e) e), with the normal n = -c_perp/rho
+towards the axis; the force acts at the middle of the overlap, c - (d/2 - delta/2) n,
+the same rule as the midpoint of two sphere centres.
 
 Units are reduced: lengths d, masses rho d^3, time sqrt(d/g), forces rho d^3 g,
 torques rho d^4 g.
@@ -30,10 +43,15 @@ import math
 from .contact import contact_law
 from .geometry import segment_parameters
 
-__all__ = ["WALL_PLANE", "WALL_COLUMNS_3D", "pair_force_3d", "sphere_wall_force", "wall_overlaps_3d"]
+__all__ = ["WALL_PLANE", "WALL_CYLINDER_INSIDE", "WALL_KINDS_3D", "WALL_COLUMNS_3D", "pair_force_3d",
+           "sphere_wall_depth", "sphere_wall_force", "wall_overlaps_3d"]
 
 #: Wall primitive kinds, column 0 of a wall row (see :func:`sphere_wall_force`).
 WALL_PLANE = 0.0
+#: The inside of a cylinder (a well in 3D): point on the axis, axis direction times the radius.
+WALL_CYLINDER_INSIDE = 1.0
+#: Every kind of the 3D wall table.
+WALL_KINDS_3D = (WALL_PLANE, WALL_CYLINDER_INSIDE)
 #: Columns of a row of the 3D wall table: kind, point (3), unit normal (3).
 WALL_COLUMNS_3D = 7
 
@@ -140,25 +158,56 @@ def pair_force_3d(i, j, pos, axis, half, vel, omega, mass, law):
             overlap)
 
 
+def sphere_wall_depth(cx, cy, cz, wall, radius):
+    """Overlap delta [d] of the sphere of centre ``(cx, cy, cz)`` and radius ``radius`` (d/2)
+    with one wall row (7,), and the wall's unit normal ``(nx, ny, nz)`` at the contact,
+    pointing into the cells' side (module docstring). Returns ``(delta, nx, ny, nz)``;
+    delta <= 0 out of contact. A sphere centre on a cylinder's axis is out of contact
+    (R > d/2), with the normal (0, 0, 0)."""
+    if wall[0] == WALL_CYLINDER_INSIDE:
+        ax = wall[4]
+        ay = wall[5]
+        az = wall[6]
+        big_r = math.sqrt(ax * ax + ay * ay + az * az)
+        ex = ax / big_r
+        ey = ay / big_r
+        ez = az / big_r
+        rx = cx - wall[1]
+        ry = cy - wall[2]
+        rz = cz - wall[3]
+        along = rx * ex + ry * ey + rz * ez
+        px = rx - along * ex
+        py = ry - along * ey
+        pz = rz - along * ez
+        rho = math.sqrt(px * px + py * py + pz * pz)
+        if rho > 0.0:
+            return rho + radius - big_r, -px / rho, -py / rho, -pz / rho
+        return radius - big_r, 0.0, 0.0, 0.0
+    nx = wall[4]
+    ny = wall[5]
+    nz = wall[6]
+    height = (cx - wall[1]) * nx + (cy - wall[2]) * ny + (cz - wall[3]) * nz
+    return radius - height, nx, ny, nz
+
+
 def sphere_wall_force(cx, cy, cz, xx, xy, xz, vx, vy, vz, wx, wy, wz, mass, wall, law):
     """Contact force of one wall on one virtual sphere of a rod, and its torque about the rod's centre.
 
     ``(cx, cy, cz)`` the sphere centre (an axis end) [d]; ``(xx, xy, xz)``,
     ``(vx, vy, vz)``, ``(wx, wy, wz)`` the rod's centre, velocity and space-frame
     angular velocity; ``mass`` m [rho d^3] (the reduced mass against a wall of
-    infinite mass). ``wall`` is one row of the wall table (7,): ``(kind, px, py, pz,
-    nx, ny, nz)``, kind :data:`WALL_PLANE` (the only kind so far) with a point p on
-    the plane and the unit normal n into the cells' side. ``law = (diameter,
-    stiffness, damping_normal, damping_tangential, friction)`` with friction mu_cw.
+    infinite mass). ``wall`` is one row of the wall table (7,): ``(kind, ...)`` with
+    kind :data:`WALL_PLANE` ``(0, px, py, pz, nx, ny, nz)``, a point p on the plane and
+    the unit normal n into the cells' side, or :data:`WALL_CYLINDER_INSIDE` ``(1, px,
+    py, pz, R ex, R ey, R ez)``, a point on the axis and the axis direction times the
+    radius (:func:`sphere_wall_depth`). ``law = (diameter, stiffness, damping_normal,
+    damping_tangential, friction)`` with friction mu_cw.
 
-    Returns ``(fx, fy, fz, tx, ty, tz, overlap)`` (zeros and overlap <= 0 out of contact).
+    Returns ``(fx, fy, fz, tx, ty, tz, overlap)`` [rho d^3 g], [rho d^4 g], [d] (zeros
+    and overlap <= 0 out of contact).
     """
     diameter, stiffness, damping_normal, damping_tangential, friction = law
-    nx = wall[4]
-    ny = wall[5]
-    nz = wall[6]
-    height = (cx - wall[1]) * nx + (cy - wall[2]) * ny + (cz - wall[3]) * nz
-    overlap = 0.5 * diameter - height
+    overlap, nx, ny, nz = sphere_wall_depth(cx, cy, cz, wall, 0.5 * diameter)
     if overlap <= 0.0:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, overlap
     reach = 0.5 * diameter - 0.5 * overlap
@@ -181,8 +230,9 @@ def wall_overlaps_3d(x, u, length, table, diameter):
     """Largest overlap [d] of each rod's end spheres with any wall, (N,), plain numpy (checks, tests).
 
     ``x`` (N, 3) centres, ``u`` (N, 3) unit axes, ``length`` (N,) [d]; ``table`` the
-    (n_walls, 7) wall table. -inf when there are no walls. The 3D counterpart of
-    :func:`sessile.physics.walls.wall_overlaps`, for the check that seeds clear the walls.
+    (n_walls, 7) wall table (planes and cylinder insides). -inf when there are no walls.
+    The 3D counterpart of :func:`sessile.physics.walls.wall_overlaps`, for the check that
+    seeds clear the walls (an independent numpy transcription, not the kernel's function).
     """
     import numpy as np
 
@@ -191,9 +241,15 @@ def wall_overlaps_3d(x, u, length, table, diameter):
     h = 0.5 * (np.asarray(length, dtype=np.float64) - diameter)
     out = np.full(len(x), -np.inf)
     for wall in np.asarray(table, dtype=np.float64).reshape(-1, WALL_COLUMNS_3D):
-        if wall[0] != WALL_PLANE:
+        if wall[0] not in WALL_KINDS_3D:
             raise ValueError(f"unknown 3D wall kind {wall[0]!r}")
         for sign in (-1.0, 1.0):
             c = x + sign * h[:, None] * u
-            out = np.maximum(out, 0.5 * diameter - (c - wall[1:4]) @ wall[4:7])
+            if wall[0] == WALL_PLANE:
+                depth = 0.5 * diameter - (c - wall[1:4]) @ wall[4:7]
+            else:
+                e = wall[4:7] / np.linalg.norm(wall[4:7])
+                r = c - wall[1:4]
+                depth = np.linalg.norm(r - (r @ e)[:, None] * e, axis=1) + 0.5 * diameter - np.linalg.norm(wall[4:7])
+            out = np.maximum(out, depth)
     return out

@@ -16,7 +16,7 @@ import numpy as np
 
 from ...errors import InputError
 from ...physics import bodies, rigid
-from ...physics.contact3d import WALL_PLANE
+from ...physics.contact3d import WALL_CYLINDER_INSIDE, WALL_PLANE
 from ..backend import StepReport
 from ..cpu import division as division2d
 from ..cpu.threads import ThreadGovernor
@@ -26,7 +26,8 @@ from . import division, kernels, neighbours
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CPU3DBackend", "substrate_walls", "walls_from_config", "PARALLEL_MIN_CELLS", "warm_up"]
+__all__ = ["CPU3DBackend", "substrate_walls", "channel_walls", "well_walls", "walls_from_config",
+           "exit_bound_from_config", "PARALLEL_MIN_CELLS", "warm_up"]
 
 #: The "compiling 3D kernels" line is logged when loading the kernels takes longer than this [s].
 COMPILE_NOTICE_AFTER = 1.0
@@ -56,27 +57,74 @@ def substrate_walls(top: float | None = None) -> np.ndarray:
     return np.array(rows, dtype=np.float64)
 
 
+def channel_walls(width: float, top: float | None = None) -> np.ndarray:
+    """The wall table of a 3D channel of width w along x, centred on the origin (Volfson's
+    geometry on a substrate): the substrate (and optional top) of :func:`substrate_walls`,
+    then the side walls y = -w/2 (normal +e_y) and y = +w/2 (normal -e_y). Its open ends
+    are not walls: cells leaving them are removed by the driver (``walls.length``).
+    Returns (nwalls, 7) rows [d]."""
+    width = float(width)
+    if not (math.isfinite(width) and width > 0.0):
+        raise InputError(f"walls.width: the channel width must be a positive number of diameters, got {width!r}")
+    half = 0.5 * width
+    sides = [(WALL_PLANE, 0.0, -half, 0.0, 0.0, 1.0, 0.0), (WALL_PLANE, 0.0, half, 0.0, 0.0, -1.0, 0.0)]
+    return np.vstack([substrate_walls(top), np.array(sides, dtype=np.float64)])
+
+
+def well_walls(radius: float, top: float | None = None) -> np.ndarray:
+    """The wall table of a 3D well of radius R centred on the origin: the substrate (and
+    optional top) of :func:`substrate_walls`, then the inside of the vertical cylinder
+    through the origin, the row ``(WALL_CYLINDER_INSIDE, 0, 0, 0, 0, 0, R)``
+    (:mod:`sessile.physics.contact3d`). Returns (nwalls, 7) rows [d]."""
+    radius = float(radius)
+    if not (math.isfinite(radius) and radius > 0.0):
+        raise InputError(f"walls.radius: the well radius must be a positive number of diameters, got {radius!r}")
+    cylinder = np.array([(WALL_CYLINDER_INSIDE, 0.0, 0.0, 0.0, 0.0, 0.0, radius)], dtype=np.float64)
+    return np.vstack([substrate_walls(top), cylinder])
+
+
 def walls_from_config(walls) -> np.ndarray:
-    """The wall table of a ``[walls]`` section (any object with ``kind`` and, for a
-    substrate, an optional ``top``; None: no walls): kind "none" gives no walls, "substrate"
-    :func:`substrate_walls`; other kinds are refused in one line."""
+    """The 3D wall table of a ``[walls]`` section (any object with ``kind`` and the fields
+    ``width``, ``radius``, ``top`` of :class:`sessile.config.WallsConfig`; None: no walls):
+    "none" gives no walls, "substrate" :func:`substrate_walls`, "channel"
+    :func:`channel_walls`, "well" :func:`well_walls`; all three lie on the substrate z = 0,
+    with the optional top z = h."""
     kind = "none" if walls is None else getattr(walls, "kind", "none")
+    top = getattr(walls, "top", None)
     if kind == "none":
         return np.zeros((0, 7))
     if kind == "substrate":
-        return substrate_walls(getattr(walls, "top", None))
-    raise InputError(f"walls.kind = {kind!r}: the 3D backend has the substrate (with an optional top) only")
+        return substrate_walls(top)
+    if kind == "channel":
+        return channel_walls(walls.width, top)
+    if kind == "well":
+        return well_walls(walls.radius, top)
+    raise InputError(f"walls.kind = {kind!r}: the 3D backend has 'substrate', 'channel' and 'well'")
 
 
-def _check_walls(walls) -> np.ndarray:
+def exit_bound_from_config(walls) -> float:
+    """Cells whose centre has |x| beyond this [d] leave a channel through an open end: L/2
+    for a channel with ``length`` L, inf otherwise (no exits)."""
+    length = getattr(walls, "length", None) if getattr(walls, "kind", "none") == "channel" else None
+    return 0.5 * float(length) if length is not None else math.inf
+
+
+def _check_walls(walls, diameter: float) -> np.ndarray:
+    """The wall table as a C-contiguous (nwalls, 7) float64 array, each row checked: a known
+    kind, finite, a unit plane normal, a cylinder radius above d/2 (so that a sphere on the
+    axis is out of contact and every contact has a normal)."""
     table = np.ascontiguousarray(np.asarray(walls, dtype=np.float64).reshape(-1, 7))
     for row in table:
-        if row[0] != WALL_PLANE:
-            raise InputError(f"walls: unknown wall kind {row[0]!r} (only planes, kind {WALL_PLANE:g}, so far)")
+        if row[0] not in (WALL_PLANE, WALL_CYLINDER_INSIDE):
+            raise InputError(f"walls: unknown wall kind {row[0]!r} (planes, kind {WALL_PLANE:g}, and cylinder "
+                             f"insides, kind {WALL_CYLINDER_INSIDE:g})")
         if not np.isfinite(row).all():
             raise InputError(f"walls: a wall row is not finite: {row.tolist()}")
-        if abs(np.linalg.norm(row[4:7]) - 1.0) > 1e-12:
+        if row[0] == WALL_PLANE and abs(np.linalg.norm(row[4:7]) - 1.0) > 1e-12:
             raise InputError(f"walls: a wall normal must be a unit vector, got {row[4:7].tolist()}")
+        if row[0] == WALL_CYLINDER_INSIDE and not np.linalg.norm(row[4:7]) > 0.5 * diameter:
+            raise InputError(f"walls: a cylinder's radius |a| must exceed half a diameter ({0.5 * diameter:g}), "
+                             f"got a = {row[4:7].tolist()}")
     return table
 
 
@@ -93,8 +141,11 @@ class CPU3DBackend:
     friction_cell (mu_cc), friction_wall (mu_cw) and drag, as the config's physics
     section (with ``dynamics``, if present, "inertial"). ``gravity`` g [g] acts along -z
     (default ``physics.gravity`` if present, else 1 in reduced units; 0 for free space);
-    ``walls`` is the (nwalls, 7) wall table (:func:`substrate_walls`; empty: no walls),
-    default :func:`walls_from_config` of ``physics.walls`` if present, else none.
+    ``walls`` is the (nwalls, 7) wall table (:func:`substrate_walls`, :func:`channel_walls`,
+    :func:`well_walls`; empty: no walls), default :func:`walls_from_config` of
+    ``physics.walls`` if present, else none. ``exit_bound`` [d]: rods whose centre has
+    |x| beyond it leave through a channel's open ends (:meth:`leaving`), default
+    :func:`exit_bound_from_config` of ``physics.walls`` (inf: none).
     ``threads`` and the fixed chunking are as in :class:`sessile.engine.cpu.backend.CPUBackend`:
     results are bit-for-bit reproducible for a chunk count.
     """
@@ -103,7 +154,7 @@ class CPU3DBackend:
     dimensions = 3
 
     def __init__(self, physics, *, skin: float, threads: int | None = None, gravity: float | None = None,
-                 walls=None, _warm: bool = True):
+                 walls=None, exit_bound: float | None = None, _warm: bool = True):
         dynamics = getattr(physics, "dynamics", "inertial")
         if dynamics != "inertial":
             raise InputError(f"physics.dynamics = {dynamics!r}: the 3D backend integrates the inertial "
@@ -127,7 +178,11 @@ class CPU3DBackend:
         self.law = (float(physics.diameter), float(physics.stiffness), float(physics.damping_normal),
                     float(physics.damping_tangential), float(physics.friction_cell))
         self.wall_law = self.law[:4] + (float(physics.friction_wall),)
-        self.walls = _check_walls(np.zeros((0, 7)) if walls is None else walls)
+        self.walls = _check_walls(np.zeros((0, 7)) if walls is None else walls, self.body[0])
+        if exit_bound is None:
+            exit_bound = exit_bound_from_config(getattr(physics, "walls", None))
+        #: cells whose centre has |x| beyond this leave the channel [d] (inf: no exits; :meth:`leaving`)
+        self.exit_bound = float(exit_bound)
         self.field = (gravity, float(physics.drag))
 
     # ------------------------------------------------------------------ state
@@ -252,6 +307,30 @@ class CPU3DBackend:
         return _kernels(s.n)[1](s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, (self.walls, self.wall_law),
                                 self.field, self._scratch(s), 0.0)
 
+    # ------------------------------------------------------------------ exits
+    def leaving(self, state: EngineState3) -> np.ndarray:
+        """Slots (ascending, int64) of the rods whose centre has left the channel through an
+        open end, |x| > length/2 (none without a channel length)."""
+        return division2d.leaving(state.n, state.rods.pos, self.exit_bound)
+
+    def remove(self, state: EngineState3, slots: np.ndarray) -> np.ndarray:
+        """Remove the rods in ``slots`` (ascending, distinct), the others keeping their order
+        (slots are compacted, :func:`sessile.engine.cpu3d.division.remove`); returns their ids.
+
+        The Verlet list is compacted with them rather than rebuilt: a row loses the removed
+        rods and is renumbered (still ascending), and each survivor keeps its reference axis
+        and dilation centre. Removing rods removes pairs only, and any dilation lam >= 1
+        about any centre keeps the never-miss bound (:mod:`.neighbours`), so the list stays
+        valid; the forces, summed over the contacts in ascending order, are the same as
+        after a rebuild, which keeps runs (and resumes) exact."""
+        s = state
+        slots = np.ascontiguousarray(slots, dtype=np.int64)
+        ids = s.lineage.ids[slots].copy()
+        if slots.size == 0:
+            return ids
+        s.n = division.remove(s.n, slots, s.rods, s.lineage, s.nlist.arrays, s.nlist.moves)
+        return ids
+
     # ------------------------------------------------------------------ division
     def dividing(self, state: EngineState3) -> np.ndarray:
         """Slots (ascending, int64) of the rods due to divide (l >= l_split)."""
@@ -323,3 +402,5 @@ def _load_kernels() -> None:
     backend.rebuild(s)
     backend.divide(s, np.array([0], dtype=np.int64), np.array([0.5]), np.array([4.0, 4.0]),
                    np.array([10, 11], dtype=np.int64), 0.0)
+    backend.leaving(s)  # channel exits
+    backend.remove(s, np.array([s.n - 1], dtype=np.int64))

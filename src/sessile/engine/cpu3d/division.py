@@ -1,4 +1,5 @@
-"""numba CPU kernel of 3D division: mothers split along their axis into two daughters.
+"""numba CPU kernels of 3D division (mothers split along their axis into two daughters) and of
+the removal of rods that left a channel.
 
 The conventions are those of :mod:`sessile.engine.cpu.division`: which rods divide is
 :func:`sessile.engine.cpu.division.dividing` (l >= l_split, shared), and the random draws
@@ -6,13 +7,14 @@ The conventions are those of :mod:`sessile.engine.cpu.division`: which rods divi
 """
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from ..cpu.division import _append
 from ..cpu.neighbours import _sort_row
 from .device import inertia_axis, inertia_perp, mass
 
-__all__ = ["divide"]
+__all__ = ["divide", "remove"]
 
 
 @njit(cache=True)
@@ -134,3 +136,62 @@ def divide(n, mothers, draws, t, body, rods, lineage, lists):
         if nbr_count[m] > nbr.shape[1]:
             list_ok = False
     return n + k, list_ok
+
+
+@njit(cache=True)
+def remove(n, slots, rods, lineage, lists, moves):
+    """Remove the rods in ``slots`` (ascending, distinct, < n); returns the new count n - k.
+
+    Every later slot moves down over the gaps, so the survivors keep their relative order
+    (the forces, summed in slot order, stay reproducible), as in 2D
+    (:func:`sessile.engine.cpu.division.remove`). The Verlet list moves with them:
+    ``lists`` (:class:`~sessile.engine.state3d.ListArrays3`) rows and ``ref_ends`` and the
+    per-slot ``moves`` (cap,) are compacted, and every surviving row drops the removed
+    rods and is renumbered by the (increasing) slot map, so rows stay ascending and hold
+    every pair they held (docs/model.md, "3D dynamics": removing rods keeps the never-miss
+    bound). The row counts must not exceed the row capacity (true after a build or a
+    division that the caller did not have to follow by a rebuild). ``rods``:
+    :class:`~sessile.engine.state3d.Rods3`; ``lineage``: :class:`~sessile.engine.state.Lineage`.
+    """
+    k = slots.shape[0]
+    if k == 0:
+        return n
+    nbr, count, ref_ends = lists.nbr, lists.count, lists.ref_ends
+    capacity = nbr.shape[1]
+    new_index = np.empty(n, dtype=np.int64)
+    q = 0
+    write = 0
+    for read in range(n):
+        if q < k and slots[q] == read:
+            new_index[read] = -1
+            q += 1
+        else:
+            new_index[read] = write
+            write += 1
+    for read in range(n):
+        w = new_index[read]
+        if w < 0:
+            continue
+        # the row: read before write within a row (w <= read), and a row w < read was moved already
+        m = 0
+        for e in range(min(count[read], capacity)):
+            j = new_index[nbr[read, e]]
+            if j >= 0:
+                nbr[w, m] = j
+                m += 1
+        count[w] = m
+        if w == read:
+            continue
+        for arr in (rods.pos, rods.axis, rods.vel, rods.omega, rods.force, rods.torque):
+            for c in range(3):
+                arr[w, c] = arr[read, c]
+        for c in range(4):
+            rods.quat[w, c] = rods.quat[read, c]
+        for c in range(7):
+            ref_ends[w, c] = ref_ends[read, c]
+        for arr1 in (rods.length, rods.half, rods.mass, rods.inertia_axis, rods.inertia_perp, lineage.l_split,
+                     lineage.birth_time, moves):
+            arr1[w] = arr1[read]
+        lineage.ids[w] = lineage.ids[read]
+        lineage.parent[w] = lineage.parent[read]
+    return n - k

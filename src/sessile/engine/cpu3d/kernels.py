@@ -166,8 +166,8 @@ def forces(n, nchunks, rods, lists, law, walls, field, buffer, dt):
     """Contacts, walls, gravity and drag, then the second half kick: see :func:`_forces_parallel`.
 
     ``law = (diameter, stiffness, damping_normal, damping_tangential, mu_cc)``;
-    ``walls = (wall_table, wall_law)``: the (nwalls, 7) wall table
-    (:func:`sessile.physics.contact3d.sphere_wall_force`) and the law with mu_cw;
+    ``walls = (wall_table, wall_law)``: the (nwalls, 7) wall table of planes and cylinder
+    insides (:mod:`sessile.physics.contact3d`) and the law with mu_cw;
     ``field = (gravity, drag)``: g along -z [g] and beta [sqrt(g/d)]; ``buffer``
     (nchunks, cap, 6) scratch; ``dt = 0`` only evaluates. Returns ``(max_overlap, max_rate2)``.
     """
@@ -185,13 +185,16 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, i_axis, i_p
     and omega += dt/2 I^-1 T (``dt = 0`` only evaluates).
 
     Rod-rod contacts (mu_cc) from the Verlet list, rod-wall contacts of both end
-    spheres against every wall of ``table`` (mu_cw; one sphere for a rod with h = 0),
+    spheres against every row of ``table``, whatever its kind (mu_cw; one sphere for a rod
+    with h = 0: for a plane and for the inside of a cylinder the deepest point of the axis is
+    an end),
     weight -m g e_z, Stokes drag F = -beta m v and T = -beta I omega (= -beta L, the
     3D form of the 2D -beta I_perp omega).
 
     Returns ``(max_overlap, max_rate2)``: the largest overlap [d] of any contact, and a
     bound on the largest squared contact frequency, 1.5 k_n delta^(1/2) times
-    sum(1/m + (h + d/2)^2 / I_perp) over the bodies in contact (a wall adds nothing).
+    sum(1/m + (h + d/2)^2 / I_perp) over the bodies in contact (a wall, of infinite mass,
+    adds no term of its own; a curved wall is no stiffer than a plane at the same overlap).
     """
     diameter = law[0]
     stiffness = law[1]
