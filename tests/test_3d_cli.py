@@ -100,8 +100,6 @@ def test_first_extrusion_is_recorded_and_reported(tmp_path, capsys):
 
 
 BAD = {
-    "channel": ('[run]\ndimensions = 3\n[walls]\nkind = "channel"\nwidth = 6.0\n', "walls.kind = 'channel'"),
-    "well": ('[run]\ndimensions = 3\n[walls]\nkind = "well"\nradius = 6.0\n', "walls.kind = 'well'"),
     "overdamped": ('[run]\ndimensions = 3\n[physics]\ndynamics = "overdamped"\n[walls]\nkind = "substrate"\n',
                    "physics.dynamics = 'overdamped'"),
     "cuda": ('[run]\ndimensions = 3\nbackend = "cuda"\n[walls]\nkind = "substrate"\n', "run.backend = 'cuda'"),

@@ -193,29 +193,30 @@ def validate_physics(config) -> None:
 
 
 def _validate_dimensions(config) -> None:
-    """Options of one dimension asked for in the other: a substrate in 2D; in 3D a channel or a
-    well, the overdamped dynamics or the CUDA backend (the 3D engine has none of them yet), or a
-    top surface no higher than one cell."""
+    """Options of one dimension asked for in the other: a substrate or a top surface in 2D; in
+    3D the overdamped dynamics or the CUDA backend (the 3D engine has neither yet), no walls
+    under gravity, or a top surface no higher than one cell. A 3D channel or well lies on the
+    substrate (docs/model.md, "3D dynamics")."""
     w, d = config.walls, config.physics.diameter
     dims = getattr(config.run, "dimensions", 2)
     if dims == 2:
         if w.kind == "substrate":
             raise _error("walls.kind = 'substrate' needs run.dimensions = 3 (a 2D colony has no substrate; "
                          "use kind = 'channel', 'well' or 'none')")
+        if w.top is not None:
+            raise _error(f"walls.top = {w.top:g} needs run.dimensions = 3 (a 2D {w.kind} has no top surface)")
         return
-    if w.kind in ("channel", "well"):
-        raise _error(f"walls.kind = '{w.kind}' with run.dimensions = 3: the 3D engine has the substrate only "
-                     "(kind = 'substrate', optional top = h); channels and wells are 2D")
     if w.kind == "none" and config.physics.gravity > 0:
         raise _error(f"run.dimensions = 3 with walls.kind = 'none' and physics.gravity = {config.physics.gravity:g}: "
-                     "the cells would fall for ever; add [walls] kind = 'substrate' (or set physics.gravity = 0)")
+                     "the cells would fall for ever; add [walls] kind = 'substrate', 'channel' or 'well' (or set "
+                     "physics.gravity = 0)")
     if config.physics.dynamics != "inertial":
         raise _error(f"physics.dynamics = '{config.physics.dynamics}' with run.dimensions = 3: the 3D engine "
                      "integrates the inertial dynamics only")
     if config.run.backend == "cuda":
         raise _error("run.backend = 'cuda' with run.dimensions = 3: the 3D engine runs on the CPU only "
                      "(use run.backend = 'cpu' or 'auto')")
-    if w.kind == "substrate" and w.top is not None and not w.top > d:
+    if w.top is not None and not w.top > d:
         raise _error(f"walls.top = {w.top:g} is not above one cell (physics.diameter = {d:g}): the top surface "
                      "must lie higher than the cells on the substrate")
 
@@ -241,48 +242,59 @@ WALL_SEED_TOLERANCE = 0.1
 
 def check_walls_clear(x, u, length, config, where: str = "seed") -> None:
     """Raise :class:`InputError` (one line naming the wall's field and value) when a starting
-    cell (centres ``x`` (N, 2), axes ``u``, lengths ``length`` [d]) overlaps a wall of
-    ``config.walls``, or lies outside a well or channel."""
+    cell (centres ``x`` (N, 2) in 2D, (N, 3) in 3D, axes ``u`` alike, lengths ``length`` [d])
+    overlaps a wall of ``config.walls`` by more than :data:`WALL_SEED_TOLERANCE`, or lies
+    beyond a channel's open end."""
     from .physics.walls import wall_overlaps, wall_table
 
     w = config.walls
     if w.kind == "none" or len(x) == 0:
         return
-    if w.kind == "substrate":
-        _check_substrate_clear(x, u, length, config, where)
-        return
-    depth = wall_overlaps(x, u, length, wall_table(w), config.physics.diameter)
-    worst = float(np.max(depth))
-    if worst > WALL_SEED_TOLERANCE:
-        field = f"walls.width = {w.width:g}" if w.kind == "channel" else f"walls.radius = {w.radius:g}"
-        raise InputError(f"config: {field}: the {w.kind}'s wall intersects the {where} cells (overlap "
-                         f"{worst:.3g} d; the walls are centred on the origin); make the {w.kind} wider or "
-                         "place the cells inside it")
+    if getattr(config.run, "dimensions", 2) == 3 or w.kind == "substrate":
+        _check_walls_clear_3d(x, u, length, config, where)
+    else:
+        depth = wall_overlaps(x, u, length, wall_table(w), config.physics.diameter)
+        worst = float(np.max(depth))
+        if worst > WALL_SEED_TOLERANCE:
+            field = f"walls.width = {w.width:g}" if w.kind == "channel" else f"walls.radius = {w.radius:g}"
+            raise InputError(f"config: {field}: the {w.kind}'s wall intersects the {where} cells (overlap "
+                             f"{worst:.3g} d; the walls are centred on the origin); make the {w.kind} wider or "
+                             "place the cells inside it")
     if w.kind == "channel" and w.length is not None and float(np.max(np.abs(np.asarray(x)[:, 0]))) > 0.5 * w.length:
         raise InputError(f"config: walls.length = {w.length:g}: a {where} cell lies beyond the channel's open end "
                          f"|x| = {0.5 * w.length:g}")
 
 
-def _check_substrate_clear(x, u, length, config, where: str) -> None:
+def _check_walls_clear_3d(x, u, length, config, where: str) -> None:
     """The 3D check of :func:`check_walls_clear`: the starting cells (``x`` (N, 3), ``u`` (N, 3)
-    [d]) must lie above the substrate z = 0 and below the top z = h, each end sphere overlapping
-    a plane by at most WALL_SEED_TOLERANCE (:func:`sessile.physics.contact3d.wall_overlaps_3d`)."""
-    from .engine.cpu3d.backend import substrate_walls
+    [d]) must lie above the substrate z = 0, below the top z = h, between a channel's side walls
+    and inside a well, each end sphere overlapping a wall by at most WALL_SEED_TOLERANCE
+    (:func:`sessile.physics.contact3d.wall_overlaps_3d`). The walls are checked in the order of
+    the table (substrate, top, sides), and the first one cut names its field."""
+    from .engine.cpu3d.backend import walls_from_config
     from .physics.contact3d import wall_overlaps_3d
 
     w, d = config.walls, config.physics.diameter
     x = np.asarray(x, dtype=np.float64)
     if x.ndim != 2 or x.shape[1] != 3:
-        raise InputError(f"config: walls.kind = 'substrate': the {where} cells must be 3D (got {x.shape[-1]}D)")
-    for table, field in ((substrate_walls(None), "walls.kind = 'substrate'"),
-                         (substrate_walls(w.top)[1:], f"walls.top = {w.top:g}" if w.top is not None else "")):
-        if not len(table):
+        raise InputError(f"config: walls.kind = '{w.kind}' with run.dimensions = 3: the {where} cells must be 3D "
+                         f"(got {x.shape[-1]}D)")
+    table = walls_from_config(w)
+    has_top = w.top is not None
+    for k, row in enumerate(table):
+        worst = float(np.max(wall_overlaps_3d(x, u, length, row, d)))
+        if worst <= WALL_SEED_TOLERANCE:
             continue
-        worst = float(np.max(wall_overlaps_3d(x, u, length, table, d)))
-        if worst > WALL_SEED_TOLERANCE:
-            side = "the substrate z = 0 cuts" if table[0, 6] > 0 else "the top surface lies below"
-            raise InputError(f"config: {field}: {side} the {where} cells (overlap {worst:.3g} d); "
-                             + ("place the cells above z = 0" if table[0, 6] > 0 else "raise walls.top"))
+        if k == 0:
+            raise InputError(f"config: walls.kind = '{w.kind}': the substrate z = 0 cuts the {where} cells "
+                             f"(overlap {worst:.3g} d); place the cells above z = 0")
+        if k == 1 and has_top:
+            raise InputError(f"config: walls.top = {w.top:g}: the top surface lies below the {where} cells "
+                             f"(overlap {worst:.3g} d); raise walls.top")
+        field = f"walls.width = {w.width:g}" if w.kind == "channel" else f"walls.radius = {w.radius:g}"
+        raise InputError(f"config: {field}: the {w.kind}'s wall intersects the {where} cells (overlap "
+                         f"{worst:.3g} d; the walls are centred on the origin); make the {w.kind} wider or "
+                         "place the cells inside it")
 
 
 def frame_bounds(n: int, config, reference: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:

@@ -136,10 +136,13 @@ class PhysicsConfig(_Section):
 
 class WallsConfig(_Section):
     """Walls (docs/model.md, "Walls and channels", "3D dynamics"): none, a channel or a well
-    (2D), or a substrate with an optional top (3D, ``run.dimensions = 3``).
+    (2D and 3D), or a substrate (3D, ``run.dimensions = 3``).
 
-    The walls are centred on the origin, where the seed cells are placed. Cell-wall
-    contacts use the Hertz law of the cells with mu_cw = ``physics.friction_wall``.
+    The walls are centred on the origin, where the seed cells are placed. In 3D every kind
+    but "none" lies on the substrate z = 0 (cells pressed onto it by ``physics.gravity``):
+    a channel adds the side planes y = -+w/2, a well the inside of the vertical cylinder of
+    radius R; ``top`` (3D only) adds the confining plane z = h to any of the three.
+    Cell-wall contacts use the Hertz law of the cells with mu_cw = ``physics.friction_wall``.
     """
 
     kind: Literal["none", "channel", "well", "substrate"] = Field(
@@ -153,7 +156,8 @@ class WallsConfig(_Section):
     radius: float | None = Field(None, gt=0, description="well radius R [d] (kind = 'well')")
     top: float | None = Field(
         None, gt=0, description="height h [d] of a confining top plane z = h (an agar overlay; a Hertzian wall "
-                                "with the cells' stiffness), above one diameter (kind = 'substrate')")
+                                "with the cells' stiffness), above one diameter (3D: kind = 'substrate', "
+                                "'channel' or 'well')")
 
     @model_validator(mode="after")
     def _fields(self):
@@ -162,9 +166,10 @@ class WallsConfig(_Section):
         if self.kind == "well" and self.radius is None:
             raise ValueError("kind = 'well' needs radius = R (in d)")
         for name, kinds in (("width", ("channel",)), ("length", ("channel",)), ("radius", ("well",)),
-                            ("top", ("substrate",))):
+                            ("top", ("substrate", "channel", "well"))):
             if getattr(self, name) is not None and self.kind not in kinds:
-                raise ValueError(f"{name} = {getattr(self, name):g} is for kind = '{kinds[0]}', not "
+                allowed = " or ".join(f"'{k}'" for k in kinds)
+                raise ValueError(f"{name} = {getattr(self, name):g} is for kind = {allowed}, not "
                                  f"kind = '{self.kind}'")
         return self
 
@@ -236,8 +241,8 @@ class RunConfig(_Section):
     threads: int | None = Field(None, ge=1, description="numba threads; default: all cores")
     backend: Literal["cpu", "cuda", "auto"] = Field("cpu", description="compute backend")
     dimensions: Literal[2, 3] = Field(
-        2, description="2: rods in the plane; 3: rods in space, on [walls] kind = 'substrate' (docs/model.md, "
-                       "'3D dynamics'; CPU backend, inertial dynamics)")
+        2, description="2: rods in the plane; 3: rods in space, on [walls] kind = 'substrate', 'channel' or "
+                       "'well' (docs/model.md, '3D dynamics'; CPU backend, inertial dynamics)")
 
     @model_validator(mode="after")
     def _substeps(self):

@@ -262,9 +262,11 @@ class Simulation:
                 raise InputError(f"seed.file: {seed.file} holds a {col.dim}D colony; run.dimensions = {self.dim}")
             return col
         walls = self.config.walls
+        # the side walls in the plane: in 3D the seeds lie flat on the substrate, where the 2D
+        # lines and circle are the sections of the 3D side planes and cylinder
         table = wall_table(walls) if walls.kind in ("channel", "well") else None
 
-        def clear(x, theta):  # the seeds fit inside the walls (always, without 2D walls)
+        def clear(x, theta):  # the seeds fit inside the side walls (always, without any)
             if table is None:
                 return True
             u = np.column_stack([np.cos(theta), np.sin(theta)])
@@ -295,7 +297,7 @@ class Simulation:
         u = np.column_stack([np.cos(theta), np.sin(theta)])
         length = np.full(k, seed.length)
         if self.dim == 3:  # the same draws, laid flat on the substrate (at z = 0 without one)
-            x = np.column_stack([x, np.full(k, self._resting_height(seed.length) if walls.kind == "substrate"
+            x = np.column_stack([x, np.full(k, self._resting_height(seed.length) if walls.kind != "none"
                                                else 0.0)])
             u = np.column_stack([u, np.zeros(k)])
         return Colony(x=x, u=u, length=length, id=np.arange(k), parent=np.full(k, -1),
