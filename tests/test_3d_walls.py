@@ -114,7 +114,8 @@ def test_rod_cylinder_forces_and_overlaps_equal_an_independent_numpy_reference(a
     h = 0.5 * (length - 1.0)
     phi = rng.uniform(0, 2 * np.pi, n)
     rho = rng.uniform(radius - 2.5, radius - 0.3, n)
-    x = centre + 12.0 * np.arange(n)[:, None] * e + (rho * np.cos(phi))[:, None] * b1 + (rho * np.sin(phi))[:, None] * b2
+    x = (centre + 12.0 * np.arange(n)[:, None] * e + (rho * np.cos(phi))[:, None] * b1
+         + (rho * np.sin(phi))[:, None] * b2)
     u = rng.normal(size=(n, 3))
     u /= np.linalg.norm(u, axis=1)[:, None]
     v = rng.normal(0, 1.5, (n, 3))
@@ -167,9 +168,11 @@ def test_a_rod_pushed_onto_a_channel_side_wall_rests_at_the_hertz_overlap(side, 
 
 
 def test_the_3d_wall_tables_are_data():
-    np.testing.assert_array_equal(channel_walls(6.0, 3.0), [[WALL_PLANE, 0, 0, 0, 0, 0, 1], [WALL_PLANE, 0, 0, 3, 0, 0, -1],
-                                                           [WALL_PLANE, 0, -3, 0, 0, 1, 0], [WALL_PLANE, 0, 3, 0, 0, -1, 0]])
-    np.testing.assert_array_equal(well_walls(5.0), [[WALL_PLANE, 0, 0, 0, 0, 0, 1], [WALL_CYLINDER_INSIDE, 0, 0, 0, 0, 0, 5]])
+    np.testing.assert_array_equal(channel_walls(6.0, 3.0), [
+        [WALL_PLANE, 0, 0, 0, 0, 0, 1], [WALL_PLANE, 0, 0, 3, 0, 0, -1],  # substrate, top
+        [WALL_PLANE, 0, -3, 0, 0, 1, 0], [WALL_PLANE, 0, 3, 0, 0, -1, 0]])  # the side walls
+    np.testing.assert_array_equal(well_walls(5.0), [[WALL_PLANE, 0, 0, 0, 0, 0, 1],
+                                                    [WALL_CYLINDER_INSIDE, 0, 0, 0, 0, 0, 5]])
     cfg = _config({"kind": "well", "radius": 5.0, "top": 2.5})
     np.testing.assert_array_equal(walls_from_config(cfg.walls), well_walls(5.0, 2.5))
     with pytest.raises(InputError, match="radius"):

@@ -149,7 +149,7 @@ def _close_writers(writers, failed: bool) -> None:
 
 class Simulation:
     """A growing colony under the Volfson model, in 2D or (``run.dimensions = 3``) in 3D on a
-    substrate (docs/model.md, "3D dynamics").
+    substrate, alone or with a channel's or a well's side walls (docs/model.md, "3D dynamics").
 
     Parameters
     ----------

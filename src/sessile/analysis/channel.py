@@ -125,8 +125,9 @@ def channel_alignment_in_time(frames, width: float, length: float | None = None,
     only, the middle of the channel where the colony started.
 
     Returns a DataFrame with one row per frame: ``t`` [sqrt(d/g)], ``n``, S, S_axis,
-    director_deg, angle_deg (and tilt_deg for 3D frames; module docstring), ``extent`` (the largest |x| of a centre [d]) and ``fill``,
-    the area of the cells over the area of the channel they span, sum(l d - (1 - pi/4) d^2)
+    director_deg, angle_deg (and tilt_deg for 3D frames; module docstring), ``extent`` (the
+    largest |x| of a centre [d]) and ``fill``, the area of the cells over the area of the
+    channel they span, sum(l d - (1 - pi/4) d^2)
     / (w * 2 extent) (the packing fraction of the occupied part; with L set, ``fill_channel``
     over w L as well).
     """

@@ -3,7 +3,10 @@
 The methods are those of :class:`sessile.engine.backend.Backend` with the same
 meaning as in 2D; what differs is the state (positions and velocities in R^3, unit
 quaternions, space-frame angular velocities and torques, both moments of inertia)
-and the external field: gravity g along -z and a table of wall primitives.
+and the external field: gravity g along -z and a table of wall primitives (planes and
+cylinder insides: the substrate, a top, a channel's side walls, a well). Channel exits
+(:meth:`CPU3DBackend.leaving`, :meth:`CPU3DBackend.remove`) are those of 2D, with the
+Verlet list compacted rather than rebuilt.
 """
 from __future__ import annotations
 
