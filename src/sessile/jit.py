@@ -6,12 +6,82 @@ compiled one, so each function is re-bound to a copy of its globals in which the
 functions it calls are their compiled versions, and then compiled. The engine
 (``numba.njit(inline="always")``) and the analysis (contact network) both use this;
 a CUDA backend would pass ``cuda.jit(device=True)``.
+
+It also keeps numba's on-disk cache honest (:func:`stamp_caches`). numba stamps a cached
+kernel with the source of the one file that defines it, but our kernels inline the
+physics of other files (``physics/``, the ``device`` modules, helpers in sibling
+modules): after an edit of ``physics/contact.py`` alone, ``cache=True`` would silently
+load kernels compiled from the old contact law. Importing this module registers cache
+locators that add a digest of every kernel-bearing source file of a package to the stamp,
+so any such edit recompiles everything that might inline it.
 """
 from __future__ import annotations
 
+import functools
+import hashlib
+import os
 import types
+from pathlib import Path
 
-__all__ = ["compile_functions"]
+__all__ = ["compile_functions", "kernel_sources_digest", "stamp_caches"]
+
+#: Text that marks a source file as kernel-bearing (compiled, or compiling others).
+_KERNEL_MARKERS = (b"jit", b"compile_functions")
+
+
+@functools.lru_cache(maxsize=None)
+def kernel_sources_digest(root: str) -> bytes:
+    """sha256 over the relative paths and bytes of the kernel-bearing ``.py`` files under
+    ``root`` (those that mention numba's jit or :func:`compile_functions`, and all of
+    ``physics/``), in sorted order."""
+    digest = hashlib.sha256()
+    base = Path(root)
+    for path in sorted(base.rglob("*.py")):
+        data = path.read_bytes()
+        rel = path.relative_to(base).as_posix()
+        if rel.startswith("physics/") or any(m in data for m in _KERNEL_MARKERS):
+            digest.update(rel.encode() + b"\0" + data + b"\0")
+    return digest.digest()
+
+
+def _stamped_locator(base, root: str):
+    """A subclass of numba's cache locator ``base`` for the files under ``root`` whose
+    source stamp also carries :func:`kernel_sources_digest` of ``root``."""
+    prefix = os.path.join(str(Path(root).resolve()), "")
+
+    class Stamped(base):
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if not str(Path(py_file).resolve()).startswith(prefix):
+                return None  # not ours: numba's own locators handle it
+            return super().from_function(py_func, py_file)
+
+        def get_source_stamp(self):
+            return super().get_source_stamp(), kernel_sources_digest(root)
+
+    Stamped.__name__ = Stamped.__qualname__ = f"Stamped{base.__name__}"
+    return Stamped
+
+
+def stamp_caches(root: str | Path) -> None:
+    """Make numba's cache of every function defined under ``root`` stale whenever a
+    kernel-bearing source file under ``root`` changes (module docstring). Idempotent;
+    must run before the functions are decorated (this module calls it for sessile on
+    import, and the kernel modules import this module first)."""
+    from numba.core import caching
+
+    root = str(Path(root).resolve())
+    classes = caching.CacheImpl._locator_classes
+    if any(getattr(c, "_sessile_root", None) == root for c in classes):
+        return
+    stamped = []
+    # the locators numba itself tries, in its order: NUMBA_CACHE_DIR, next to the
+    # source, the user-wide cache directory (for read-only installs)
+    for base in (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator, caching.UserWideCacheLocator):
+        cls = _stamped_locator(base, root)
+        cls._sessile_root = root
+        stamped.append(cls)
+    classes[:0] = stamped
 
 
 def compile_functions(functions, jit) -> dict:
@@ -25,3 +95,6 @@ def compile_functions(functions, jit) -> dict:
         rebound.__module__ = func.__module__
         compiled[func.__name__] = jit(rebound)
     return compiled
+
+
+stamp_caches(Path(__file__).resolve().parent)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from .. import jit as _jit  # noqa: F401  (before any @njit: stamps numba's cache, sessile.jit)
 from ..colony import Colony
 from ..config import THESIS_GROWTH
 from ..errors import InputError

@@ -27,6 +27,8 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
+from ... import jit as _jit  # noqa: F401  (before any @njit: stamps numba's cache, sessile.jit)
+
 __all__ = ["louvain", "relabel"]
 
 logger = logging.getLogger(__name__)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ... import jit as _jit  # noqa: F401  (before any @njit: stamps numba's cache, sessile.jit)
 from ...colony import Colony
 from ...errors import InputError
 from ..geometry import _shell_edges

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from ... import jit as _jit  # noqa: F401  (before any @njit: stamps numba's cache, sessile.jit)
 from ...colony import Colony
 from ...errors import InputError
 from ..geometry import (  # noqa: F401 - Circle and smallest_enclosing_circle re-exported (their old home)

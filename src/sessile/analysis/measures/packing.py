@@ -49,6 +49,7 @@ import numba
 import numpy as np
 from scipy.spatial import Delaunay
 
+from ... import jit as _jit  # noqa: F401  (before any @njit: stamps numba's cache, sessile.jit)
 from ...colony import Colony
 from ...errors import InputError
 from ..geometry import RadialProfile, cell_area, centre_of_mass, checked_colony, radial_profile

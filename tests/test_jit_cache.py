@@ -1,0 +1,100 @@
+"""numba's on-disk cache goes stale when an inlined callee in another file changes
+(sessile.jit.stamp_caches): checked on a throw-away package in subprocesses, and on
+every cached kernel of sessile."""
+from __future__ import annotations
+
+import importlib
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numba
+import pytest
+
+from sessile import jit
+
+HELPER = "from numba import njit\n\n@njit(inline='always', cache=True)\ndef g():\n    return {value}\n"
+KERNEL = "from numba import njit\n\nfrom .helper import g\n\n@njit(cache=True)\ndef f():\n    return g()\n"
+
+
+def _call(tmp_path: Path, stamped: bool) -> int:
+    code = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(tmp_path)!r})
+        if {stamped!r}:
+            from sessile.jit import stamp_caches
+            stamp_caches({str(tmp_path / 'pkg')!r})
+        from pkg.kernel import f
+        print(f())
+    """)
+    env = dict(os.environ)
+    env.pop("NUMBA_CACHE_DIR", None)  # the cache next to the sources, as for a user
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    return int(out.stdout.split()[-1])
+
+
+def _package(tmp_path: Path, value: int) -> None:
+    pkg = tmp_path / "pkg"
+    pkg.mkdir(exist_ok=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "helper.py").write_text(HELPER.format(value=value))
+    (pkg / "kernel.py").write_text(KERNEL)
+
+
+@pytest.mark.parametrize("stamped", [False, True])
+def test_an_edit_of_an_inlined_callee_recompiles_only_when_stamped(tmp_path, stamped):
+    _package(tmp_path, 1)
+    assert _call(tmp_path, stamped) == 1  # compiled and cached
+    _package(tmp_path, 2)  # kernel.py unchanged, its inlined callee edited
+    value = _call(tmp_path, stamped)
+    if stamped:
+        assert value == 2
+    elif value == 2:  # pragma: no cover - depends on the numba release
+        pytest.skip("this numba release tracks inlined callees itself")
+    else:  # numba alone loads the stale kernel: the bug the stamp fixes
+        assert value == 1
+
+
+def _cached_dispatchers(module):
+    for name, obj in vars(module).items():
+        if isinstance(obj, numba.core.registry.CPUDispatcher) and obj.__module__ == module.__name__:
+            impl = getattr(obj._cache, "_impl", None)
+            if impl is not None:
+                yield name, impl._locator
+
+
+@pytest.mark.parametrize("name", ["sessile.engine.cpu.kernels", "sessile.engine.cpu.neighbours",
+                                  "sessile.engine.cpu.division", "sessile.engine.cpu3d.kernels",
+                                  "sessile.engine.cpu3d.neighbours", "sessile.analysis.geometry",
+                                  "sessile.analysis.measures._pairs", "sessile.analysis.measures.domains",
+                                  "sessile.analysis.measures.packing", "sessile.analysis.detection.louvain",
+                                  "sessile.analysis.network.contacts"])
+def test_every_cached_sessile_kernel_carries_the_package_digest(name):
+    module = importlib.import_module(name)
+    found = list(_cached_dispatchers(module))
+    assert found, f"{name}: no cached kernels found"
+    root = str(Path(jit.__file__).resolve().parent)
+    for fname, locator in found:
+        assert type(locator).__name__.startswith("Stamped"), f"{name}.{fname}: {type(locator).__name__}"
+        assert locator.get_source_stamp()[1] == jit.kernel_sources_digest(root)
+
+
+def test_the_digest_covers_physics_and_kernel_files_only(tmp_path):
+    (tmp_path / "physics").mkdir()
+    (tmp_path / "physics" / "law.py").write_text("x = 1\n")
+    (tmp_path / "kernels.py").write_text("from numba import njit\n")
+    (tmp_path / "cli.py").write_text("print('hello')\n")
+    before = jit.kernel_sources_digest(str(tmp_path))
+    jit.kernel_sources_digest.cache_clear()
+    (tmp_path / "cli.py").write_text("print('changed')\n")
+    assert jit.kernel_sources_digest(str(tmp_path)) == before
+    for path in ("physics/law.py", "kernels.py"):
+        jit.kernel_sources_digest.cache_clear()
+        (tmp_path / path).write_text((tmp_path / path).read_text() + "# edited\n")
+        changed = jit.kernel_sources_digest(str(tmp_path))
+        assert changed != before, path
+        before = changed
+    jit.kernel_sources_digest.cache_clear()
