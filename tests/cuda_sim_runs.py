@@ -43,23 +43,24 @@ def jammed_colony(n=48, seed=3):
                   omega=rng.normal(0.0, 0.5, (n, 1)), l_split=np.full(n, 10.0), birth_time=np.zeros(n))
 
 
-def dividing_colony(n_side=2, seed=0, fast=0, squeeze=False):
+def dividing_colony(n_side=2, seed=0, fast=0, squeeze=False, split=(1.001, 1.2)):
     """Packed patches of touching rods (22 with the defaults), moving with the affine expansion of a
-    growing colony, whose division lengths lie 2-30 % above their lengths: most divide
+    growing colony, whose division lengths lie ``split`` (default 0.1-20 %) above their lengths (and at least 2.25 d > d/fraction_min, so that no daughter is shorter than one diameter): most divide
     within 200 steps of dt = 1e-3. ``fast`` rods get a speed of 30 d/sqrt(d/g) (0.03 d per
     step), so that the list must be rebuilt every dozen steps. ``squeeze``: the rods move
     inwards instead (v = -alpha (x - c)), which presses them into contact."""
     from sessile.analysis.synthetic import planted_domains
     from sessile.colony import Colony
 
-    c, _ = planted_domains(n_side=n_side, patch_size=4.0, length=(2.0, 3.0), seed=seed)
+    c, _ = planted_domains(n_side=n_side, patch_size=4.0, length=(2.3, 3.0), seed=seed)
     rng = np.random.default_rng(seed)
     v = (-2.0 if squeeze else 0.5) * 2 * np.log(2) * (c.x - c.x.mean(axis=0))
     if fast:
         pick = rng.choice(c.n, fast, replace=False)
         angle = rng.uniform(0, 2 * np.pi, fast)
         v[pick] = 30.0 * np.column_stack([np.cos(angle), np.sin(angle)])
-    split = c.length * rng.uniform(1.02, 1.3, c.n)
+    # rods cut short at a patch edge (>= 1.2 d) divide later: no daughter below one diameter
+    split = np.maximum(c.length * rng.uniform(*split, c.n), 2.25)
     return Colony(x=c.x, u=c.u, length=c.length, v=v, l_split=split, birth_time=np.zeros(c.n))
 
 

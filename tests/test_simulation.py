@@ -244,3 +244,26 @@ def test_generation_is_reported_next_to_n(tmp_path):
     text = subprocess.run([sys.executable, "-m", "sessile", "info", str(path)], capture_output=True, text=True,
                           timeout=60).stdout
     assert " g " in text.splitlines()[2] + " "
+
+
+def test_a_loaded_colony_with_rods_or_daughters_shorter_than_a_diameter_is_refused():
+    """The contact geometry assumes l >= d (axis half-length >= 0); a colony that breaks it,
+    or whose division lengths would give daughters below d, is refused naming the field."""
+    import numpy as np
+    import pytest
+
+    from sessile import Colony, load_config
+    from sessile.errors import InputError
+    from sessile.simulation import Simulation
+
+    cfg = load_config(overrides={"run": {"threads": 1}})
+    x = [[0.0, 0.0], [0.0, 2.0]]
+    u = [[1.0, 0.0], [1.0, 0.0]]
+    with pytest.raises(InputError, match=r"colony\.length = 0\.8 at cell index 1 .*physics\.diameter = 1"):
+        Simulation(cfg, colony=Colony(x=x, u=u, length=[3.0, 0.8], l_split=[5.0, 5.0]))
+    with pytest.raises(InputError, match=r"colony\.l_split = 2 at cell index 0 .*growth\.fraction_min = 0\.45 .*>= 2\.22"):
+        Simulation(cfg, colony=Colony(x=x, u=u, length=[1.5, 3.0], l_split=[2.0, 5.0]))
+    # at the limits it loads: l = d, and l_split = d / fraction_min
+    sim = Simulation(cfg, colony=Colony(x=x, u=u, length=[1.0, 2.0], l_split=[1.0 / 0.45, 5.0]))
+    assert sim.n == 2
+    assert np.all(sim.colony().length >= 1.0)

@@ -314,6 +314,28 @@ class Simulation:
         m = float(bodies.mass(np.array([float(length)]), p.diameter, p.density)[0])
         return 0.5 * p.diameter - (m * p.gravity / (2.0 * p.stiffness)) ** (2.0 / 3.0)
 
+    def _check_lengths(self, length: np.ndarray, split: np.ndarray) -> None:
+        """Refuse (InputError naming the field, the cell and the value) a colony with a rod
+        shorter than one diameter, or one whose division length would give a daughter
+        shorter than one diameter: the model's rods are spherocylinders of length l >= d
+        (axis half-length (l - d)/2 >= 0), which the contact geometry assumes (for the
+        configured split lengths checks.validate_physics ensures it)."""
+        d = float(self.config.physics.diameter)
+        tol = 1e-9 * d
+        short = np.flatnonzero(length < d - tol)
+        if short.size:
+            i = int(short[0])
+            raise InputError(f"colony.length = {length[i]:g} at cell index {i} ({short.size} cells) is below one "
+                             f"diameter (physics.diameter = {d:g}): the engine's rods are at least one diameter long")
+        fmin = float(self.config.growth.fraction_min)
+        small = np.flatnonzero(split * fmin < d - tol)
+        if small.size:
+            i = int(small[0])
+            raise InputError(f"colony.l_split = {split[i]:g} at cell index {i} ({small.size} cells): with "
+                             f"growth.fraction_min = {fmin:g} a daughter would be {split[i] * fmin:g} d, shorter "
+                             f"than one diameter (physics.diameter = {d:g}); division lengths must be >= "
+                             f"{d / fmin:g}")
+
     def _load(self, colony: Colony, **stored) -> None:
         """Hand ``colony`` to the backend, with missing split lengths drawn (in slot order)
         and missing birth times set to the colony's time; ``stored``: the orientation (theta
@@ -325,6 +347,7 @@ class Simulation:
         missing = ~np.isfinite(split)
         if missing.any():
             split[missing] = self._draw_split(int(missing.sum()))
+        self._check_lengths(colony.length, split)
         birth = colony.birth_time.copy()
         birth[~np.isfinite(birth)] = colony.t
         full = Colony(x=colony.x, u=colony.u, length=colony.length, id=colony.id, parent=colony.parent,
