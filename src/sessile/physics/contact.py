@@ -51,12 +51,10 @@ def contact_law(overlap, vn, vtx, vty, vtz, reduced_mass, stiffness, damping_nor
     ftz = -coef * vtz
     ft = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
     cap = friction * fn
-    if ft > cap:
-        scale = cap / ft
-        ftx *= scale
-        fty *= scale
-        ftz *= scale
-    return fn, ftx, fty, ftz
+    # a selected factor rather than a branch (whether a contact slides is random in a
+    # colony); x 1.0 is exact, so the values are those of the branch
+    scale = cap / ft if ft > cap else 1.0
+    return fn, ftx * scale, fty * scale, ftz * scale
 
 
 def pair_force_2d(i, j, pos, axis, half, vel, omega, mass, law):

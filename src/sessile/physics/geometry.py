@@ -23,12 +23,15 @@ PARALLEL_EPS = 1e-10
 
 
 def clamp(value, lo, hi):
-    """``value`` limited to ``[lo, hi]``."""
-    if value < lo:
-        return lo
-    if value > hi:
-        return hi
-    return value
+    """``value`` limited to ``[lo, hi]`` (lo <= hi).
+
+    Written as min/max, which numba compiles to branch-free min/max instructions: the
+    clamps of :func:`segment_parameters` go either way at random in a colony, and as
+    branches they mispredicted often enough to cost the force kernel about 15 %
+    (docs/performance.md, "Branch-free closest points"). The same values as the
+    comparisons for every finite input.
+    """
+    return min(max(value, lo), hi)
 
 
 def segment_parameters(b, dr_i, dr_j, h_i, h_j):
@@ -63,10 +66,11 @@ def segment_parameters(b, dr_i, dr_j, h_i, h_j):
         else:
             s = clamp(c, -h_i, h_i)
     t = dr_j + s * b
-    if t < -h_j or t > h_j:
-        t = clamp(t, -h_j, h_j)
-        s = clamp(t * b - dr_i, -h_i, h_i)
-    return s, t
+    # if t falls outside segment j, clamp it and re-optimise s; both are computed and
+    # one is selected (a conditional move, not a branch: see clamp)
+    t_end = clamp(t, -h_j, h_j)
+    s_end = clamp(t_end * b - dr_i, -h_i, h_i)
+    return (s if t == t_end else s_end), t_end
 
 
 def segment_parameters_3d(xi, yi, zi, uxi, uyi, uzi, hi, xj, yj, zj, uxj, uyj, uzj, hj):
