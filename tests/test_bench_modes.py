@@ -1,0 +1,32 @@
+"""The mode and first-extrusion benchmarks (issue 9) run at their smoke sizes, so they cannot rot."""
+import importlib.util
+from pathlib import Path
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_bench_modes_smoke():
+    rows = {r["mode"]: r for r in _load("bench_modes").main(["--smoke"])}
+    assert set(rows) == {"2d", "thesis", "3d", "overdamped"}
+    for r in rows.values():
+        assert r["cells"] >= r["target"] == 60 and "stopped" not in r
+        assert r["particle_substeps_per_s"] >= r["particle_steps_per_s"] > 0
+    # growth does not depend on the dynamics; the overdamped time step is far shorter
+    assert abs(rows["overdamped"]["t"] - rows["2d"]["t"]) < 0.05
+    assert rows["overdamped"]["mean_substeps"] > 10 * rows["2d"]["mean_substeps"]
+
+
+def test_bench_extrusion_smoke():
+    rows = _load("bench_extrusion").main(["--smoke"])
+    (row,) = rows
+    assert row["friction_wall"] == 0.8 and len(row["n_first_extrusion"]) == 1
+    n = row["n_first_extrusion"][0]
+    # the default model with mu_cw = 0.8 extrudes at ~10^2 cells (seed 0: at 40, docs/model.md)
+    assert n is not None and 2 < n <= 200 and row["median"] == n and row["not_reached"] == 0
