@@ -44,13 +44,18 @@ class Backend(Protocol):
     def allocate(self, capacity: int = 64) -> EngineState:
         """An empty state with room for ``capacity`` rods."""
 
-    def load(self, state: EngineState, colony, *, theta=None, force=None, torque=None) -> None:
-        """Fill ``state`` from a :class:`~sessile.colony.Colony` with finite l_split and
-        birth_time; ``theta``/``force``/``torque``: the stored values of a frame (resume)."""
+    def load(self, state: EngineState, colony, **stored) -> None:
+        """Fill ``state`` from a :class:`~sessile.colony.Colony` of the backend's dimension
+        with finite l_split and birth_time. ``stored``: the values of a frame that a colony
+        does not carry, for an exact resume: in 2D ``theta`` (n,), ``force`` (n, 2) and
+        ``torque`` (n,); in 3D ``quaternion`` (n, 4), ``force`` and ``torque`` (n, 3). The
+        driver passes them by name from the frame (:meth:`snapshot`'s keys)."""
 
     def snapshot(self, state: EngineState, names=None, *, copy: bool = True) -> dict:
-        """Host numpy arrays of the live slots (x, u, theta, length, v, omega, force, torque,
-        l_split, id, parent, birth_time, or those in ``names``)."""
+        """Host numpy arrays of the live slots, or of those in ``names``: x, u, length, v,
+        omega, force, torque, l_split, id, parent, birth_time, and the orientation (2D:
+        theta (n,); 3D: q (n, 4)). Vectors are (n, dim); omega and torque are (n,) in 2D
+        (about z) and (n, 3) in 3D."""
 
     def counters(self, state: EngineState) -> dict:
         """Diagnostics: list rebuilds, row refreshes, mean neighbours per rod."""
