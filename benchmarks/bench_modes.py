@@ -16,7 +16,8 @@ otherwise; kernel compilation is excluded (``sim.wall_time``):
   sub-steps under dt lambda <= 1), the default zeta.
 
 Each row: cells reached, simulated time t [sqrt(d/g)], steps, the mean sub-steps per step
-(the time step is run.dt / that), particle-steps/s and particle-sub-steps/s, the wall time
+(the time step is run.dt / that; also weighted by N, as the cost is), particle-steps/s and
+particle-sub-steps/s, the wall time
 [s], and where a run stopped early (a blow-up, or --limit seconds of wall time; then
 the extrapolated wall time to N at the rate of the last 10 % of the cells is marked as an
 estimate).
@@ -56,6 +57,7 @@ def grow(mode: str, cells: int, threads: int | None, seed: int, limit: float | N
     sim = Simulation(load_config(preset=preset, overrides=_merge({"run": run}, over)))
     stopped = None
     elapsed = 0.0
+    psteps = psubsteps = 0  # summed over the run() calls (each reports its own)
     marks = []  # (wall s, cells) after each chunk, for the estimate
     t0 = time.perf_counter()
     try:
@@ -63,18 +65,23 @@ def grow(mode: str, cells: int, threads: int | None, seed: int, limit: float | N
             target = min(cells, max(sim.n + 1, int(sim.n * 1.1)))
             sim.run(until_cells=target, progress=False)
             elapsed += sim.wall_time
+            psteps += sim.particle_steps
+            psubsteps += sim.particle_substeps
             marks.append((elapsed, sim.n))
             if limit is not None and elapsed > limit and sim.n < cells:
                 stopped = f"wall-time limit {limit:g} s"
                 break
     except BlowUpError as exc:
         stopped = str(exc).split(". ", 1)[0]
+        elapsed = time.perf_counter() - t0  # the failed chunk's time too (its steps are not counted)
     total = time.perf_counter() - t0
     row = {"mode": mode, "preset": preset, "target": cells, "cells": sim.n, "t": round(sim.t, 4),
            "steps": sim.step, "mean_substeps": round(sim.mean_substeps, 3),
            "wall_s": round(elapsed, 3), "wall_s_with_python": round(total, 3),
-           "particle_steps_per_s": sim.particle_steps / max(elapsed, 1e-12),
-           "particle_substeps_per_s": sim.particle_substeps / max(elapsed, 1e-12),
+           "particle_steps_per_s": psteps / max(elapsed, 1e-12),
+           "particle_substeps_per_s": psubsteps / max(elapsed, 1e-12),
+           # the sub-steps per step weighted by N (the late, large steps dominate the cost)
+           "substeps_per_particle_step": round(psubsteps / max(psteps, 1), 3),
            "threads": numba.get_num_threads()}
     if stopped:
         row["stopped"] = stopped
