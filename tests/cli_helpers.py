@@ -23,3 +23,13 @@ def assert_one_line_error(code: int, err: str, *fragments: str) -> None:
     assert lines[0].startswith("sessile: error: ") and "Traceback" not in err
     for fragment in fragments:
         assert fragment in lines[0], (fragment, lines[0])
+
+
+def assert_simulate_refuses(tmp_path, capsys, toml: str, *fragments: str) -> None:
+    """``sessile simulate`` of the config text ``toml`` exits 2 with one error line holding
+    every fragment, and writes no trajectory."""
+    path = tmp_path / "bad.toml"
+    path.write_text(toml)
+    code, _, err = run_cli(capsys, "simulate", path, "--out", tmp_path / "x.h5", "--steps", "5", "-q")
+    assert_one_line_error(code, err, *fragments)
+    assert not (tmp_path / "x.h5").exists()

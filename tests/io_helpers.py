@@ -29,3 +29,52 @@ def assert_colony_equal(a: Colony, b: Colony) -> None:
         assert x.dtype == y.dtype and x.shape == y.shape, name
         assert x.tobytes() == y.tobytes(), f"{name} differs"
     assert (a.t, a.step, a.diameter, a.dim) == (b.t, b.step, b.diameter, b.dim)
+
+
+class FrameRecorder:
+    """A writer (the Simulation writer protocol) that keeps every frame's ids and centres,
+    ``frames[step] = {id: x}``, and the channel's exit events ``exits = [(id, t), ...]``."""
+
+    def __init__(self, interval):
+        self.interval = interval
+        self.frames = {}
+        self.exits = []
+
+    def open(self, sim):
+        pass
+
+    def add_lineage(self, ids, parents, birth_time):
+        pass
+
+    def add_divisions(self, ids, time):
+        pass
+
+    def add_exits(self, ids, time):
+        self.exits.extend(zip(np.asarray(ids).tolist(), np.asarray(time).tolist()))
+
+    def write(self, sim):
+        a = sim.backend.snapshot(sim.state, ("id", "x"))
+        self.frames[sim.step] = dict(zip(a["id"].tolist(), a["x"].tolist()))
+
+    def close(self):
+        pass
+
+
+def assert_exits_at_the_open_ends(rec: FrameRecorder, dt: float, half: float, near: float, last_step: int) -> None:
+    """Every exit a FrameRecorder saw happened at a step boundary, removed the cell from that
+    step's frame on (sampled every 97 steps to ``last_step``), and was either a cell within
+    ``near`` of an open end |x| = ``half`` one step before, or a daughter its mother's
+    division placed beyond the end in that step; most are the former."""
+    crossed = 0
+    for cell, t in rec.exits:
+        step = round(t / dt)
+        assert abs(t - step * dt) <= 1e-12
+        before, after = rec.frames[step - 1], rec.frames[step]
+        assert cell not in after
+        if cell in before:
+            assert half - near < abs(before[cell][0]) <= half
+            crossed += 1
+        else:
+            assert cell > max(before)
+        assert all(cell not in rec.frames[k] for k in range(step, last_step + 1, 97) if k in rec.frames)
+    assert crossed > 0.5 * len(rec.exits)

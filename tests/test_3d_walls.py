@@ -10,7 +10,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from cli_helpers import assert_one_line_error, run_cli
+from cli_helpers import assert_simulate_refuses, run_cli
+from io_helpers import FrameRecorder, assert_exits_at_the_open_ends
 from sessile import Colony, load_config
 from sessile.analysis.channel import channel_alignment_in_time, channel_profiles, orientation_order
 from sessile.engine.cpu3d.backend import CPU3DBackend, channel_walls, walls_from_config, well_walls
@@ -111,7 +112,6 @@ def test_rod_cylinder_forces_and_overlaps_equal_an_independent_numpy_reference(a
     b1 /= np.linalg.norm(b1)
     b2 = np.cross(e, b1)
     length = np.where(rng.random(n) < 0.15, 1.0, rng.uniform(1.5, 5.0, n))
-    h = 0.5 * (length - 1.0)
     phi = rng.uniform(0, 2 * np.pi, n)
     rho = rng.uniform(radius - 2.5, radius - 0.3, n)
     x = (centre + 12.0 * np.arange(n)[:, None] * e + (rho * np.cos(phi))[:, None] * b1
@@ -202,34 +202,6 @@ def test_a_colony_growing_in_a_3d_well_never_leaves_it():
     assert sim.n > 25
 
 
-class _Recorder:
-    """A writer that keeps every frame's ids and centres, and the exit events."""
-
-    def __init__(self, interval):
-        self.interval = interval
-        self.frames = {}
-        self.exits = []
-
-    def open(self, sim):
-        pass
-
-    def add_lineage(self, ids, parents, birth_time):
-        pass
-
-    def add_divisions(self, ids, time):
-        pass
-
-    def add_exits(self, ids, time):
-        self.exits.extend(zip(np.asarray(ids).tolist(), np.asarray(time).tolist()))
-
-    def write(self, sim):
-        a = sim.backend.snapshot(sim.state, ("id", "x"))
-        self.frames[sim.step] = dict(zip(a["id"].tolist(), a["x"].tolist()))
-
-    def close(self):
-        pass
-
-
 def _list_misses(sim) -> int:
     """Contacts (brute force, axis distance < d) that the Verlet list lacks."""
     a = sim.backend.snapshot(sim.state, ("x", "u", "length"))
@@ -267,7 +239,7 @@ def test_a_3d_channel_removes_the_cells_leaving_its_ends_and_the_list_stays_vali
     holds every contact and only live slots."""
     cfg = _config({**CHANNEL_3D, "top": 2.0})
     sim = Simulation(cfg)
-    rec = _Recorder(interval=cfg.run.dt)  # a frame after every step
+    rec = FrameRecorder(interval=cfg.run.dt)  # a frame after every step
     sim.attach(rec)
     half = 0.5 * CHANNEL_3D["length"]
     checked = 0
@@ -279,18 +251,7 @@ def test_a_3d_channel_removes_the_cells_leaving_its_ends_and_the_list_stays_vali
             checked += 1
     assert checked >= 3
     assert len(rec.exits) == sim.exited > 10
-    crossed = 0
-    for cell, t in rec.exits:
-        step = round(t / cfg.run.dt)
-        assert t == pytest.approx(step * cfg.run.dt, abs=1e-12)
-        earlier, later = rec.frames[step - 1], rec.frames[step]
-        assert cell not in later
-        if cell in earlier:  # in the channel a step before, near the end it then crossed
-            assert half - 0.1 < abs(earlier[cell][0]) <= half
-            crossed += 1
-        else:  # a daughter that division placed beyond the end in that step
-            assert cell > max(earlier)
-    assert crossed > 0.5 * len(rec.exits)
+    assert_exits_at_the_open_ends(rec, cfg.run.dt, half, 0.1, sim.step)
     for frame in rec.frames.values():
         assert all(abs(x) <= half and abs(y) < 2.5 for x, y, _ in frame.values())
 
@@ -360,11 +321,7 @@ def test_the_seeds_are_laid_flat_between_the_side_walls_of_a_narrow_3d_channel()
     ('[run]\ndimensions = 3\n[walls]\nkind = "none"\ntop = 3\n', ["walls", "top = 3 is for kind"]),
 ])
 def test_bad_3d_walls_are_one_line_and_exit_2(tmp_path, capsys, toml, fragments):
-    path = tmp_path / "bad.toml"
-    path.write_text(toml)
-    code, _, err = run_cli(capsys, "simulate", path, "--out", tmp_path / "x.h5", "--steps", "5", "-q")
-    assert_one_line_error(code, err, *fragments)
-    assert not (tmp_path / "x.h5").exists()
+    assert_simulate_refuses(tmp_path, capsys, toml, *fragments)
 
 
 @pytest.mark.parametrize("walls, x, fragment", [

@@ -1,19 +1,9 @@
 """The mode and first-extrusion benchmarks (issue 9) run at their smoke sizes, so they cannot rot."""
-import importlib.util
-from pathlib import Path
-
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-
-
-def _load(name):
-    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from bench_helpers import load_benchmark
 
 
 def test_bench_modes_smoke():
-    rows = {r["mode"]: r for r in _load("bench_modes").main(["--smoke"])}
+    rows = {r["mode"]: r for r in load_benchmark("bench_modes").main(["--smoke"])}
     assert set(rows) == {"2d", "thesis", "3d", "overdamped"}
     for r in rows.values():
         assert r["cells"] >= r["target"] == 60 and "stopped" not in r
@@ -24,7 +14,7 @@ def test_bench_modes_smoke():
 
 
 def test_bench_extrusion_smoke():
-    rows = _load("bench_extrusion").main(["--smoke"])
+    rows = load_benchmark("bench_extrusion").main(["--smoke"])
     (row,) = rows
     assert row["friction_wall"] == 0.8 and len(row["n_first_extrusion"]) == 1
     n = row["n_first_extrusion"][0]

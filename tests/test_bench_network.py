@@ -1,21 +1,11 @@
 """The network benchmarks run at their smoke size, so they cannot rot."""
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-
-
-def _load(name):
-    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from bench_helpers import load_benchmark
 
 
 def test_bench_contacts_smoke(capsys):
-    rows = _load("bench_contacts").main(["--smoke"])
+    rows = load_benchmark("bench_contacts").main(["--smoke"])
     n, candidates, contacts, mean_contacts, _, _ = rows[0]
     assert n > 100 and contacts > n and candidates >= contacts and 2 < mean_contacts < 8
     assert "total" in capsys.readouterr().out
@@ -23,7 +13,7 @@ def test_bench_contacts_smoke(capsys):
 
 @pytest.mark.parametrize("algorithm", ["leiden", "louvain"])
 def test_bench_sweep_smoke(algorithm, capsys):
-    total, per_mapping = _load("bench_sweep").main(["--smoke", "--algorithm", algorithm])
+    total, per_mapping = load_benchmark("bench_sweep").main(["--smoke", "--algorithm", algorithm])
     assert set(per_mapping) == {"heaviside", "signum", "linear"}
     assert total > 0 and all(len(k) == 3 for _, k in per_mapping.values())
     assert algorithm in capsys.readouterr().out

@@ -6,7 +6,8 @@ import h5py
 import numpy as np
 import pytest
 
-from cli_helpers import assert_one_line_error, run_cli
+from cli_helpers import assert_simulate_refuses, run_cli
+from io_helpers import FrameRecorder, assert_exits_at_the_open_ends
 from sessile import load_config
 from sessile.errors import InputError
 from sessile.io.trajectory import Trajectory
@@ -19,55 +20,15 @@ def _config(**walls):
     return load_config(preset="thesis", overrides={"walls": {**CHANNEL, **walls}, "run": {"threads": 1}})
 
 
-class _Recorder:
-    """A writer that keeps every frame's ids and centres, and the exit events."""
-
-    def __init__(self, interval):
-        self.interval = interval
-        self.frames = {}
-        self.exits = []
-
-    def open(self, sim):
-        pass
-
-    def add_lineage(self, ids, parents, birth_time):
-        pass
-
-    def add_divisions(self, ids, time):
-        pass
-
-    def add_exits(self, ids, time):
-        self.exits.extend(zip(np.asarray(ids).tolist(), np.asarray(time).tolist()))
-
-    def write(self, sim):
-        a = sim.backend.snapshot(sim.state, ("id", "x"))
-        self.frames[sim.step] = dict(zip(a["id"].tolist(), a["x"].tolist()))
-
-    def close(self):
-        pass
-
-
 def test_cells_leaving_the_open_ends_are_removed_at_the_step_they_cross():
     cfg = _config()
     sim = Simulation(cfg)
-    rec = _Recorder(interval=cfg.run.dt)  # a frame after every step
+    rec = FrameRecorder(interval=cfg.run.dt)  # a frame after every step
     sim.attach(rec)
     sim.run(steps=2500, progress=False)
     assert len(rec.exits) > 20
     half = 0.5 * CHANNEL["length"]
-    crossed = 0
-    for cell, t in rec.exits:
-        step = round(t / cfg.run.dt)
-        assert t == pytest.approx(step * cfg.run.dt, abs=1e-12)
-        before, after = rec.frames[step - 1], rec.frames[step]
-        assert cell not in after
-        if cell in before:  # in the channel one step before, and near the end it then crossed
-            assert abs(before[cell][0]) <= half and abs(before[cell][0]) > half - 0.05
-            crossed += 1
-        else:  # a daughter placed beyond the end by its mother's division in that step
-            assert cell > max(before)
-        assert all(cell not in rec.frames[k] for k in range(step, sim.step + 1, 97))
-    assert crossed > 0.5 * len(rec.exits)
+    assert_exits_at_the_open_ends(rec, cfg.run.dt, half, 0.05, sim.step)
     for frame in rec.frames.values():
         assert all(abs(x) <= half for x, _ in frame.values())
 
@@ -164,11 +125,7 @@ def test_the_seeds_are_drawn_inside_a_narrow_channel():
     ('[physics]\ndynamics = "brownian"\n', ["physics.dynamics", "'brownian'"]),
 ])
 def test_bad_walls_and_dynamics_are_one_line_and_exit_2(tmp_path, capsys, toml, fragments):
-    path = tmp_path / "bad.toml"
-    path.write_text(toml)
-    code, _, err = run_cli(capsys, "simulate", path, "--out", tmp_path / "x.h5", "--steps", "5", "-q")
-    assert_one_line_error(code, err, *fragments)
-    assert not (tmp_path / "x.h5").exists()
+    assert_simulate_refuses(tmp_path, capsys, toml, *fragments)
 
 
 def test_a_seed_file_outside_the_channel_is_refused(tmp_path):
