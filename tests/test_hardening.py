@@ -375,6 +375,19 @@ def test_substep_cap_stops_a_run_that_stiffens(tmp_path):
         sim.run(steps=1, progress=False)
 
 
+def test_substep_cap_of_an_overdamped_run_names_its_own_remedies():
+    """The overdamped bound (dt lambda <= 1) depends on k_n and zeta, not on the density."""
+    from sessile.simulation import Simulation
+
+    sim = Simulation(load_config(overrides={"run": {"seed": 1}, "physics": {"dynamics": "overdamped"}}))
+    sim._rate2 = 2.5e6  # lambda [sqrt(g/d)]: 2500 sub-steps of dt = 1e-3
+    with pytest.raises(BlowUpError, match=r"need 2500 sub-steps per step, above the cap of 1000: "
+                                          r"physics\.stiffness = 2e\+06 against the overdamped friction "
+                                          r"\(zeta = 2\.19\).*raise physics\.friction_length") as info:
+        sim.run(steps=1, progress=False)
+    assert "density" not in str(info.value)
+
+
 FULL_DISK = r"""
 import resource, signal, sys
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)

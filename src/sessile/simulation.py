@@ -429,13 +429,21 @@ class Simulation:
             need = self._stability(self.dt) / target
             if not need <= checks.MAX_SUBSTEPS:
                 p = self.config.physics
-                shown = f"{need:.3g}" if math.isfinite(need) else "an unbounded number of"
+                shown = f"{math.ceil(need)}" if math.isfinite(need) else "an unbounded number of"
+                where = (f"step {self.step} (t = {self.t:.4g}, N = {self.n}): the contacts need {shown} sub-steps "
+                         f"per step, above the cap of {checks.MAX_SUBSTEPS}: ")
+                if self._overdamped:
+                    zeta = getattr(self.backend, "zeta", None)
+                    friction = f" (zeta = {zeta:.3g})" if zeta is not None else ""
+                    raise BlowUpError(
+                        where + f"physics.stiffness = {p.stiffness:g} against the overdamped friction{friction} "
+                        f"needs dt * lambda <= 1 at run.dt = {self.dt:g}; lower physics.stiffness or raise "
+                        "physics.friction_length (run.dt lower only splits the same work into more steps). "
+                        "No frame was written for this state.")
                 raise BlowUpError(
-                    f"step {self.step} (t = {self.t:.4g}, N = {self.n}): the contacts need {shown} sub-steps "
-                    f"per step, above the cap of {checks.MAX_SUBSTEPS}: physics.stiffness = {p.stiffness:g}, "
-                    f"physics.density = {p.density:g} and run.dt = {self.dt:g} make contacts too stiff to "
-                    "integrate; lower the stiffness or run.dt, or raise the density. No frame was written "
-                    "for this state.")
+                    where + f"physics.stiffness = {p.stiffness:g}, physics.density = {p.density:g} and run.dt = "
+                    f"{self.dt:g} make contacts too stiff to integrate; lower the stiffness or run.dt, or raise "
+                    "the density. No frame was written for this state.")
             return max(1, math.ceil(need))
         return sub
 
