@@ -351,7 +351,7 @@ def test_study_spec_passes_3d_model_and_grow_task_runs(tmp_path):
 def test_3d_auto_substeps_and_blow_up_detection(tmp_path):
     """At dt = 4e-3 (seed 1) the substrate and cell contacts need ~1.5 sub-steps: "auto" takes
     them and the run goes on; one sub-step blows up, which stops the run with every good frame
-    kept. (At dt >= 5e-3 "auto" itself can blow up: its count follows the last step's bound.)"""
+    kept. ("auto" also survives dt >= 5e-3 through its floor: tests/test_simulation.py.)"""
     from sessile.errors import BlowUpError
     from sessile.simulation import TrajectoryOutput
 

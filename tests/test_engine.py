@@ -178,9 +178,11 @@ def test_rotating_the_initial_configuration_rotates_the_trajectory():
 def test_blow_up_stops_with_a_clear_message():
     grown = Simulation(load_config(preset="thesis", overrides={"run": {"seed": 4}}))
     grown.run(until_cells=40, progress=False)
-    sim = Simulation(load_config(preset="thesis", overrides={"run": {"seed": 4, "dt": 0.01}}),
+    # the literal scheme (one sub-step) at ten times the default step; "auto" survives it
+    # (tests/test_simulation.py::test_auto_substeps_survive_a_large_time_step)
+    sim = Simulation(load_config(preset="thesis", overrides={"run": {"seed": 4, "dt": 0.01, "substeps": 1}}),
                      colony=grown.colony())
-    with pytest.raises(BlowUpError, match=r"run\.dt = 0\.01 is too large"):
+    with pytest.raises(BlowUpError, match=r"run\.dt = 0\.01 is too large.*run\.substeps = 'auto'"):
         sim.run(steps=100, progress=False)
 
 

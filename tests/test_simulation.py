@@ -143,7 +143,7 @@ def test_missing_and_corrupt_files_exit_2(tmp_path):
 def test_blow_up_keeps_the_earlier_frames_and_writes_no_garbage(tmp_path):
     grown = Simulation(load_config(preset="thesis", overrides={"run": {"seed": 4}}))
     grown.run(until_cells=40, progress=False)
-    cfg = load_config(preset="thesis", overrides={"run": {"seed": 4, "dt": 0.004}})
+    cfg = load_config(preset="thesis", overrides={"run": {"seed": 4, "dt": 0.004, "substeps": 1}})
     sim = Simulation(cfg, colony=grown.colony())
     sim.attach(TrajectoryOutput(tmp_path / "blow.h5", interval=0.004))
     from sessile import BlowUpError
@@ -267,3 +267,19 @@ def test_a_loaded_colony_with_rods_or_daughters_shorter_than_a_diameter_is_refus
     sim = Simulation(cfg, colony=Colony(x=x, u=u, length=[1.0, 2.0], l_split=[1.0 / 0.45, 5.0]))
     assert sim.n == 2
     assert np.all(sim.colony().length >= 1.0)
+
+
+def test_auto_substeps_survive_a_large_time_step():
+    """With run.dt = 1e-2 (about ten sub-steps needed) "auto" used to meet a new contact at the
+    full step length and blew up near N = 17; the floor (the velocity-Verlet limit for a light
+    contact) keeps it stable, in 2D and 3D, and leaves the default dt = 1e-3 unchanged."""
+    from sessile import load_config
+    from sessile.simulation import Simulation
+
+    assert Simulation(load_config(overrides={"run": {"threads": 1}}))._substep_floor == 1
+    for over in ({}, {"run": {"dimensions": 3}, "walls": {"kind": "substrate"}}):
+        run = {"dt": 1e-2, "threads": 1, **over.get("run", {})}
+        sim = Simulation(load_config(overrides={**over, "run": run}))
+        assert sim._substep_floor == 9
+        sim.run(until_cells=300, progress=False)  # raised BlowUpError at N ~ 17 before
+        assert sim.n >= 300 and sim.mean_substeps >= 9

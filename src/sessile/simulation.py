@@ -189,6 +189,16 @@ class Simulation:
         self._substeps_taken = 0
         self._steps_taken = 0
         self._last_substeps = 1
+        # "auto" sizes a step by the stiffest contact of the last evaluation, so a contact that
+        # forms during the step is first met at that sub-step length: never longer than the
+        # velocity-Verlet limit dt * omega = 2 for a light contact (REFERENCE_OVERLAP between the
+        # two smallest daughters), which every growing colony has. 1 at the default dt = 1e-3;
+        # at dt = 1e-2 (12 sub-steps needed on average) "auto" blew up at N ~ 17 without it.
+        self._substep_floor = 1
+        if not self._overdamped:
+            reference = checks.estimated_substeps(config) * STABILITY_TARGET  # dt * omega of that contact
+            if math.isfinite(reference):
+                self._substep_floor = max(1, math.ceil(reference / 2.0))
         self._warned_unstable = False
         self._write_every: tuple = ()  # frame intervals in steps of the attached writers (set by run)
         self.wall_time = 0.0  # wall time of the last run() [s], kernel compilation excluded
@@ -444,7 +454,7 @@ class Simulation:
                     where + f"physics.stiffness = {p.stiffness:g}, physics.density = {p.density:g} and run.dt = "
                     f"{self.dt:g} make contacts too stiff to integrate; lower the stiffness or run.dt, or raise "
                     "the density. No frame was written for this state.")
-            return max(1, math.ceil(need))
+            return max(self._substep_floor, math.ceil(need))
         return sub
 
     @property
