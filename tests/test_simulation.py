@@ -283,3 +283,26 @@ def test_auto_substeps_survive_a_large_time_step():
         assert sim._substep_floor == 9
         sim.run(until_cells=300, progress=False)  # raised BlowUpError at N ~ 17 before
         assert sim.n >= 300 and sim.mean_substeps >= 9
+
+
+def test_a_compressed_colony_is_not_reported_as_an_unstable_step():
+    """An overlap above run.max_overlap reached with every sub-step inside its stability
+    limit is the colony's growth pressure (the fitted default near 4.9e4 cells): the message
+    says so and names stiffness, drag and max_overlap, not run.dt. A low max_overlap makes a
+    small colony reach it; the literal scheme at a large dt still reports an instability."""
+    import pytest
+
+    from sessile import load_config
+    from sessile.errors import BlowUpError
+    from sessile.simulation import Simulation
+
+    sim = Simulation(load_config(overrides={"run": {"threads": 1, "max_overlap": 0.05}}))
+    with pytest.raises(BlowUpError, match=r"overlap 0\.05\d* d > run\.max_overlap = 0\.05 with each sub-step "
+                                          r"inside its stability limit .*compressed.*physics\.stiffness = 2e\+06"
+                                          r".*physics\.drag = 2\.79.*run\.max_overlap") as info:
+        sim.run(until_cells=5000, progress=False)
+    assert "unstable:" not in str(info.value) and "smaller run.dt" not in str(info.value)
+    assert 500 < sim.n < 5000  # 1471: the overlaps of a growing colony reach 0.05 d near 2000 cells
+    unstable = Simulation(load_config(overrides={"run": {"threads": 1, "dt": 0.004, "substeps": 1}}))
+    with pytest.raises(BlowUpError, match=r"The integration is unstable: the time step run\.dt = 0\.004"):
+        unstable.run(until_cells=5000, progress=False)

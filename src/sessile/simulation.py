@@ -551,13 +551,33 @@ class Simulation:
             self._blow_up(None, str(exc).split(": ", 1)[1])
 
     def _blow_up(self, rep, what: str | None = None) -> None:
+        """Stop the run: an unstable integration, or (an overlap above run.max_overlap reached
+        by steps inside their stability limit) a colony compressed beyond the contact model."""
+        where = f"blow-up at step {self.step} (t = {self.t:.4g}, N = {self.n})"
+        if what is None and rep.finite:
+            # the evaluation before this sub-step sized it: within the limit (dt omega <= 2 in
+            # velocity Verlet, dt lambda <= 2 in forward Euler), the overlap was not reached by an
+            # unstable step but by the colony's own growth pressure (measured: 1.5 at the fitted
+            # default's stop near N = 4.9e4; 2.5-18 where one sub-step of a large dt blew up)
+            stability = self._stability(self.dt / max(self._last_substeps, 1))
+            if self._rate2 > 0.0 and stability <= 2.0:
+                p = self.config.physics
+                raise BlowUpError(
+                    f"{where}: overlap {rep.max_overlap:.3g} d > run.max_overlap = {self.config.run.max_overlap:g} "
+                    f"with each sub-step inside its stability limit (dt * "
+                    f"{'lambda' if self._overdamped else 'omega'} = {stability:.2g} < 2): the colony is compressed "
+                    "beyond the overlaps the contact model is meant for, not integrated unstably. Its growth "
+                    f"pressure rises with its radius (the fitted default gets here near N = 4.9e4, docs/model.md); "
+                    f"raise physics.stiffness = {p.stiffness:g} (overlaps scale as k_n^(-2/3)), lower physics.drag "
+                    f"= {p.drag:g}, or raise run.max_overlap if such overlaps are acceptable. No frame was written "
+                    "for this state.")
         if what is None:
             what = ("non-finite positions" if not rep.finite
                     else f"overlap {rep.max_overlap:.3g} d > run.max_overlap = {self.config.run.max_overlap:g}")
         remedy = ("use run.substeps = 'auto' or a smaller run.dt" if self.config.run.substeps != "auto"
                   else "use a smaller run.dt")
         raise BlowUpError(
-            f"blow-up at step {self.step} (t = {self.t:.4g}, N = {self.n}): {what}. The integration is unstable: "
+            f"{where}: {what}. The integration is unstable: "
             f"the time step run.dt = {self.dt:g} is too large for physics.stiffness = "
             f"{self.config.physics.stiffness:g} (or a parameter drives the rods too hard); {remedy}. "
             f"No frame was written for this state.")
