@@ -68,7 +68,8 @@ def _cached_dispatchers(module):
 
 @pytest.mark.parametrize("name", ["sessile.engine.cpu.kernels", "sessile.engine.cpu.neighbours",
                                   "sessile.engine.cpu.division", "sessile.engine.cpu3d.kernels",
-                                  "sessile.engine.cpu3d.neighbours", "sessile.analysis.geometry",
+                                  "sessile.engine.cpu3d.neighbours", "sessile.engine.cpu3d.division",
+                                  "sessile.analysis.geometry",
                                   "sessile.analysis.measures._pairs", "sessile.analysis.measures.domains",
                                   "sessile.analysis.measures.packing", "sessile.analysis.detection.louvain",
                                   "sessile.analysis.network.contacts"])
@@ -98,3 +99,18 @@ def test_the_digest_covers_physics_and_kernel_files_only(tmp_path):
         assert changed != before, path
         before = changed
     jit.kernel_sources_digest.cache_clear()
+
+
+def test_the_cuda_backend_stamps_numba_cudas_own_cache():
+    """numba-cuda has its own copy of numba's caching module; the CUDA kernels inline the same
+    physics, so the CUDA backend registers the stamped locators there too (checked under
+    the simulator, in a subprocess: importing numba.cuda needs no GPU)."""
+    code = textwrap.dedent("""
+        import sessile.engine.cuda.device
+        from numba.cuda.core import caching
+        print(caching.CacheImpl._locator_classes[0].__name__)
+    """)
+    env = {**os.environ, "NUMBA_ENABLE_CUDASIM": "1"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[-1].startswith("Stamped")

@@ -63,12 +63,15 @@ def _stamped_locator(base, root: str):
     return Stamped
 
 
-def stamp_caches(root: str | Path) -> None:
+def stamp_caches(root: str | Path, caching=None) -> None:
     """Make numba's cache of every function defined under ``root`` stale whenever a
-    kernel-bearing source file under ``root`` changes (module docstring). Idempotent;
-    must run before the functions are decorated (this module calls it for sessile on
+    kernel-bearing source file under ``root`` changes (module docstring). ``caching``: the
+    caching module whose ``CacheImpl`` to extend (default ``numba.core.caching``; the CUDA
+    backend passes numba-cuda's own, ``numba.cuda.core.caching``). Idempotent; must run
+    before the functions are decorated (this module calls it for sessile's CPU kernels on
     import, and the kernel modules import this module first)."""
-    from numba.core import caching
+    if caching is None:
+        from numba.core import caching
 
     root = str(Path(root).resolve())
     classes = caching.CacheImpl._locator_classes
@@ -76,8 +79,10 @@ def stamp_caches(root: str | Path) -> None:
         return
     stamped = []
     # the locators numba itself tries, in its order: NUMBA_CACHE_DIR, next to the
-    # source, the user-wide cache directory (for read-only installs)
-    for base in (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator, caching.UserWideCacheLocator):
+    # source, the user-wide cache directory (for read-only installs); numba-cuda names
+    # its copies with a leading underscore
+    for name in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator"):
+        base = getattr(caching, name, None) or getattr(caching, "_" + name)
         cls = _stamped_locator(base, root)
         cls._sessile_root = root
         stamped.append(cls)

@@ -12,10 +12,18 @@ from __future__ import annotations
 import math
 import os
 import warnings
+from pathlib import Path
 
 from numba import config, cuda
 
-from ...jit import compile_functions
+from ...jit import compile_functions, stamp_caches
+
+try:  # numba-cuda keeps its own copy of numba's caching: stamp it too (sessile.jit)
+    from numba.cuda.core import caching as _cuda_caching
+except ImportError:  # pragma: no cover - an older numba-cuda without it
+    _cuda_caching = None
+if _cuda_caching is not None and hasattr(_cuda_caching, "CacheImpl"):
+    stamp_caches(Path(__file__).resolve().parents[2], _cuda_caching)
 from ...physics import bodies, contact, geometry
 
 __all__ = ["SIMULATOR", "THREADS", "launch", "pair_force_2d", "mass", "inertia_perp", "segment_parameters",
