@@ -58,6 +58,17 @@ def dense_colony(n_cells: int, seed: int = 0, rate: float = 2 * np.log(2)):
     return Colony(x=c.x, u=c.u, length=c.length, v=v)  # l_split drawn by the simulation
 
 
+def contacts_per_cell(sim: Simulation) -> float:
+    """Pairs in contact (axis distance < d, the Hertz law active) per cell of the simulation's
+    colony: ~0.2 for the packed patches below (planted 0.1 d apart), ~2.3-2.5 in a grown
+    colony (docs/performance.md, "Why a growing colony looks slower than the bench")."""
+    from sessile.analysis.contacts import contact_network
+
+    colony = sim.colony()
+    net = contact_network(colony, contact_distance=float(sim.config.physics.diameter))
+    return net.n_edges / max(colony.n, 1)
+
+
 def _config(threads, preset, backend, **run):
     over = {"run": {"backend": backend, **run}}
     if threads:
@@ -96,6 +107,7 @@ def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto", preset:
         "mean_substeps": round(sim.mean_substeps, 3),
         "list_build_ms": 1e3 * t_list, "force_eval_ms": 1e3 * t_force,
         "mean_neighbours": after["mean_neighbours"],
+        "contacts_per_cell": round(contacts_per_cell(sim), 3),
     }
 
 

@@ -38,15 +38,7 @@ import numba
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_engine  # noqa: E402  (the step and growth benchmarks themselves)
 
-from sessile.analysis.contacts import contact_network  # noqa: E402
 from sessile.simulation import Simulation  # noqa: E402
-
-
-def contacts_per_cell(sim: Simulation) -> float:
-    """Pairs in contact (axis distance < d) per cell of the simulation's current colony."""
-    colony = sim.colony()
-    net = contact_network(colony, contact_distance=float(sim.config.physics.diameter))
-    return net.n_edges / max(colony.n, 1)
 
 
 def grown_steps(n_cells: int, threads: int, steps: int, preset: str) -> tuple[dict, dict]:
@@ -59,7 +51,7 @@ def grown_steps(n_cells: int, threads: int, steps: int, preset: str) -> tuple[di
     grow = {"cells": sim.n, "wall_s": round(wall, 3), "particle_substeps_per_s": sim.particle_substeps / wall,
             "particle_steps_per_s": sim.particle_steps / wall, "mean_substeps": round(sim.mean_substeps, 3),
             "share": {k: round(v / wall, 3) for k, v in timings.items()},
-            "contacts_per_cell": round(contacts_per_cell(sim), 3)}
+            "contacts_per_cell": round(bench_engine.contacts_per_cell(sim), 3)}
     grow["share"]["other"] = round(1.0 - sum(timings.values()) / wall, 3)
     n0 = sim.n
     t0 = time.perf_counter()
@@ -67,7 +59,8 @@ def grown_steps(n_cells: int, threads: int, steps: int, preset: str) -> tuple[di
     wall = time.perf_counter() - t0
     fixed = {"cells": n0, "steps": steps, "wall_s": round(wall, 3),
              "particle_substeps_per_s": sim.particle_substeps / wall,
-             "mean_substeps": round(sim.mean_substeps, 3), "contacts_per_cell": round(contacts_per_cell(sim), 3)}
+             "mean_substeps": round(sim.mean_substeps, 3),
+             "contacts_per_cell": round(bench_engine.contacts_per_cell(sim), 3)}
     return grow, fixed
 
 
@@ -78,7 +71,7 @@ def packed_steps(n_cells: int, threads: int, steps: int, preset: str) -> dict:
     sim.run(steps=20, progress=False)  # the state the step benchmark starts timing from
     return {"cells": r["cells"], "steps": steps, "wall_s": r["wall_s"],
             "particle_substeps_per_s": r["particle_steps_per_s"], "mean_substeps": 1.0,
-            "contacts_per_cell": round(contacts_per_cell(sim), 3)}
+            "contacts_per_cell": round(bench_engine.contacts_per_cell(sim), 3)}
 
 
 def main(argv=None) -> list[dict]:

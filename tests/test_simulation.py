@@ -261,7 +261,8 @@ def test_a_loaded_colony_with_rods_or_daughters_shorter_than_a_diameter_is_refus
     u = [[1.0, 0.0], [1.0, 0.0]]
     with pytest.raises(InputError, match=r"colony\.length = 0\.8 at cell index 1 .*physics\.diameter = 1"):
         Simulation(cfg, colony=Colony(x=x, u=u, length=[3.0, 0.8], l_split=[5.0, 5.0]))
-    with pytest.raises(InputError, match=r"colony\.l_split = 2 at cell index 0 .*growth\.fraction_min = 0\.45 .*>= 2\.22"):
+    with pytest.raises(InputError,
+                       match=r"colony\.l_split = 2 at cell index 0 .*growth\.fraction_min = 0\.45 .*>= 2\.22"):
         Simulation(cfg, colony=Colony(x=x, u=u, length=[1.5, 3.0], l_split=[2.0, 5.0]))
     # at the limits it loads: l = d, and l_split = d / fraction_min
     sim = Simulation(cfg, colony=Colony(x=x, u=u, length=[1.0, 2.0], l_split=[1.0 / 0.45, 5.0]))
