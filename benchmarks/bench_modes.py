@@ -17,10 +17,10 @@ otherwise; kernel compilation is excluded (``sim.wall_time``):
 
 Each row: cells reached, simulated time t [sqrt(d/g)], steps, the mean sub-steps per step
 (the time step is run.dt / that; also weighted by N, as the cost is), particle-steps/s and
-particle-sub-steps/s, the wall time
-[s], and where a run stopped early (a blow-up, or --limit seconds of wall time; then
-the extrapolated wall time to N at the rate of the last 10 % of the cells is marked as an
-estimate).
+particle-sub-steps/s, the wall time [s], and where a run stopped early (a blow-up, or
+--limit seconds of wall time; then the wall time to N extrapolated from the rate of the last
+10 % of the cells, scaled with N, is ``wall_s_estimate``: a lower bound where the sub-step
+count keeps rising).
 """
 from __future__ import annotations
 
@@ -73,7 +73,10 @@ def grow(mode: str, cells: int, threads: int | None, seed: int, limit: float | N
                 break
     except BlowUpError as exc:
         stopped = str(exc).split(". ", 1)[0]
-        elapsed = time.perf_counter() - t0  # the failed chunk's time too (its steps are not counted)
+        # run() records the failed chunk's time and particle steps too (in its finally)
+        elapsed += sim.wall_time
+        psteps += sim.particle_steps
+        psubsteps += sim.particle_substeps
     total = time.perf_counter() - t0
     row = {"mode": mode, "preset": preset, "target": cells, "cells": sim.n, "t": round(sim.t, 4),
            "steps": sim.step, "mean_substeps": round(sim.mean_substeps, 3),
@@ -87,13 +90,13 @@ def grow(mode: str, cells: int, threads: int | None, seed: int, limit: float | N
         row["stopped"] = stopped
         if len(marks) >= 2 and sim.n < cells and "limit" in stopped:
             (w0, n0), (w1, n1) = marks[-2], marks[-1]
-            # cells grow exponentially in t, and the cost of a step grows with N (and with the
-            # sub-step count): the wall time per doubling at the last rate, scaled by N
+            # cells grow exponentially in t, and the cost of a step grows with N: with the
+            # wall time per doubling T at size n1 scaling as n, the rest from n1 to the target
+            # is T (cells - n1) / (n1 ln 2) (a lower bound where the sub-step count rises too)
             import math
 
             per_doubling = (w1 - w0) / max(math.log2(n1 / n0), 1e-12)
-            rest = sum(per_doubling * 2 ** k for k in range(int(math.ceil(math.log2(cells / n1)))))
-            row["wall_s_estimate"] = round(w1 + rest, 1)
+            row["wall_s_estimate"] = round(w1 + per_doubling * (cells - n1) / (n1 * math.log(2)), 1)
     return row
 
 

@@ -89,16 +89,13 @@ def test_the_digest_covers_physics_and_kernel_files_only(tmp_path):
     (tmp_path / "kernels.py").write_text("from numba import njit\n")
     (tmp_path / "cli.py").write_text("print('hello')\n")
     before = jit.kernel_sources_digest(str(tmp_path))
-    jit.kernel_sources_digest.cache_clear()
     (tmp_path / "cli.py").write_text("print('changed')\n")
     assert jit.kernel_sources_digest(str(tmp_path)) == before
     for path in ("physics/law.py", "kernels.py"):
-        jit.kernel_sources_digest.cache_clear()
         (tmp_path / path).write_text((tmp_path / path).read_text() + "# edited\n")
         changed = jit.kernel_sources_digest(str(tmp_path))
         assert changed != before, path
         before = changed
-    jit.kernel_sources_digest.cache_clear()
 
 
 def test_the_cuda_backend_stamps_numba_cudas_own_cache():
@@ -114,3 +111,15 @@ def test_the_cuda_backend_stamps_numba_cudas_own_cache():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[-1].startswith("Stamped")
+
+
+def test_an_editors_lock_file_does_not_break_the_digest(tmp_path):
+    """Emacs keeps ``.#name.py`` as a dangling symlink while a buffer is modified; the digest
+    (computed when every kernel is decorated, i.e. at import) must skip it, and directories
+    or files that vanish, instead of failing the import."""
+    (tmp_path / "physics").mkdir()
+    (tmp_path / "physics" / "law.py").write_text("x = 1\n")
+    before = jit.kernel_sources_digest(str(tmp_path))
+    (tmp_path / "physics" / ".#law.py").symlink_to(tmp_path / "nowhere" / "lock")
+    (tmp_path / "physics" / "folder.py").mkdir()
+    assert jit.kernel_sources_digest(str(tmp_path)) == before

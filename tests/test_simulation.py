@@ -307,3 +307,24 @@ def test_a_compressed_colony_is_not_reported_as_an_unstable_step():
     unstable = Simulation(load_config(overrides={"run": {"threads": 1, "dt": 0.004, "substeps": 1}}))
     with pytest.raises(BlowUpError, match=r"The integration is unstable: the time step run\.dt = 0\.004"):
         unstable.run(until_cells=5000, progress=False)
+
+
+def test_the_smaller_daughter_is_set_by_fraction_max_too():
+    """A mother splits at p in [fraction_min, fraction_max] into p L and (1 - p) L: with
+    fraction_max = 0.95 a daughter can be 0.05 L, which the checks must see (they looked at
+    fraction_min alone, and such a daughter, h < 0, reached the kernels)."""
+    import pytest
+
+    from sessile import Colony, load_config
+    from sessile.config import ConfigError
+    from sessile.errors import InputError
+    from sessile.simulation import Simulation
+
+    with pytest.raises((ConfigError, InputError), match=r"1 - growth\.fraction_max = 0\.05 gives daughters"):
+        Simulation(load_config(overrides={"growth": {"fraction_min": 0.45, "fraction_max": 0.95}}))
+    # the division lengths of a loaded colony under an asymmetric split: >= d / 0.3
+    cfg = load_config(overrides={"run": {"threads": 1}, "growth": {"fraction_min": 0.45, "fraction_max": 0.7,
+                                                                   "split_min": 3.5}})
+    col = Colony(x=[[0.0, 0.0]], u=[[1.0, 0.0]], length=[2.0], l_split=[3.0])
+    with pytest.raises(InputError, match=r"colony\.l_split = 3 .*1 - growth\.fraction_max = 0\.3.*>= 3\.33"):
+        Simulation(cfg, colony=col)

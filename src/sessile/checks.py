@@ -20,8 +20,8 @@ from .errors import BlowUpError, InputError
 
 __all__ = ["load_config_checked", "MAX_COORDINATE", "check_magnitudes", "MAX_SPREAD", "check_spread", "check_start_spread",
            "MAX_SUBSTEPS", "SPEED_FACTOR", "SPREAD_FACTOR", "REFERENCE_OVERLAP", "validate_physics",
-           "estimated_substeps", "colony_scale", "frame_bounds", "check_state", "check_walls_clear",
-           "overdamped_friction", "OVERDAMPED_TARGET"]
+           "estimated_substeps", "smallest_daughter_fraction", "colony_scale", "frame_bounds", "check_state",
+           "check_walls_clear", "overdamped_friction", "OVERDAMPED_TARGET"]
 
 #: Most sub-steps per step a run may need ("auto") or ask for (an integer); beyond it a step
 #: of length dt costs over a thousand force evaluations, which means the parameters are wrong.
@@ -80,7 +80,7 @@ def contact_speed(config) -> float:
     from .physics import bodies, overdamped
 
     p, g = config.physics, config.growth
-    length = max(g.fraction_min * g.split_min, p.diameter)
+    length = max(smallest_daughter_fraction(g)[0] * g.split_min, p.diameter)
     if getattr(p, "dynamics", "inertial") == "overdamped":
         zeta = overdamped_friction(config)
         with np.errstate(all="ignore"):
@@ -128,7 +128,7 @@ def estimated_substeps(config) -> float:
     from .physics import bodies, overdamped
 
     p, g = config.physics, config.growth
-    length = max(g.fraction_min * g.split_min, p.diameter)
+    length = max(smallest_daughter_fraction(g)[0] * g.split_min, p.diameter)
     if p.dynamics == "overdamped":
         zeta = overdamped_friction(config)
         arm = 0.5 * length
@@ -152,16 +152,27 @@ def estimated_substeps(config) -> float:
             return math.inf
 
 
+def smallest_daughter_fraction(growth) -> tuple[float, str]:
+    """The smallest share of its mother a daughter can get, and the field that sets it: a
+    mother of length L splits at p in [fraction_min, fraction_max] into p L and (1 - p) L,
+    so the smaller daughter is min(fraction_min, 1 - fraction_max) L."""
+    lo, hi = float(growth.fraction_min), float(growth.fraction_max)
+    if 1.0 - hi < lo - 1e-12:  # (1 - 0.55 rounds below 0.45: then fraction_min is meant)
+        return 1.0 - hi, f"1 - growth.fraction_max = {1.0 - hi:g}"
+    return lo, f"growth.fraction_min = {lo:g}"
+
+
 def validate_physics(config) -> None:
     """Raise :class:`InputError` (one line naming the fields and values) for parameters that
     cannot give a meaningful run; see the module docstring."""
     p, g, seed, run = config.physics, config.growth, config.seed, config.run
     d = p.diameter
-    smallest = g.fraction_min * g.split_min
+    share, field = smallest_daughter_fraction(g)
+    smallest = share * g.split_min
     if g.split_min < d or smallest < d:
-        raise _error(f"growth.split_min = {g.split_min:g} with growth.fraction_min = {g.fraction_min:g} gives "
+        raise _error(f"growth.split_min = {g.split_min:g} with {field} gives "
                      f"daughters of {smallest:g} d, shorter than one diameter (physics.diameter = {d:g}); "
-                     f"cells must divide at >= {d / g.fraction_min:g}")
+                     f"cells must divide at >= {d / share:g}")
     if seed.kind != "file":
         if seed.length < d:
             raise _error(f"seed.length = {seed.length:g} is below one diameter (physics.diameter = {d:g})")

@@ -20,7 +20,9 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import stat
 import types
+import warnings
 from pathlib import Path
 
 __all__ = ["compile_functions", "kernel_sources_digest", "stamp_caches"]
@@ -29,19 +31,43 @@ __all__ = ["compile_functions", "kernel_sources_digest", "stamp_caches"]
 _KERNEL_MARKERS = (b"jit", b"compile_functions")
 
 
-@functools.lru_cache(maxsize=None)
-def kernel_sources_digest(root: str) -> bytes:
-    """sha256 over the relative paths and bytes of the kernel-bearing ``.py`` files under
-    ``root`` (those that mention numba's jit or :func:`compile_functions`, and all of
-    ``physics/``), in sorted order."""
-    digest = hashlib.sha256()
+def _kernel_sources(root: str) -> tuple:
+    """(relative path, mtime_ns, size) of the kernel-bearing candidates under ``root``: regular
+    ``.py`` files, not hidden ones (an editor's lock file ``.#contact.py`` is a dangling link)."""
+    out = []
     base = Path(root)
     for path in sorted(base.rglob("*.py")):
-        data = path.read_bytes()
-        rel = path.relative_to(base).as_posix()
+        rel = path.relative_to(base)
+        if any(part.startswith(".") for part in rel.parts):
+            continue
+        try:
+            st = path.stat()
+        except OSError:
+            continue
+        if stat.S_ISREG(st.st_mode):
+            out.append((rel.as_posix(), st.st_mtime_ns, st.st_size))
+    return tuple(out)
+
+
+@functools.lru_cache(maxsize=None)
+def _digest(root: str, listing: tuple) -> bytes:
+    digest = hashlib.sha256()
+    for rel, _, _ in listing:
+        try:
+            data = (Path(root) / rel).read_bytes()
+        except OSError:  # gone since the listing: it cannot be inlined either
+            continue
         if rel.startswith("physics/") or any(m in data for m in _KERNEL_MARKERS):
             digest.update(rel.encode() + b"\0" + data + b"\0")
     return digest.digest()
+
+
+def kernel_sources_digest(root: str) -> bytes:
+    """sha256 over the relative paths and bytes of the kernel-bearing ``.py`` files under
+    ``root`` (those that mention numba's jit or :func:`compile_functions`, and all of
+    ``physics/``), in sorted order; recomputed when a file's mtime or size changes (a
+    module reloaded after an edit gets a fresh stamp), as numba's own stamp is."""
+    return _digest(str(root), _kernel_sources(str(root)))
 
 
 def _stamped_locator(base, root: str):
@@ -82,7 +108,12 @@ def stamp_caches(root: str | Path, caching=None) -> None:
     # source, the user-wide cache directory (for read-only installs); numba-cuda names
     # its copies with a leading underscore
     for name in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator"):
-        base = getattr(caching, name, None) or getattr(caching, "_" + name)
+        base = getattr(caching, name, None) or getattr(caching, "_" + name, None)
+        if base is None:  # another numba layout: caching still works, unstamped
+            warnings.warn(f"sessile.jit: {caching.__name__} has no {name}; numba's disk cache is not "
+                          "stamped with the physics sources (clear __pycache__ after editing physics/)",
+                          RuntimeWarning, stacklevel=2)
+            return
         cls = _stamped_locator(base, root)
         cls._sessile_root = root
         stamped.append(cls)

@@ -41,6 +41,11 @@ log = logging.getLogger(__name__)
 #: colony, and the default colony blows up near N = 37,000 with one sub-step.
 STABILITY_TARGET = 1.5
 
+#: A blow-up on run.max_overlap counts as compression (not instability) only when the
+#: evaluation before it already had overlaps of this fraction of the limit (a colony
+#: compressed that far), besides a sub-step inside its stability limit.
+COMPRESSED_FRACTION = 0.5
+
 #: Slots are re-sorted by cell-list bin (for memory locality) at the end of every
 #: step that is a multiple of this; a fixed schedule keeps resumed runs exact.
 SORT_EVERY = 200
@@ -189,6 +194,7 @@ class Simulation:
         self._substeps_taken = 0
         self._steps_taken = 0
         self._last_substeps = 1
+        self._last_overlap = 0.0  # largest overlap of the last evaluation [d]
         # "auto" sizes a step by the stiffest contact of the last evaluation, so a contact that
         # forms during the step is first met at that sub-step length: never longer than the
         # velocity-Verlet limit dt * omega = 2 for a light contact (REFERENCE_OVERLAP between the
@@ -337,14 +343,14 @@ class Simulation:
             i = int(short[0])
             raise InputError(f"colony.length = {length[i]:g} at cell index {i} ({short.size} cells) is below one "
                              f"diameter (physics.diameter = {d:g}): the engine's rods are at least one diameter long")
-        fmin = float(self.config.growth.fraction_min)
-        small = np.flatnonzero(split * fmin < d - tol)
+        share, field = checks.smallest_daughter_fraction(self.config.growth)
+        small = np.flatnonzero(split * share < d - tol)
         if small.size:
             i = int(small[0])
             raise InputError(f"colony.l_split = {split[i]:g} at cell index {i} ({small.size} cells): with "
-                             f"growth.fraction_min = {fmin:g} a daughter would be {split[i] * fmin:g} d, shorter "
+                             f"{field} a daughter would be {split[i] * share:g} d, shorter "
                              f"than one diameter (physics.diameter = {d:g}); division lengths must be >= "
-                             f"{d / fmin:g}")
+                             f"{d / share:g}")
 
     def _load(self, colony: Colony, **stored) -> None:
         """Hand ``colony`` to the backend, with missing split lengths drawn (in slot order)
@@ -479,8 +485,9 @@ class Simulation:
             for _ in range(nsub):
                 rep = self.backend.step(self.state, h, growth)
                 if not rep.finite or rep.max_overlap > run.max_overlap:
-                    self._blow_up(rep)
+                    self._blow_up(rep, h=h)
                 self._rate2 = rep.max_rate2
+                self._last_overlap = rep.max_overlap
         adaptive = self._overdamped and run.substeps == "auto"  # the next move is re-split anyway
         if not adaptive and self._stability(h) > 2.0 and not self._warned_unstable:
             # beyond the velocity-Verlet (forward-Euler) limit; "auto" catches up on the next step
@@ -520,8 +527,9 @@ class Simulation:
             h = rest / left
             rep = self.backend.step(self.state, h, 1.0 + self.config.growth.rate * h)
             if not rep.finite or rep.max_overlap > run.max_overlap:
-                self._blow_up(rep)
+                self._blow_up(rep, h=h)
             self._rate2 = rep.max_rate2
+            self._last_overlap = rep.max_overlap
             self._substeps_taken += 1
             rest -= h
             left -= 1
@@ -550,17 +558,21 @@ class Simulation:
         except BlowUpError as exc:
             self._blow_up(None, str(exc).split(": ", 1)[1])
 
-    def _blow_up(self, rep, what: str | None = None) -> None:
+    def _blow_up(self, rep, what: str | None = None, h: float | None = None) -> None:
         """Stop the run: an unstable integration, or (an overlap above run.max_overlap reached
-        by steps inside their stability limit) a colony compressed beyond the contact model."""
+        by steps inside their stability limit) a colony compressed beyond the contact model.
+        ``h``: the length of the sub-step that overshot."""
         where = f"blow-up at step {self.step} (t = {self.t:.4g}, N = {self.n})"
-        if what is None and rep.finite:
+        if what is None and rep.finite and h is not None:
             # the evaluation before this sub-step sized it: within the limit (dt omega <= 2 in
-            # velocity Verlet, dt lambda <= 2 in forward Euler), the overlap was not reached by an
-            # unstable step but by the colony's own growth pressure (measured: 1.5 at the fitted
-            # default's stop near N = 4.9e4; 2.5-18 where one sub-step of a large dt blew up)
-            stability = self._stability(self.dt / max(self._last_substeps, 1))
-            if self._rate2 > 0.0 and stability <= 2.0:
+            # velocity Verlet, dt lambda <= 2 in forward Euler), in a colony already compressed
+            # to half the limit overlap, the overlap was not reached by an unstable step but by
+            # the colony's growth pressure. Measured at the fitted default's stop near N = 5e4:
+            # dt omega = 1.46-1.50, the overlap before 0.43-0.50; where one sub-step of a large
+            # dt blew up: dt omega = 2.5-18 (overlaps before 0.05-0.42)
+            stability = self._stability(h)
+            creeping = self._last_overlap >= COMPRESSED_FRACTION * self.config.run.max_overlap
+            if self._rate2 > 0.0 and stability <= 2.0 and creeping:
                 p = self.config.physics
                 raise BlowUpError(
                     f"{where}: overlap {rep.max_overlap:.3g} d > run.max_overlap = {self.config.run.max_overlap:g} "
