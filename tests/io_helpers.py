@@ -78,3 +78,11 @@ def assert_exits_at_the_open_ends(rec: FrameRecorder, dt: float, half: float, ne
             assert cell > max(before)
         assert all(cell not in rec.frames[k] for k in range(step, last_step + 1, 97) if k in rec.frames)
     assert crossed > 0.5 * len(rec.exits)
+
+
+def assert_same_engine_state(sim_a, sim_b) -> None:
+    """Two Simulations hold bit-identical engine states (every array of the backend's snapshot)."""
+    a, b = sim_a.backend.snapshot(sim_a.state), sim_b.backend.snapshot(sim_b.state)
+    assert a.keys() == b.keys()
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)

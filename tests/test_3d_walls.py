@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from cli_helpers import assert_simulate_refuses, run_cli
-from io_helpers import FrameRecorder, assert_exits_at_the_open_ends
+from io_helpers import FrameRecorder, assert_exits_at_the_open_ends, assert_same_engine_state
 from sessile import Colony, load_config
 from sessile.analysis.channel import channel_alignment_in_time, channel_profiles, orientation_order
 from sessile.engine.cpu3d.backend import CPU3DBackend, channel_walls, walls_from_config, well_walls
@@ -291,10 +291,7 @@ def test_a_resumed_3d_channel_run_with_exits_equals_a_straight_one_bit_for_bit(t
     resumed.attach(TrajectoryOutput(tmp_path / "part.h5", interval=0.1, resume=True))
     resumed.run(steps=total - first, progress=False)
     assert resumed.exited > 0
-    a, b = full.backend.snapshot(full.state), resumed.backend.snapshot(resumed.state)
-    assert a.keys() == b.keys()
-    for name in a:
-        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert_same_engine_state(full, resumed)
     with Trajectory(tmp_path / "full.h5") as f1, Trajectory(tmp_path / "part.h5") as f2:
         l1, l2 = f1.lineage(), f2.lineage()
         assert l1["exit_time"].notna().sum() == full.exited
