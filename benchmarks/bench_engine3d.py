@@ -67,17 +67,21 @@ def backend_3d(cfg, threads, friction_wall=0.8):
     return CPU3DBackend(SimpleNamespace(**p), skin=cfg.run.skin, threads=threads, walls=substrate_walls())
 
 
-def _timed_steps(backend, state, cfg, steps, rng, next_id):
+def _timed_steps(backend, state, cfg, steps, rng, next_id, substeps=1):
+    """``steps`` steps of dt, each as ``substeps`` sub-steps of dt/substeps (growth per
+    sub-step, divisions after each step, as the driver); returns (particle-sub-steps/s, wall)."""
     dt = cfg.run.dt
-    growth = 1.0 + cfg.growth.rate * dt
+    h = dt / substeps
+    growth = 1.0 + cfg.growth.rate * h
     g = cfg.growth
     particle_steps = 0
     t0 = time.perf_counter()
     for step in range(steps):
-        rep = backend.step(state, dt, growth)
-        if not rep.finite:
-            raise RuntimeError("blow-up in the benchmark")
-        particle_steps += state.n
+        for _ in range(substeps):
+            rep = backend.step(state, h, growth)
+            if not rep.finite:
+                raise RuntimeError("blow-up in the benchmark")
+            particle_steps += state.n
         mothers = backend.dividing(state)
         if len(mothers):
             k = len(mothers)
@@ -88,13 +92,15 @@ def _timed_steps(backend, state, cfg, steps, rng, next_id):
     return particle_steps / wall, wall
 
 
-def compare(n_cells: int, steps: int, threads: int, seed: int = 0, repeats: int = 3) -> dict:
-    """2D and 3D particle-steps/s from the same colony of ~n_cells."""
+def compare(n_cells: int, steps: int, threads: int, seed: int = 0, repeats: int = 3, substeps: int = 1) -> dict:
+    """2D and 3D particle-(sub-)steps/s from the same colony of ~n_cells, ``substeps`` fixed
+    sub-steps per step for both (a grown colony of 10^4 cells needs about 2 at dt = 1e-3:
+    with one, both backends go unstable and rebuild their list nearly every step)."""
     cfg = load_config(overrides={"run": {"seed": seed}})
     sim = Simulation(cfg)
     sim.run(until_cells=n_cells)
     colony = sim.colony()
-    out = {"N": colony.n, "threads": threads, "steps": steps, "repeats": repeats}
+    out = {"N": colony.n, "threads": threads, "steps": steps, "substeps": substeps, "repeats": repeats}
     for label in ("2d", "3d"):
         best = 0.0
         for _ in range(repeats):  # best of the repeats: the machine may be shared
@@ -109,7 +115,7 @@ def compare(n_cells: int, steps: int, threads: int, seed: int = 0, repeats: int 
             backend.rebuild(state)
             backend.compute_forces(state)
             rebuilds0 = backend.counters(state)["rebuilds"]
-            ps, _ = _timed_steps(backend, state, cfg, steps, np.random.default_rng(1), 10**9)
+            ps, _ = _timed_steps(backend, state, cfg, steps, np.random.default_rng(1), 10**9, substeps)
             best = max(best, ps)
         out[f"ps_{label}"] = best
         out[f"rebuilds_{label}"] = backend.counters(state)["rebuilds"] - rebuilds0
@@ -182,6 +188,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--grow", type=int, default=2000, help="grow 2 -> this many cells on the substrate (0: skip)")
     ap.add_argument("--grow-max-s", type=float, default=600.0)
     ap.add_argument("--repeats", type=int, default=3, help="best of this many runs per backend and size")
+    ap.add_argument("--substeps", type=int, default=1,
+                    help="fixed sub-steps per step in the comparison (2 for N >= 10^4)")
     ap.add_argument("--smoke", action="store_true")
     args = ap.parse_args(argv)
     if args.smoke:
@@ -192,7 +200,7 @@ def main(argv=None) -> dict:
                "numba": numba.__version__, "compare": [], "grow": None}
     for n in args.sizes:
         for threads in sorted(set(args.threads)):
-            r = compare(n, args.steps, threads, repeats=args.repeats)
+            r = compare(n, args.steps, threads, repeats=args.repeats, substeps=args.substeps)
             results["compare"].append(r)
             print(f"N={r['N']:6d} threads={threads}: 2D {r['ps_2d']:.3g} particle-steps/s, "
                   f"3D {r['ps_3d']:.3g} ({r['ratio_3d_over_2d']:.2f}x); list rebuilds 2D {r['rebuilds_2d']}, "
