@@ -22,6 +22,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ..cpu.kernels import _chunk_sums
 from ..cpu.twins import serial_twin
 from .device import free_rotation, inertia_axis, inertia_perp, kick, mass, pair_force_3d, sphere_wall_force
 
@@ -123,14 +124,7 @@ def _drift_parallel(n, nchunks, dt, growth, pos, quat, axis, vel, omega, force, 
         sums[c, 0] = r2_now
         sums[c, 1] = r2_ref
         sums[c, 2] = flag
-    sum_now = 0.0
-    sum_ref = 0.0
-    finite = True
-    for c in range(nchunks):
-        sum_now += sums[c, 0]
-        sum_ref += sums[c, 1]
-        if sums[c, 2] > 0.0:
-            finite = False
+    sum_now, sum_ref, finite = _chunk_sums(sums, nchunks)
     lam = 1.0
     if sum_ref > 0.0 and sum_now > sum_ref:
         lam = math.sqrt(sum_now / sum_ref)
