@@ -21,7 +21,7 @@ import math
 
 from .geometry import segment_parameters
 
-__all__ = ["contact_law", "pair_force_2d"]
+__all__ = ["contact_law", "pair_contact_2d", "pair_force_2d"]
 
 
 def contact_law(overlap, vn, vtx, vty, vtz, reduced_mass, stiffness, damping_normal, damping_tangential,
@@ -68,18 +68,26 @@ def pair_force_2d(i, j, pos, axis, half, vel, omega, mass, law):
     Returns ``(fx, fy, torque_i, torque_j, overlap)``: the force on i (the force
     on j is its negative), the z-torques about each centre of mass, and the
     overlap delta (<= 0 when the rods do not touch, then all forces are zero).
+    The law itself is :func:`pair_contact_2d`, on the two rods' values.
+    """
+    return pair_contact_2d(pos[i, 0], pos[i, 1], axis[i, 0], axis[i, 1], half[i], vel[i, 0], vel[i, 1], omega[i],
+                           mass[i], pos[j, 0], pos[j, 1], axis[j, 0], axis[j, 1], half[j], vel[j, 0], vel[j, 1],
+                           omega[j], mass[j], law)
+
+
+def pair_contact_2d(xi, yi, uxi, uyi, hi, vxi, vyi, wi, mi, xj, yj, uxj, uyj, hj, vxj, vyj, wj, mj, law):
+    """:func:`pair_force_2d` on the values of the two rods instead of arrays.
+
+    Rod i: centre (xi, yi) [d], unit axis (uxi, uyi), axis half-length hi [d], velocity
+    (vxi, vyi) [d / sqrt(d/g)], angular velocity wi [sqrt(g/d)], mass mi [rho d^3];
+    the same for rod j. Returns what :func:`pair_force_2d` returns.
+
+    Scalars in and out, so that the CPU force kernel can evaluate a block of pairs
+    from contiguous copies in a loop that LLVM vectorises (docs/performance.md,
+    "Vectorised pair blocks"): the early return and the two branches below compile to
+    selects there.
     """
     diameter, stiffness, damping_normal, damping_tangential, friction = law
-    xi = pos[i, 0]
-    yi = pos[i, 1]
-    xj = pos[j, 0]
-    yj = pos[j, 1]
-    uxi = axis[i, 0]
-    uyi = axis[i, 1]
-    uxj = axis[j, 0]
-    uyj = axis[j, 1]
-    hi = half[i]
-    hj = half[j]
     rx = xi - xj
     ry = yi - yj
     b = uxi * uxj + uyi * uyj
@@ -110,14 +118,12 @@ def pair_force_2d(i, j, pos, axis, half, vel, omega, mass, law):
     ajx = cx - xj
     ajy = cy - yj
     # relative velocity at the contact point, omega x a = (-w a_y, w a_x)
-    wi = omega[i]
-    wj = omega[j]
-    vrx = (vel[i, 0] - wi * aiy) - (vel[j, 0] - wj * ajy)
-    vry = (vel[i, 1] + wi * aix) - (vel[j, 1] + wj * ajx)
+    vrx = (vxi - wi * aiy) - (vxj - wj * ajy)
+    vry = (vyi + wi * aix) - (vyj + wj * ajx)
     vn = vrx * nx + vry * ny
     vtx = vrx - vn * nx
     vty = vry - vn * ny
-    reduced_mass = mass[i] * mass[j] / (mass[i] + mass[j])
+    reduced_mass = mi * mj / (mi + mj)
     fn, ftx, fty, ftz = contact_law(overlap, vn, vtx, vty, 0.0, reduced_mass, stiffness, damping_normal,
                                     damping_tangential, friction)
     fx = fn * nx + ftx

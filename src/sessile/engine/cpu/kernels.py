@@ -22,8 +22,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .device import (friction_rotational, friction_translational, inertia_perp, mass, pair_force_2d,
-                     rod_wall_force_2d)
+from .device import (friction_rotational, friction_translational, inertia_perp, mass, pair_contact_2d,
+                     rod_wall_force_2d, segments_apart_2d)
 from .twins import serial_twin
 
 __all__ = ["drift", "forces", "forces_walls", "drift_overdamped", "forces_overdamped", "drift_serial",
@@ -302,6 +302,226 @@ def forces_overdamped(n, nchunks, rods, lists, law, walls, zeta, buffer, frictio
                             lists.nbr, lists.count, law, table, wall_law, 0.0, buffer, rods.force, rods.torque, 0.0)
 
 
+#: Pairs per block of the force kernel (see :func:`_forces_parallel`). The staged copies of a
+#: block, (20 + 6) x 8 B x BLOCK = 26 KB per chunk, fit the core's L1 cache; at 512 pairs
+#: (rows 4 KB apart, which alias in the cache) the kernel ran 2x slower.
+BLOCK = 128
+
+#: Rows of a block's staged copies: rod i's then rod j's x, y, u_x, u_y, h, v_x, v_y, omega, m, I.
+_STAGED = 20
+
+
+@njit(error_model="numpy", cache=True)
+def _pair_block(m, staged, out, law):
+    """Forces of the ``m`` staged pairs of a block (:func:`~sessile.physics.contact.pair_contact_2d`):
+    ``out[0:5, k]`` = (fx, fy, torque_i, torque_j, overlap) of pair k.
+
+    A loop over contiguous rows with no stores but its own, which LLVM vectorises (4 pairs
+    per AVX2 instruction here); the branches of the contact law become selects. The
+    numpy error model drops the division-by-zero checks that would stop that (the
+    divisions the law selects away may see 0; those it keeps never do).
+    """
+    x0 = staged[0]
+    y0 = staged[1]
+    ux0 = staged[2]
+    uy0 = staged[3]
+    h0 = staged[4]
+    vx0 = staged[5]
+    vy0 = staged[6]
+    w0 = staged[7]
+    m0 = staged[8]
+    x1 = staged[10]
+    y1 = staged[11]
+    ux1 = staged[12]
+    uy1 = staged[13]
+    h1 = staged[14]
+    vx1 = staged[15]
+    vy1 = staged[16]
+    w1 = staged[17]
+    m1 = staged[18]
+    fx_ = out[0]
+    fy_ = out[1]
+    ti_ = out[2]
+    tj_ = out[3]
+    ov_ = out[4]
+    for k in range(m):
+        fx, fy, ti, tj, overlap = pair_contact_2d(x0[k], y0[k], ux0[k], uy0[k], h0[k], vx0[k], vy0[k], w0[k], m0[k],
+                                                  x1[k], y1[k], ux1[k], uy1[k], h1[k], vx1[k], vy1[k], w1[k], m1[k],
+                                                  law)
+        fx_[k] = fx
+        fy_[k] = fy
+        ti_[k] = ti
+        tj_[k] = tj
+        ov_[k] = overlap
+
+
+@njit(error_model="numpy", cache=True)
+def _rate_block(m, staged, out, law):
+    """``out[5, k]``: the bound on the squared contact frequency of staged pair k (see
+    :func:`_forces_parallel`), 0 for a pair out of contact. Its own vectorised loop: fused
+    into :func:`_pair_block`, the loop has too many arrays for LLVM to vectorise."""
+    radius = 0.5 * law[0]
+    stiffness = law[1]
+    h0 = staged[4]
+    m0 = staged[8]
+    i0 = staged[9]
+    h1 = staged[14]
+    m1 = staged[18]
+    i1 = staged[19]
+    ov_ = out[4]
+    rate_ = out[5]
+    for k in range(m):
+        arm_i = h0[k] + radius
+        arm_j = h1[k] + radius
+        inv_m = 1.0 / m0[k] + arm_i * arm_i / i0[k] + 1.0 / m1[k] + arm_j * arm_j / i1[k]
+        overlap = ov_[k]
+        rate_[k] = 1.5 * stiffness * math.sqrt(overlap if overlap > 0.0 else 0.0) * inv_m
+
+
+@njit(inline="always", cache=True)
+def _flush(m, staged, out, pairs, law, buf, max_overlap, max_rate2):
+    """Evaluate the ``m`` staged pairs and add them into ``buf`` in staging order (the order
+    of the list); returns the running (max_overlap, max_rate2)."""
+    _pair_block(m, staged, out, law)
+    _rate_block(m, staged, out, law)
+    for k in range(m):
+        overlap = out[4, k]
+        if overlap <= 0.0:
+            continue
+        i = pairs[0, k]
+        j = pairs[1, k]
+        fx = out[0, k]
+        fy = out[1, k]
+        buf[i, 0] += fx
+        buf[i, 1] += fy
+        buf[i, 2] += out[2, k]
+        buf[j, 0] -= fx
+        buf[j, 1] -= fy
+        buf[j, 2] += out[3, k]
+        if overlap > max_overlap:
+            max_overlap = overlap
+        if out[5, k] > max_rate2:
+            max_rate2 = out[5, k]
+    return max_overlap, max_rate2
+
+
+@njit(inline="always", cache=True)
+def _stage(m, i, j, rod_i, pos, axis, half, vel, omega, mass_, inertia, staged, pairs):
+    """Copy the values of rods i and j into column m of the block; ``rod_i`` holds rod i's
+    (x, y, u_x, u_y, h, v_x, v_y, omega, m, I), read once per row (LLVM cannot keep them in
+    registers across the stores, which might alias the rod arrays as far as it knows)."""
+    x, y, ux, uy, h, vx, vy, w, mi, ii = rod_i
+    staged[0, m] = x
+    staged[1, m] = y
+    staged[2, m] = ux
+    staged[3, m] = uy
+    staged[4, m] = h
+    staged[5, m] = vx
+    staged[6, m] = vy
+    staged[7, m] = w
+    staged[8, m] = mi
+    staged[9, m] = ii
+    staged[10, m] = pos[j, 0]
+    staged[11, m] = pos[j, 1]
+    staged[12, m] = axis[j, 0]
+    staged[13, m] = axis[j, 1]
+    staged[14, m] = half[j]
+    staged[15, m] = vel[j, 0]
+    staged[16, m] = vel[j, 1]
+    staged[17, m] = omega[j]
+    staged[18, m] = mass_[j]
+    staged[19, m] = inertia[j]
+    pairs[0, m] = i
+    pairs[1, m] = j
+
+
+@njit(inline="always", cache=True)
+def _wall_rows(first, last, pos, axis, half, vel, omega, mass_, inertia, table, wall_law, stiffness, radius, buf,
+               max_overlap, max_rate2):
+    """Add the wall contacts of rods first..last-1 into ``buf``; returns the running maxima."""
+    for i in range(first, last):
+        for w in range(table.shape[0]):
+            fx, fy, ti, overlap, stiff = rod_wall_force_2d(pos[i, 0], pos[i, 1], axis[i, 0], axis[i, 1], half[i],
+                                                           vel[i, 0], vel[i, 1], omega[i], mass_[i], table[w],
+                                                           wall_law)
+            if overlap <= 0.0:
+                continue
+            buf[i, 0] += fx
+            buf[i, 1] += fy
+            buf[i, 2] += ti
+            if overlap > max_overlap:
+                max_overlap = overlap
+            arm_i = half[i] + radius
+            rate2 = 1.5 * stiffness * stiff * (1.0 / mass_[i] + arm_i * arm_i / inertia[i])
+            if rate2 > max_rate2:
+                max_rate2 = rate2
+    return max_overlap, max_rate2
+
+
+@njit(cache=True)
+def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_count, law, table, wall_law, buf,
+                  staged, out, pairs):
+    """The contact forces of rows lo..hi-1 into ``buf`` (one chunk of :func:`_forces_parallel`),
+    with ``staged`` (20, BLOCK), ``out`` (6, BLOCK) and ``pairs`` (2, BLOCK) its block.
+
+    Rows are ascending, so the last entry of a row is its largest neighbour: only rows
+    lo..top-1 of ``buf`` are written, and only those are zeroed. Returns ``(top,
+    max_overlap, max_rate2)``. A function of its own (not the body of the prange loop),
+    because numba's parfor lowering of that body made it ~10 % slower.
+    """
+    diameter = law[0]
+    stiffness = law[1]
+    radius = 0.5 * diameter
+    has_walls = table.shape[0] > 0
+    line_reach = diameter * (1.0 + 1e-9)  # a margin over round-off: the test never drops a contact
+    top = hi
+    for i in range(lo, hi):
+        if nbr_count[i] > 0:
+            top = max(top, nbr[i, nbr_count[i] - 1] + 1)
+    for k in range(lo, top):
+        buf[k, 0] = 0.0
+        buf[k, 1] = 0.0
+        buf[k, 2] = 0.0
+    max_overlap = 0.0
+    max_rate2 = 0.0
+    m = 0
+    walls_from = lo  # the first rod whose wall contacts are still to add
+    for i in range(lo, hi):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        hi_ = half[i]
+        uxi = axis[i, 0]
+        uyi = axis[i, 1]
+        rod_i = (xi, yi, uxi, uyi, hi_, vel[i, 0], vel[i, 1], omega[i], mass_[i], inertia[i])
+        for q in range(nbr_count[i]):
+            j = nbr[i, q]
+            if j <= i:
+                continue
+            rx = xi - pos[j, 0]
+            ry = yi - pos[j, 1]
+            hj = half[j]
+            reach = hi_ + hj + diameter
+            if rx * rx + ry * ry >= reach * reach:  # bounding circles apart: no contact
+                continue
+            if segments_apart_2d(rx, ry, uxi, uyi, hi_, axis[j, 0], axis[j, 1], hj, line_reach):
+                continue
+            _stage(m, i, j, rod_i, pos, axis, half, vel, omega, mass_, inertia, staged, pairs)
+            m += 1
+            if m == BLOCK:
+                max_overlap, max_rate2 = _flush(m, staged, out, pairs, law, buf, max_overlap, max_rate2)
+                m = 0
+                if has_walls:  # rows before i are complete now
+                    max_overlap, max_rate2 = _wall_rows(walls_from, i, pos, axis, half, vel, omega, mass_, inertia,
+                                                        table, wall_law, stiffness, radius, buf, max_overlap,
+                                                        max_rate2)
+                    walls_from = i
+    max_overlap, max_rate2 = _flush(m, staged, out, pairs, law, buf, max_overlap, max_rate2)
+    if has_walls:
+        max_overlap, max_rate2 = _wall_rows(walls_from, hi, pos, axis, half, vel, omega, mass_, inertia, table,
+                                            wall_law, stiffness, radius, buf, max_overlap, max_rate2)
+    return top, max_overlap, max_rate2
+
+
 @njit(parallel=True, cache=True)
 def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_count, law, table,
                      wall_law, drag, buffer, force, torque, dt):
@@ -316,6 +536,13 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
     drag: F = -beta m v and T = -beta I omega (the rotational term is our choice,
     MODEL-NOTES). ``buffer`` is (nchunks, cap, 3) scratch space.
 
+    Each chunk walks its rows and copies every pair whose bounding circles meet into a
+    block of ``BLOCK`` pairs (:func:`_stage`); a full block is evaluated in vectorised
+    loops (:func:`_pair_block`, :func:`_rate_block`) and added into the chunk's buffer in
+    list order (:func:`_flush`). A rod's wall contacts are added once its row has been
+    flushed: nothing else adds to rod i after its own row, so every sum is taken in the
+    same order as pair by pair, and the forces are the same bit for bit.
+
     Returns ``(max_overlap, max_rate2)``: the largest overlap [d] and an upper
     bound on the largest squared contact frequency omega^2 = k_eff / m_eff, with
     k_eff = 1.5 k_n delta^(1/2) the Hertz stiffness and 1/m_eff = sum over the
@@ -324,73 +551,16 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
     1.5 k_n delta^(1/2) over the rod's spheres on that wall (a flat rod touches with two
     in parallel). The driver uses the latter for automatic sub-stepping.
     """
-    diameter = law[0]
-    stiffness = law[1]
-    radius = 0.5 * diameter
-    nwalls = table.shape[0]
     stats = np.zeros((nchunks, 2))
     tops = np.empty(nchunks, dtype=np.int64)
+    staging = np.empty((nchunks, _STAGED, BLOCK))
+    outputs = np.empty((nchunks, 6, BLOCK))
+    pair_slots = np.empty((nchunks, 2, BLOCK), dtype=np.int64)
     for c in prange(nchunks):
-        lo = c * n // nchunks
-        hi = (c + 1) * n // nchunks
-        # this chunk writes rows lo..top-1 only (rows are ascending, so the last
-        # entry of a row is its largest neighbour): zero just those
-        top = hi
-        for i in range(lo, hi):
-            if nbr_count[i] > 0:
-                top = max(top, nbr[i, nbr_count[i] - 1] + 1)
+        top, max_overlap, max_rate2 = _chunk_forces(c * n // nchunks, (c + 1) * n // nchunks, pos, axis, half, vel,
+                                                    omega, mass_, inertia, nbr, nbr_count, law, table, wall_law,
+                                                    buffer[c], staging[c], outputs[c], pair_slots[c])
         tops[c] = top
-        buf = buffer[c]
-        for k in range(lo, top):
-            buf[k, 0] = 0.0
-            buf[k, 1] = 0.0
-            buf[k, 2] = 0.0
-        max_overlap = 0.0
-        max_rate2 = 0.0
-        for i in range(lo, hi):
-            xi = pos[i, 0]
-            yi = pos[i, 1]
-            for q in range(nbr_count[i]):
-                j = nbr[i, q]
-                if j <= i:
-                    continue
-                rx = xi - pos[j, 0]
-                ry = yi - pos[j, 1]
-                reach = half[i] + half[j] + diameter
-                if rx * rx + ry * ry >= reach * reach:  # bounding circles apart: no contact
-                    continue
-                fx, fy, ti, tj, overlap = pair_force_2d(i, j, pos, axis, half, vel, omega, mass_, law)
-                if overlap <= 0.0:
-                    continue
-                buf[i, 0] += fx
-                buf[i, 1] += fy
-                buf[i, 2] += ti
-                buf[j, 0] -= fx
-                buf[j, 1] -= fy
-                buf[j, 2] += tj
-                if overlap > max_overlap:
-                    max_overlap = overlap
-                arm_i = half[i] + radius
-                arm_j = half[j] + radius
-                inv_m = (1.0 / mass_[i] + arm_i * arm_i / inertia[i]
-                         + 1.0 / mass_[j] + arm_j * arm_j / inertia[j])
-                rate2 = 1.5 * stiffness * math.sqrt(overlap) * inv_m
-                if rate2 > max_rate2:
-                    max_rate2 = rate2
-            for w in range(nwalls):
-                fx, fy, ti, overlap, stiff = rod_wall_force_2d(xi, yi, axis[i, 0], axis[i, 1], half[i], vel[i, 0],
-                                                               vel[i, 1], omega[i], mass_[i], table[w], wall_law)
-                if overlap <= 0.0:
-                    continue
-                buf[i, 0] += fx
-                buf[i, 1] += fy
-                buf[i, 2] += ti
-                if overlap > max_overlap:
-                    max_overlap = overlap
-                arm_i = half[i] + radius
-                rate2 = 1.5 * stiffness * stiff * (1.0 / mass_[i] + arm_i * arm_i / inertia[i])
-                if rate2 > max_rate2:
-                    max_rate2 = rate2
         stats[c, 0] = max_overlap
         stats[c, 1] = max_rate2
     for i in prange(n):
