@@ -303,7 +303,7 @@ def forces_overdamped(n, nchunks, rods, lists, law, walls, zeta, buffer, frictio
 
 
 #: Pairs per block of the force kernel (see :func:`_forces_parallel`). The staged copies of a
-#: block, (20 + 6) x 8 B x BLOCK = 26 KB per chunk, fit the core's L1 cache; at 512 pairs
+#: block, (20 + 5) x 8 B x BLOCK = 25 KB per chunk, fit the core's L1 cache; at 512 pairs
 #: (rows 4 KB apart, which alias in the cache) the kernel ran 2x slower.
 BLOCK = 128
 
@@ -314,7 +314,7 @@ _STAGED = 20
 @njit(error_model="numpy", cache=True)
 def _pair_block(m, staged, out, law):
     """Forces of the ``m`` staged pairs of a block (:func:`~sessile.physics.contact.pair_contact_2d`):
-    ``out[0:5, k]`` = (fx, fy, torque_i, torque_j, overlap) of pair k.
+    ``out[:, k]`` = (fx, fy, torque_i, torque_j, overlap) of pair k.
 
     A loop over contiguous rows with no stores but its own, which LLVM vectorises (4 pairs
     per AVX2 instruction here); the branches of the contact law become selects. The
@@ -355,35 +355,15 @@ def _pair_block(m, staged, out, law):
         ov_[k] = overlap
 
 
-@njit(error_model="numpy", cache=True)
-def _rate_block(m, staged, out, law):
-    """``out[5, k]``: the bound on the squared contact frequency of staged pair k (see
-    :func:`_forces_parallel`), 0 for a pair out of contact. Its own vectorised loop: fused
-    into :func:`_pair_block`, the loop has too many arrays for LLVM to vectorise."""
-    radius = 0.5 * law[0]
-    stiffness = law[1]
-    h0 = staged[4]
-    m0 = staged[8]
-    i0 = staged[9]
-    h1 = staged[14]
-    m1 = staged[18]
-    i1 = staged[19]
-    ov_ = out[4]
-    rate_ = out[5]
-    for k in range(m):
-        arm_i = h0[k] + radius
-        arm_j = h1[k] + radius
-        inv_m = 1.0 / m0[k] + arm_i * arm_i / i0[k] + 1.0 / m1[k] + arm_j * arm_j / i1[k]
-        overlap = ov_[k]
-        rate_[k] = 1.5 * stiffness * math.sqrt(overlap if overlap > 0.0 else 0.0) * inv_m
-
-
 @njit(inline="always", cache=True)
 def _flush(m, staged, out, pairs, law, buf, max_overlap, max_rate2):
     """Evaluate the ``m`` staged pairs and add them into ``buf`` in staging order (the order
-    of the list); returns the running (max_overlap, max_rate2)."""
+    of the list); returns the running (max_overlap, max_rate2), the latter from the bound of
+    :func:`_forces_parallel` (scalar, for the pairs in contact only: vectorised over the whole
+    block it was no faster)."""
     _pair_block(m, staged, out, law)
-    _rate_block(m, staged, out, law)
+    radius = 0.5 * law[0]
+    stiffness = law[1]
     for k in range(m):
         overlap = out[4, k]
         if overlap <= 0.0:
@@ -400,8 +380,13 @@ def _flush(m, staged, out, pairs, law, buf, max_overlap, max_rate2):
         buf[j, 2] += out[3, k]
         if overlap > max_overlap:
             max_overlap = overlap
-        if out[5, k] > max_rate2:
-            max_rate2 = out[5, k]
+        arm_i = staged[4, k] + radius
+        arm_j = staged[14, k] + radius
+        inv_m = (1.0 / staged[8, k] + arm_i * arm_i / staged[9, k]
+                 + 1.0 / staged[18, k] + arm_j * arm_j / staged[19, k])
+        rate2 = 1.5 * stiffness * math.sqrt(overlap) * inv_m
+        if rate2 > max_rate2:
+            max_rate2 = rate2
     return max_overlap, max_rate2
 
 
@@ -462,7 +447,7 @@ def _wall_rows(first, last, pos, axis, half, vel, omega, mass_, inertia, table, 
 def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_count, law, table, wall_law, buf,
                   staged, out, pairs):
     """The contact forces of rows lo..hi-1 into ``buf`` (one chunk of :func:`_forces_parallel`),
-    with ``staged`` (20, BLOCK), ``out`` (6, BLOCK) and ``pairs`` (2, BLOCK) its block.
+    with ``staged`` (20, BLOCK), ``out`` (5, BLOCK) and ``pairs`` (2, BLOCK) its block.
 
     Rows are ascending, so the last entry of a row is its largest neighbour: only rows
     lo..top-1 of ``buf`` are written, and only those are zeroed. Returns ``(top,
@@ -538,7 +523,7 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
 
     Each chunk walks its rows and copies every pair whose bounding circles meet into a
     block of ``BLOCK`` pairs (:func:`_stage`); a full block is evaluated in vectorised
-    loops (:func:`_pair_block`, :func:`_rate_block`) and added into the chunk's buffer in
+    loop (:func:`_pair_block`) and added into the chunk's buffer in
     list order (:func:`_flush`). A rod's wall contacts are added once its row has been
     flushed: nothing else adds to rod i after its own row, so every sum is taken in the
     same order as pair by pair, and the forces are the same bit for bit.
@@ -554,7 +539,7 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
     stats = np.zeros((nchunks, 2))
     tops = np.empty(nchunks, dtype=np.int64)
     staging = np.empty((nchunks, _STAGED, BLOCK))
-    outputs = np.empty((nchunks, 6, BLOCK))
+    outputs = np.empty((nchunks, 5, BLOCK))
     pair_slots = np.empty((nchunks, 2, BLOCK), dtype=np.int64)
     for c in prange(nchunks):
         top, max_overlap, max_rate2 = _chunk_forces(c * n // nchunks, (c + 1) * n // nchunks, pos, axis, half, vel,
