@@ -5,8 +5,8 @@ The reference below is plain Python: the physics functions of sessile.physics (n
 compiled copies), called pair by pair in list order, with each chunk's buffer summed in
 chunk order as docs/model.md describes. Equality is exact (np.array_equal), because the
 block kernel is meant to change nothing but the speed: a block flushed in a different order,
-a wall contact added before its rod's row, a pair dropped by the pre-tests or a column
-mixed up in the staging changes the last bits and fails here.
+a wall contact added before its rod's row or a column mixed up in the staging changes the
+last bits and fails here.
 """
 import math
 
@@ -130,24 +130,3 @@ def test_blocked_forces_equal_the_pair_by_pair_sum(state, nchunks, parallel):
                                          rods.mass[i], table[w], backend.wall_law)[3] > 0.0]
         assert len(touching) > 20
 
-
-def test_the_pre_tests_never_drop_a_contact():
-    # segments_apart_2d (the cheap rejections before staging) against the exact closest-point
-    # distance on random pairs near contact: parallel, nearly parallel and crossing
-    from sessile.physics.geometry import segment_distance_2d, segments_apart_2d
-
-    rng = np.random.default_rng(11)
-    d = 1.0
-    kept = dropped = 0
-    for k in range(20000):
-        hi, hj = rng.uniform(0.0, 2.0, 2)
-        ti = rng.uniform(0, 2 * np.pi)
-        tj = ti + (0.0 if k % 4 == 0 else rng.normal(0, 0.3) if k % 4 == 1 else rng.uniform(0, 2 * np.pi))
-        uxi, uyi, uxj, uyj = np.cos(ti), np.sin(ti), np.cos(tj), np.sin(tj)
-        rx, ry = rng.uniform(-(hi + hj + 1.5), hi + hj + 1.5, 2)
-        distance = segment_distance_2d(rx, ry, uxi, uyi, hi, 0.0, 0.0, uxj, uyj, hj)
-        apart = segments_apart_2d(rx, ry, uxi, uyi, hi, uxj, uyj, hj, d * (1.0 + 1e-9))
-        assert not (apart and distance < d), (k, hi, hj, ti, tj, rx, ry)
-        kept += distance < d
-        dropped += apart
-    assert kept > 2000 and dropped > 2000  # both sides were exercised

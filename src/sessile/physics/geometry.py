@@ -15,8 +15,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["PARALLEL_EPS", "clamp", "segment_parameters", "segment_parameters_3d", "segment_distance_2d",
-           "segments_apart_2d"]
+__all__ = ["PARALLEL_EPS", "clamp", "segment_parameters", "segment_parameters_3d", "segment_distance_2d"]
 
 #: Below this value of 1 - (u_i·u_j)^2 the axes are treated as parallel and the
 #: closest points are taken at the midpoint of the overlapping parameter interval.
@@ -95,18 +94,3 @@ def segment_distance_2d(xi, yi, uxi, uyi, hi, xj, yj, uxj, uyj, hj):
     dy = ry + s * uyi - t * uyj
     return math.sqrt(dx * dx + dy * dy)
 
-
-def segments_apart_2d(rx, ry, uxi, uyi, hi, uxj, uyj, hj, reach):
-    """True when the axis segments of rods i and j are certainly farther apart than ``reach``.
-
-    ``(rx, ry)`` = x_i - x_j [d], unit axes u_i and u_j, half-lengths hi and hj [d]. Two
-    cheap necessary conditions of contact, tested before the closest points: segment j
-    comes within ``reach`` of the line of axis i (|r x u_i| - hj |u_i x u_j| <= reach; side
-    by side apart fails it), and its projection onto that line comes within ``reach`` of
-    segment i's (|r . u_i| - hj |u_i . u_j| - hi <= reach; end to end apart fails it).
-    Both distances are lower bounds of the segment distance, so a False never loses a
-    contact; pass reach with a margin over round-off (the force kernel uses d (1 + 1e-9)).
-    """
-    across = abs(rx * uyi - ry * uxi) - hj * abs(uxi * uyj - uyi * uxj)
-    along = abs(rx * uxi + ry * uyi) - hj * abs(uxi * uxj + uyi * uyj) - hi
-    return across > reach or along > reach

@@ -12,7 +12,7 @@ from ...jit import compile_functions
 from ...physics import bodies, contact, geometry, overdamped, walls
 
 _compiled = compile_functions(
-    [geometry.clamp, geometry.segment_parameters, geometry.segments_apart_2d, contact.contact_law, contact.pair_contact_2d, contact.pair_force_2d, bodies.mass, bodies.inertia_perp,
+    [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_contact_2d, contact.pair_force_2d, bodies.mass, bodies.inertia_perp,
      walls.sphere_wall_force_2d, walls._sphere_depth, walls.rod_wall_force_2d, overdamped.friction_translational,
      overdamped.friction_rotational],
     numba.njit(inline="always", cache=True),
@@ -20,7 +20,6 @@ _compiled = compile_functions(
 
 clamp = _compiled["clamp"]
 segment_parameters = _compiled["segment_parameters"]
-segments_apart_2d = _compiled["segments_apart_2d"]
 pair_force_2d = _compiled["pair_force_2d"]
 pair_contact_2d = _compiled["pair_contact_2d"]
 mass = _compiled["mass"]

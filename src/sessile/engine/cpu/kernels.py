@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit, prange
 
 from .device import (friction_rotational, friction_translational, inertia_perp, mass, pair_contact_2d,
-                     rod_wall_force_2d, segments_apart_2d)
+                     rod_wall_force_2d)
 from .twins import serial_twin
 
 __all__ = ["drift", "forces", "forces_walls", "drift_overdamped", "forces_overdamped", "drift_serial",
@@ -458,7 +458,6 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_
     stiffness = law[1]
     radius = 0.5 * diameter
     has_walls = table.shape[0] > 0
-    line_reach = diameter * (1.0 + 1e-9)  # a margin over round-off: the test never drops a contact
     top = hi
     for i in range(lo, hi):
         if nbr_count[i] > 0:
@@ -487,8 +486,6 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_
             hj = half[j]
             reach = hi_ + hj + diameter
             if rx * rx + ry * ry >= reach * reach:  # bounding circles apart: no contact
-                continue
-            if segments_apart_2d(rx, ry, uxi, uyi, hi_, axis[j, 0], axis[j, 1], hj, line_reach):
                 continue
             _stage(m, i, j, rod_i, pos, axis, half, vel, omega, mass_, inertia, staged, pairs)
             m += 1
@@ -541,6 +538,9 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
     staging = np.empty((nchunks, _STAGED, BLOCK))
     outputs = np.empty((nchunks, 5, BLOCK))
     pair_slots = np.empty((nchunks, 2, BLOCK), dtype=np.int64)
+    firsts = np.empty(nchunks, dtype=np.int64)  # the chunks' first rows (no division per rod below)
+    for c in range(nchunks):
+        firsts[c] = c * n // nchunks
     for c in prange(nchunks):
         top, max_overlap, max_rate2 = _chunk_forces(c * n // nchunks, (c + 1) * n // nchunks, pos, axis, half, vel,
                                                     omega, mass_, inertia, nbr, nbr_count, law, table, wall_law,
@@ -553,7 +553,7 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
         fy = 0.0
         tz = 0.0
         for c in range(nchunks):
-            if c * n // nchunks <= i < tops[c]:
+            if firsts[c] <= i < tops[c]:
                 fx += buffer[c, i, 0]
                 fy += buffer[c, i, 1]
                 tz += buffer[c, i, 2]
