@@ -87,9 +87,10 @@ def _dense_random(n=700, seed=3):
 
 
 def _grown_channel():
-    # grown in an open channel, so that many rods press on the side walls (the thesis preset:
-    # the fitted default compresses past run.max_overlap there at ~500 cells)
-    cfg = load_config(preset="thesis", overrides={"walls": {"kind": "channel", "width": 16.0, "length": 120.0}})
+    # grown in a narrow open channel, so that most rods press on a side wall and most block
+    # flushes fall inside the row of such a rod (the thesis preset: the fitted default
+    # compresses past run.max_overlap in a channel at ~500 cells)
+    cfg = load_config(preset="thesis", overrides={"walls": {"kind": "channel", "width": 8.0, "length": 200.0}})
     sim = Simulation(cfg)
     sim.run(until_cells=700, progress=False)
     return sim
