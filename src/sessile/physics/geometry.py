@@ -93,4 +93,3 @@ def segment_distance_2d(xi, yi, uxi, uyi, hi, xj, yj, uxj, uyj, hj):
     dx = rx + s * uxi - t * uxj
     dy = ry + s * uyi - t * uyj
     return math.sqrt(dx * dx + dy * dy)
-
