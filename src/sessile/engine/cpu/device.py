@@ -12,7 +12,8 @@ from ...jit import compile_functions
 from ...physics import bodies, contact, geometry, overdamped, walls
 
 _compiled = compile_functions(
-    [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_contact_2d, contact.pair_force_2d, bodies.mass, bodies.inertia_perp,
+    [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_contact_2d, contact.pair_force_2d,
+     bodies.mass, bodies.inertia_perp,
      walls.sphere_wall_force_2d, walls._sphere_depth, walls.rod_wall_force_2d, overdamped.friction_translational,
      overdamped.friction_rotational],
     numba.njit(inline="always", cache=True),

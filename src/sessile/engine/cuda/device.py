@@ -69,8 +69,8 @@ THREADS = _geometry("SESSILE_CUDA_THREADS", 1 if SIMULATOR else 256)
 MAX_BLOCKS = _geometry("SESSILE_CUDA_BLOCKS", 1 if SIMULATOR else 65536)
 
 _compiled = compile_functions(
-    [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_contact_2d, contact.pair_force_2d, bodies.mass,
-     bodies.inertia_perp],
+    [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_contact_2d, contact.pair_force_2d,
+     bodies.mass, bodies.inertia_perp],
     cuda.jit(device=True),
 )
 
