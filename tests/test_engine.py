@@ -285,6 +285,112 @@ def test_row_refreshes_never_miss_a_contact(monkeypatch):
     assert nl.rebuilds - rebuilds < nl.refreshes - refreshes
 
 
+def _refreshed_rows_brute_force(state, flagged, lam, cutoff):
+    """The rows refresh_rows must leave, from the engine's references before the call, by
+    O(N^2) brute force with the end-point segment distance (not the engine's geometry).
+
+    A flagged rod i links to every rod j whose reference, dilated by lam about the centre,
+    comes within ``cutoff`` of i's current axis; of two flagged rods, the one refreshed
+    later links with the earlier one's new reference (its current axis undilated), as
+    refresh_rows processes them in order. Unflagged pairs keep their entries."""
+    from reference.naive_engine import segment_distance_endpoints_2d
+
+    n, r, nl = state.n, state.rods, state.nlist
+    c = np.asarray(nl.centre)
+    ends = nl.ref_ends[:n, :4].reshape(n, 2, 2).copy()
+    order = {int(i): q for q, i in enumerate(flagged)}
+    for i in flagged:  # the new references, undilated
+        e = np.stack([r.pos[i] - r.half[i] * r.axis[i], r.pos[i] + r.half[i] * r.axis[i]])
+        ends[i] = c + (e - c) / lam
+    rows = {i: set(nl.nbr[i, : nl.count[i]].tolist()) for i in range(n)}
+    for i in flagged:
+        for j in rows[i]:
+            rows[j].discard(i)
+        rows[i] = set()
+    for i in flagged:
+        for j in range(n):
+            if j == i or (j in order and order[j] > order[i]):
+                continue  # a later flagged rod links with i's new reference from its own side
+            a, b = c + lam * (ends[j] - c)
+            mid, seg = 0.5 * (a + b), b - a
+            h = 0.5 * np.linalg.norm(seg)
+            u = seg / (2 * h) if h > 0 else np.array([1.0, 0.0])
+            d = segment_distance_endpoints_2d(r.pos[i], r.axis[i], r.half[i], mid, u, h)
+            assert abs(d - cutoff) > 1e-9, "a pair at the cutoff: the comparison would hang on rounding"
+            if d < cutoff:
+                rows[i].add(j)
+                rows[j].add(int(i))
+    return rows
+
+
+def _reference_grid(state, width):
+    """A cell list of side ``width`` [d] of the reference midpoints of slots < n_build, in the
+    form of ``NeighbourList.grid`` (any width is valid for refresh_rows)."""
+    from sessile.engine.cpu import neighbours
+
+    nl = state.nlist
+    mid = 0.5 * (nl.ref_ends[: nl.n_build, 0:2] + nl.ref_ends[: nl.n_build, 2:4])
+    _, start, order, nx, ny, xmin, ymin = neighbours._grid(nl.n_build, mid, width)
+    return (float(xmin), float(ymin), float(width), float(nx), float(ny)), start, order
+
+
+def _check_refresh(state, flagged, lam, cutoff, grid):
+    import copy
+
+    from sessile.engine.cpu import neighbours
+
+    state = copy.deepcopy(state)
+    flagged = np.sort(np.asarray(flagged, dtype=np.int64))
+    expected = _refreshed_rows_brute_force(state, flagged, lam, cutoff)
+    sl = state.nlist
+    assert neighbours.refresh_rows(state.n, flagged, lam, sl.centre, grid, sl.n_build, sl.stale, state.rods, cutoff,
+                                   sl.arrays)
+    for i in range(state.n):
+        row = sl.nbr[i, : sl.count[i]]
+        assert np.all(np.diff(row) > 0), f"row {i} not ascending"
+        assert set(row.tolist()) == expected[i], f"row {i}, {len(flagged)} refreshed, bins of {grid[0][2]:.2f} d"
+    return state
+
+
+def test_refreshed_rows_equal_a_brute_force_search(monkeypatch):
+    # the disc of bins that a refresh searches must find every rod that the skin test
+    # could bring into contact, and the rows must hold exactly those: a dilated colony
+    # with stale references and newborn rods; refreshes of the rods that moved most, of
+    # all at once, on the engine's bins and on fine bins (0.4 d, where a disc too small
+    # for the longest reference misses rods); then a pair that left the grid
+    from sessile.analysis.synthetic import planted_domains
+    from sessile.engine.cpu import backend
+
+    monkeypatch.setattr(backend, "REFRESH_MIN_CELLS", 0)
+    c, _ = planted_domains(n_side=2, patch_size=10.0, length=(1.2, 7.0), seed=3)  # long rods end to end with short
+    v = 0.5 * np.log(4) * (c.x - c.x.mean(axis=0))
+    v[:4] = [[60.0, 5.0], [-40.0, 30.0], [0.0, -50.0], [20.0, 20.0]]
+    sim = _sim(Colony(x=c.x, u=c.u, length=c.length, v=v), run={"substeps": 2})
+    for _ in range(120):
+        sim._advance()
+    s, b = sim.state, sim.backend
+    nl = s.nlist
+    mothers = np.array([5, 40, 70], dtype=np.int64)  # newborn rods: slots beyond n_build
+    b.divide(s, mothers, np.full(3, 0.5), np.full(6, 9.0), np.arange(1000, 1006, dtype=np.int64), sim.t)
+    assert s.n > nl.n_build and nl.stale[: s.n].any()  # born and refreshed since the last build
+    lam = max(nl.lam_floor, 1.02)
+    cutoff = b.body[0] + b.skin
+    for grid in (nl.grid, _reference_grid(s, 0.4)):
+        for flagged in (np.argsort(-nl.moves[: s.n])[:6], np.arange(s.n)):
+            _check_refresh(s, flagged, lam, cutoff, grid)
+    # two rods side by side, 30 d beyond the right edge of the grid: refresh one (its
+    # reference is then outside the grid, binned into the clamped edge column), then the other
+    pos, axis, half = s.rods.pos, s.rods.axis, s.rods.half
+    a, bb = 0, 1
+    right = nl.grid[0][0] + nl.grid[0][2] * nl.grid[0][3]
+    pos[a] = [right + 30.0, 0.0]
+    pos[bb] = [right + 30.0, 1.2]
+    axis[a] = axis[bb] = [1.0, 0.0]
+    first = _check_refresh(s, [bb], lam, cutoff, nl.grid)
+    second = _check_refresh(first, [a], lam, cutoff, first.nlist.grid)
+    assert bb in second.nlist.nbr[a, : second.nlist.count[a]]
+
+
 def test_parallel_kernels_equal_their_serial_twins_bit_for_bit():
     # with the half kick (dt != 0): numba's parfors once dropped writes to arrays taken
     # from the grouped (tuple) arguments, which an evaluation with dt = 0 does not see

@@ -292,14 +292,11 @@ def refresh_rows(n, flagged, lam, centre, grid, n_build, stale, rods, cutoff, li
     xmin, ymin, width, gnx, gny = geometry
     nx = int(gnx)
     ny = int(gny)
-    hmax = 0.0
     min_inv = np.inf
     for j in range(n):
-        hmax = max(hmax, half[j])
         if ref_ends[j, 4] > 0.0:
             min_inv = min(min_inv, ref_ends[j, 4])
     ref_hmax = 0.5 / math.sqrt(min_inv) if min_inv < np.inf else 0.0  # longest reference, undilated
-    span = int((hmax + ref_hmax + cutoff) / width) + 2
     # cell list of the slots whose reference is not the binned one
     dirty_cell = np.empty(n, dtype=np.int64)
     dirty_start = np.zeros(nx * ny + 1, dtype=np.int64)
@@ -323,6 +320,7 @@ def refresh_rows(n, flagged, lam, centre, grid, n_build, stale, rods, cutoff, li
             dirty_order[fill[dirty_cell[j]]] = j
             fill[dirty_cell[j]] += 1
     done = np.empty(flagged.shape[0], dtype=np.int64)  # refreshed in this call: neither list has them right
+    is_done = np.zeros(n, dtype=np.bool_)  # the same as a mask (a search of done was O(k) per candidate)
     for q in range(flagged.shape[0]):
         i = flagged[q]
         for r in range(nbr_count[i]):
@@ -337,11 +335,28 @@ def refresh_rows(n, flagged, lam, centre, grid, n_build, stale, rods, cutoff, li
         if i < n_build:
             stale[i] = True
         done[q] = i
-        # bins around rod i's centre in the undilated frame
-        bx = _bin(cx + (pos[i, 0] - cx) / lam, xmin, width, nx)
-        by = _bin(cy + (pos[i, 1] - cy) / lam, ymin, width, ny)
-        for gx in range(max(bx - span, 0), min(bx + span + 1, nx)):
-            for gy in range(max(by - span, 0), min(by + span + 1, ny)):
+        is_done[i] = True
+        # the bins that meet the disc about P, rod i's centre in the undilated frame: j can
+        # link only if its reference midpoint m_j has |P - m_j| < (h_i + cutoff)/lam + h_ref_j
+        # (the reach of _near_dilated_reference, over lam), so the disc has that radius with
+        # the longest reference; a margin of 1e-7 d covers the rounding of the binning. A
+        # square of bins around P would test ~4x the candidates.
+        px = cx + (pos[i, 0] - cx) / lam
+        py = cy + (pos[i, 1] - cy) / lam
+        reach = (h + cutoff) / lam + ref_hmax + 1e-7
+        for gx in range(_bin(px - reach, xmin, width, nx), _bin(px + reach, xmin, width, nx) + 1):
+            # x-distance of P from the bin column; the outer columns reach to infinity,
+            # since _bin clamps whatever lies beyond the grid into them
+            lo = xmin + gx * width
+            gap = 0.0
+            if px < lo and gx > 0:
+                gap = lo - px
+            elif px > lo + width and gx < nx - 1:
+                gap = px - (lo + width)
+            if gap >= reach:
+                continue
+            rise = math.sqrt(reach * reach - gap * gap)
+            for gy in range(_bin(py - rise, ymin, width, ny), _bin(py + rise, ymin, width, ny) + 1):
                 g = gx * ny + gy
                 for k in range(grid_start[g], grid_start[g + 1]):
                     j = grid_order[k]
@@ -352,7 +367,7 @@ def refresh_rows(n, flagged, lam, centre, grid, n_build, stale, rods, cutoff, li
                             return False
                 for k in range(dirty_start[g], dirty_start[g + 1]):
                     j = dirty_order[k]
-                    if j == i or _in(done, q, j):
+                    if is_done[j]:  # i itself, or refreshed earlier in this call (the loop below)
                         continue
                     if _near_dilated_reference(i, j, lam, cx, cy, pos, axis, half, ref_ends, cutoff):
                         if not _link(i, j, nbr, nbr_count):
@@ -363,14 +378,6 @@ def refresh_rows(n, flagged, lam, centre, grid, n_build, stale, rods, cutoff, li
                 if not _link(i, j, nbr, nbr_count):
                     return False
     return True
-
-
-@njit(inline="always", cache=True)
-def _in(values, count, value):
-    for a in range(count):
-        if values[a] == value:
-            return True
-    return False
 
 
 # the parallel kernel takes the arrays one by one (see sessile.engine.cpu.kernels)
