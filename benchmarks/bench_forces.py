@@ -10,7 +10,7 @@ For each state, one thread, serial kernels (one chunk), alternated ``--rounds`` 
   into blocks and evaluated in a vectorised loop, docs/performance.md "Issue 8, fourth pass");
 - **pair by pair**: :func:`pair_by_pair` below, the loop the engine ran before: each candidate
   pair evaluated by ``pair_force_2d`` as it is met. Its forces must equal the blocked kernel's
-  bit for bit (``identical``).
+  bit for bit (``identical``; the frequency bound to 1e-12, summed in another order).
 
 States: **grown**, a colony grown 2 -> N cells and re-sorted by bin (what users run; the
 fitted default compresses past run.max_overlap near 4.9x10^4 cells, so use the thesis preset at
@@ -119,8 +119,9 @@ def bench_state(kind: str, n_cells: int, preset: str, rounds: int, reps: int) ->
                             b.drag, force, torque)
 
     stats, ref_stats = blocked(), reference()
-    identical = (stats == ref_stats and np.array_equal(r.force[:n], force)
-                 and np.array_equal(r.torque[:n], torque))
+    # the frequency bound is the same quantity summed in another order (kernels._chunk_forces)
+    identical = (stats[0] == ref_stats[0] and math.isclose(stats[1], ref_stats[1], rel_tol=1e-12)
+                 and np.array_equal(r.force[:n], force) and np.array_equal(r.torque[:n], torque))
     times = {"blocked": [], "pair_by_pair": []}
     for _ in range(rounds):
         times["blocked"].append(_best(blocked, n, reps))

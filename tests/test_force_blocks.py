@@ -27,7 +27,9 @@ def _reference(n, nchunks, rods, nbr, count, law, table, wall_law, drag):
     vel, omega, mass, inertia = rods.vel[:n], rods.omega[:n], rods.mass[:n], rods.inertia[:n]
     stiffness, radius = law[1], 0.5 * law[0]
     buffers, tops = [], []
-    max_overlap = max_rate2 = 0.0
+    max_overlap = max_rate2 = max_peak = 0.0
+    arm = half + radius
+    compliance = [1.0 / mass[k] + arm[k] * arm[k] / inertia[k] for k in range(n)]  # 1/m + (h + d/2)^2 / I
     for c in range(nchunks):
         lo, hi = c * n // nchunks, (c + 1) * n // nchunks
         buf = np.zeros((n, 3))
@@ -48,10 +50,10 @@ def _reference(n, nchunks, rods, nbr, count, law, table, wall_law, drag):
                 buf[j, 0] -= fx
                 buf[j, 1] -= fy
                 buf[j, 2] += tj
-                arm_i, arm_j = half[i] + radius, half[j] + radius
-                inv_m = 1.0 / mass[i] + arm_i * arm_i / inertia[i] + 1.0 / mass[j] + arm_j * arm_j / inertia[j]
+                both = compliance[i] + compliance[j]
                 max_overlap = max(max_overlap, overlap)
-                max_rate2 = max(max_rate2, 1.5 * stiffness * math.sqrt(overlap) * inv_m)
+                # the bound 1.5 k_n delta^(1/2) (c_i + c_j), the root taken of the largest square
+                max_peak = max(max_peak, overlap * both * both)
             for w in range(table.shape[0]):
                 fx, fy, ti, overlap, stiff = rod_wall_force_2d(pos[i, 0], pos[i, 1], axis[i, 0], axis[i, 1], half[i],
                                                                vel[i, 0], vel[i, 1], omega[i], mass[i], table[w],
@@ -76,7 +78,7 @@ def _reference(n, nchunks, rods, nbr, count, law, table, wall_law, drag):
                 tz += buffers[c][i, 2]
         force[i] = (fx - drag * mass[i] * vel[i, 0], fy - drag * mass[i] * vel[i, 1])
         torque[i] = tz - drag * inertia[i] * omega[i]
-    return force, torque, (max_overlap, max_rate2)
+    return force, torque, (max_overlap, max(max_rate2, 1.5 * stiffness * math.sqrt(max_peak)))
 
 
 def _dense_random(n=700, seed=3):

@@ -303,12 +303,12 @@ def forces_overdamped(n, nchunks, rods, lists, law, walls, zeta, buffer, frictio
 
 
 #: Pairs per block of the force kernel (see :func:`_forces_parallel`). The staged copies of a
-#: block, (20 + 5) x 8 B x BLOCK = 25 KB per chunk, fit the core's L1 cache; at 512 pairs
+#: block, (18 + 5) x 8 B x BLOCK = 23 KB per chunk, fit the core's L1 cache; at 512 pairs
 #: (rows 4 KB apart, which alias in the cache) the kernel ran 2x slower.
 BLOCK = 128
 
-#: Rows of a block's staged copies: rod i's then rod j's x, y, u_x, u_y, h, v_x, v_y, omega, m, I.
-_STAGED = 20
+#: Rows of a block's staged copies: rod i's then rod j's x, y, u_x, u_y, h, v_x, v_y, omega, m.
+_STAGED = 18
 
 
 @njit(error_model="numpy", cache=True)
@@ -330,15 +330,15 @@ def _pair_block(m, staged, out, law):
     vy0 = staged[6]
     w0 = staged[7]
     m0 = staged[8]
-    x1 = staged[10]
-    y1 = staged[11]
-    ux1 = staged[12]
-    uy1 = staged[13]
-    h1 = staged[14]
-    vx1 = staged[15]
-    vy1 = staged[16]
-    w1 = staged[17]
-    m1 = staged[18]
+    x1 = staged[9]
+    y1 = staged[10]
+    ux1 = staged[11]
+    uy1 = staged[12]
+    h1 = staged[13]
+    vx1 = staged[14]
+    vy1 = staged[15]
+    w1 = staged[16]
+    m1 = staged[17]
     fx_ = out[0]
     fy_ = out[1]
     ti_ = out[2]
@@ -356,14 +356,12 @@ def _pair_block(m, staged, out, law):
 
 
 @njit(inline="always", cache=True)
-def _flush(m, staged, out, pairs, law, buf, max_overlap, max_rate2):
+def _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak):
     """Evaluate the ``m`` staged pairs and add them into ``buf`` in staging order (the order
-    of the list); returns the running (max_overlap, max_rate2), the latter from the bound of
-    :func:`_forces_parallel` (scalar, for the pairs in contact only: vectorised over the whole
-    block it was no faster)."""
+    of the list); returns the running (max_overlap, max_peak), the latter the largest
+    delta (c_i + c_j)^2 of the pairs in contact, c = ``compliance`` (see
+    :func:`_chunk_forces`), from which the chunk takes its frequency bound."""
     _pair_block(m, staged, out, law)
-    radius = 0.5 * law[0]
-    stiffness = law[1]
     for k in range(m):
         overlap = out[4, k]
         if overlap <= 0.0:
@@ -380,22 +378,19 @@ def _flush(m, staged, out, pairs, law, buf, max_overlap, max_rate2):
         buf[j, 2] += out[3, k]
         if overlap > max_overlap:
             max_overlap = overlap
-        arm_i = staged[4, k] + radius
-        arm_j = staged[14, k] + radius
-        inv_m = (1.0 / staged[8, k] + arm_i * arm_i / staged[9, k]
-                 + 1.0 / staged[18, k] + arm_j * arm_j / staged[19, k])
-        rate2 = 1.5 * stiffness * math.sqrt(overlap) * inv_m
-        if rate2 > max_rate2:
-            max_rate2 = rate2
-    return max_overlap, max_rate2
+        both = compliance[i] + compliance[j]
+        peak = overlap * both * both
+        if peak > max_peak:
+            max_peak = peak
+    return max_overlap, max_peak
 
 
 @njit(inline="always", cache=True)
-def _stage(m, i, j, rod_i, pos, axis, half, vel, omega, mass_, inertia, staged, pairs):
+def _stage(m, i, j, rod_i, pos, axis, half, vel, omega, mass_, staged, pairs):
     """Copy the values of rods i and j into column m of the block; ``rod_i`` holds rod i's
-    (x, y, u_x, u_y, h, v_x, v_y, omega, m, I), read once per row (LLVM cannot keep them in
+    (x, y, u_x, u_y, h, v_x, v_y, omega, m), read once per row (LLVM cannot keep them in
     registers across the stores, which might alias the rod arrays as far as it knows)."""
-    x, y, ux, uy, h, vx, vy, w, mi, ii = rod_i
+    x, y, ux, uy, h, vx, vy, w, mi = rod_i
     staged[0, m] = x
     staged[1, m] = y
     staged[2, m] = ux
@@ -405,17 +400,15 @@ def _stage(m, i, j, rod_i, pos, axis, half, vel, omega, mass_, inertia, staged, 
     staged[6, m] = vy
     staged[7, m] = w
     staged[8, m] = mi
-    staged[9, m] = ii
-    staged[10, m] = pos[j, 0]
-    staged[11, m] = pos[j, 1]
-    staged[12, m] = axis[j, 0]
-    staged[13, m] = axis[j, 1]
-    staged[14, m] = half[j]
-    staged[15, m] = vel[j, 0]
-    staged[16, m] = vel[j, 1]
-    staged[17, m] = omega[j]
-    staged[18, m] = mass_[j]
-    staged[19, m] = inertia[j]
+    staged[9, m] = pos[j, 0]
+    staged[10, m] = pos[j, 1]
+    staged[11, m] = axis[j, 0]
+    staged[12, m] = axis[j, 1]
+    staged[13, m] = half[j]
+    staged[14, m] = vel[j, 0]
+    staged[15, m] = vel[j, 1]
+    staged[16, m] = omega[j]
+    staged[17, m] = mass_[j]
     pairs[0, m] = i
     pairs[1, m] = j
 
@@ -445,14 +438,20 @@ def _wall_rows(first, last, pos, axis, half, vel, omega, mass_, inertia, table, 
 
 @njit(cache=True)
 def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_count, law, table, wall_law, buf,
-                  staged, out, pairs):
+                  staged, out, pairs, compliance):
     """The contact forces of rows lo..hi-1 into ``buf`` (one chunk of :func:`_forces_parallel`),
-    with ``staged`` (20, BLOCK), ``out`` (5, BLOCK) and ``pairs`` (2, BLOCK) its block.
+    with ``staged`` (18, BLOCK), ``out`` (5, BLOCK) and ``pairs`` (2, BLOCK) its block and
+    ``compliance`` (cap,) scratch.
 
     Rows are ascending, so the last entry of a row is its largest neighbour: only rows
     lo..top-1 of ``buf`` are written, and only those are zeroed. Returns ``(top,
     max_overlap, max_rate2)``. A function of its own (not the body of the prange loop),
     because numba's parfor lowering of that body made it ~10 % slower.
+
+    The frequency bound of a pair is 1.5 k_n delta^(1/2) (c_i + c_j) with c = 1/m + (h +
+    d/2)^2/I, the rod's compliance: c is computed once per rod of rows lo..top-1 here, and
+    the pairs keep the largest delta (c_i + c_j)^2, whose root is taken once (per pair that
+    was four divisions and a root, a third of the scatter's time).
     """
     diameter = law[0]
     stiffness = law[1]
@@ -466,8 +465,11 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_
         buf[k, 0] = 0.0
         buf[k, 1] = 0.0
         buf[k, 2] = 0.0
+        arm = half[k] + radius
+        compliance[k] = 1.0 / mass_[k] + arm * arm / inertia[k]
     max_overlap = 0.0
-    max_rate2 = 0.0
+    max_peak = 0.0  # the pairs' largest delta (c_i + c_j)^2
+    max_rate2 = 0.0  # the walls' bound
     m = 0
     walls_from = lo  # the first rod whose wall contacts are still to add
     for i in range(lo, hi):
@@ -476,7 +478,7 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_
         hi_ = half[i]
         uxi = axis[i, 0]
         uyi = axis[i, 1]
-        rod_i = (xi, yi, uxi, uyi, hi_, vel[i, 0], vel[i, 1], omega[i], mass_[i], inertia[i])
+        rod_i = (xi, yi, uxi, uyi, hi_, vel[i, 0], vel[i, 1], omega[i], mass_[i])
         for q in range(nbr_count[i]):
             j = nbr[i, q]
             if j <= i:
@@ -487,21 +489,21 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_
             reach = hi_ + hj + diameter
             if rx * rx + ry * ry >= reach * reach:  # bounding circles apart: no contact
                 continue
-            _stage(m, i, j, rod_i, pos, axis, half, vel, omega, mass_, inertia, staged, pairs)
+            _stage(m, i, j, rod_i, pos, axis, half, vel, omega, mass_, staged, pairs)
             m += 1
             if m == BLOCK:
-                max_overlap, max_rate2 = _flush(m, staged, out, pairs, law, buf, max_overlap, max_rate2)
+                max_overlap, max_peak = _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak)
                 m = 0
                 if has_walls:  # rows before i are complete now
                     max_overlap, max_rate2 = _wall_rows(walls_from, i, pos, axis, half, vel, omega, mass_, inertia,
                                                         table, wall_law, stiffness, radius, buf, max_overlap,
                                                         max_rate2)
                     walls_from = i
-    max_overlap, max_rate2 = _flush(m, staged, out, pairs, law, buf, max_overlap, max_rate2)
+    max_overlap, max_peak = _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak)
     if has_walls:
         max_overlap, max_rate2 = _wall_rows(walls_from, hi, pos, axis, half, vel, omega, mass_, inertia, table,
                                             wall_law, stiffness, radius, buf, max_overlap, max_rate2)
-    return top, max_overlap, max_rate2
+    return top, max_overlap, max(max_rate2, 1.5 * stiffness * math.sqrt(max_peak))
 
 
 @njit(parallel=True, cache=True)
@@ -538,13 +540,15 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
     staging = np.empty((nchunks, _STAGED, BLOCK))
     outputs = np.empty((nchunks, 5, BLOCK))
     pair_slots = np.empty((nchunks, 2, BLOCK), dtype=np.int64)
+    compliances = np.empty((nchunks, n))
     firsts = np.empty(nchunks, dtype=np.int64)  # the chunks' first rows (no division per rod below)
     for c in range(nchunks):
         firsts[c] = c * n // nchunks
     for c in prange(nchunks):
         top, max_overlap, max_rate2 = _chunk_forces(c * n // nchunks, (c + 1) * n // nchunks, pos, axis, half, vel,
                                                     omega, mass_, inertia, nbr, nbr_count, law, table, wall_law,
-                                                    buffer[c], staging[c], outputs[c], pair_slots[c])
+                                                    buffer[c], staging[c], outputs[c], pair_slots[c],
+                                                    compliances[c])
         tops[c] = top
         stats[c, 0] = max_overlap
         stats[c, 1] = max_rate2
