@@ -22,8 +22,10 @@ __all__ = ["CPUBackend", "PARALLEL_MIN_CELLS", "warm_up"]
 log = logging.getLogger(__name__)
 
 #: Below this many cells the serial twins of the kernels run (same results, no
-#: thread-pool overhead, which dominates a step of a few hundred cells).
-PARALLEL_MIN_CELLS = 2048
+#: thread-pool overhead, which dominates a step of a few hundred cells). Growing 2 -> 2048
+#: cells took 0.62 s with 2048 here and 0.53 s with 1024 (512: 0.53 s, 256: 0.52 s; 2
+#: threads, docs/performance.md, issue 8 fifth pass).
+PARALLEL_MIN_CELLS = 1024
 
 #: When at most this many rods have left their skin, only their list rows are
 #: rebuilt (:func:`neighbours.refresh_rows`); more trigger a full rebuild. In a
