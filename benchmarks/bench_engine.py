@@ -11,7 +11,9 @@
 
 Dense colonies for the step benchmark are packed patches of aligned, touching rods
 (:func:`sessile.analysis.synthetic.planted_domains`), relaxed for a few steps; the
-step loop then runs the full engine (growth, forces, list upkeep, divisions).
+step loop then runs the full engine (growth, forces, list upkeep, divisions). After it, one
+full list build, one force evaluation and one row refresh of the 32 rods that moved most
+(``refresh_32_ms``) are timed on the final state.
 
 The growth benchmark grows 2 -> N cells with the chosen preset and reports particle-steps/s
 both per step of tau (``particle_steps_per_s``) and per sub-step (``..._substeps``, the
@@ -34,6 +36,7 @@ growth run idle and under that load, for the default thread count and for one th
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import platform
 import subprocess
@@ -100,15 +103,32 @@ def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto", preset:
     for _ in range(reps):
         b.compute_forces(s)
     t_force = (time.perf_counter() - t1) / reps
+    t_refresh = _refresh_ms(b, s, reps)
     return {
         "cells": int(n0), "threads": _threads(backend), "steps": steps, "wall_s": round(wall, 4),
         "particle_steps_per_s": sim.particle_steps / wall,
         "rebuilds_per_step": (after["rebuilds"] - before["rebuilds"]) / steps,
         "mean_substeps": round(sim.mean_substeps, 3),
-        "list_build_ms": 1e3 * t_list, "force_eval_ms": 1e3 * t_force,
+        "list_build_ms": 1e3 * t_list, "force_eval_ms": 1e3 * t_force, "refresh_32_ms": t_refresh,
         "mean_neighbours": after["mean_neighbours"],
         "contacts_per_cell": round(contacts_per_cell(sim), 3),
     }
+
+
+def _refresh_ms(backend, state, reps: int):
+    """Milliseconds for one row refresh of the 32 rods that moved most since the last build
+    (sessile.engine.cpu.neighbours.refresh_rows), each on a fresh copy of the state (a
+    refresh changes the list); None on a backend without row refreshes."""
+    if not hasattr(backend, "_refresh"):
+        return None
+    flagged = np.sort(np.argsort(-state.nlist.moves[: state.n])[:32]).astype(np.int64)
+    best = float("inf")
+    for _ in range(reps):
+        trial = copy.deepcopy(state)
+        t0 = time.perf_counter()
+        backend._refresh(trial, trial.nlist.lam_floor, flagged)
+        best = min(best, time.perf_counter() - t0)
+    return 1e3 * best
 
 
 def bench_grow(n_cells: int, threads: int | None = None, preset: str = "default", backend: str = "cpu",

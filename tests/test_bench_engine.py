@@ -14,7 +14,7 @@ def test_bench_engine_smoke(capsys):
     grow = [r for r in rows if r["bench"] == "grow"]
     assert steps and grow
     assert steps[0]["cells"] > 100 and steps[0]["particle_steps_per_s"] > 0
-    assert steps[0]["list_build_ms"] > 0 and steps[0]["force_eval_ms"] > 0
+    assert steps[0]["list_build_ms"] > 0 and steps[0]["force_eval_ms"] > 0 and steps[0]["refresh_32_ms"] > 0
     assert grow[0]["cells"] >= grow[0]["target"]
     assert grow[0]["particle_substeps_per_s"] >= grow[0]["particle_steps_per_s"] > 0
     assert set(grow[0]["share"]) >= {"drift", "list", "forces", "division", "other"}
