@@ -316,7 +316,7 @@ def _refreshed_rows_brute_force(state, flagged, lam, cutoff):
             h = 0.5 * np.linalg.norm(seg)
             u = seg / (2 * h) if h > 0 else np.array([1.0, 0.0])
             d = segment_distance_endpoints_2d(r.pos[i], r.axis[i], r.half[i], mid, u, h)
-            assert abs(d - cutoff) > 1e-9, "a pair at the cutoff: the comparison would hang on rounding"
+            assert abs(d - cutoff) > 1e-9, "a pair at the cutoff: the comparison would depend on rounding"
             if d < cutoff:
                 rows[i].add(j)
                 rows[j].add(int(i))
