@@ -350,6 +350,40 @@ def test_rods_flying_apart_stop_the_run_and_no_committed_frame_is_garbage(tmp_pa
             check_state(c.x, c.v, c.omega[:, 0], c.length, config)  # raises on a garbage frame
 
 
+def _extent_numpy(pos, vel, omega, length):
+    """The blow-up check's (fastest tip speed, largest distance from the centroid) in numpy."""
+    n = len(pos)
+    spin = np.sqrt(np.sum(np.square(np.reshape(omega, (n, -1))), axis=1))
+    tip = np.sqrt(np.sum(np.square(vel), axis=1)) + spin * 0.5 * length
+    dist = np.sqrt(np.sum(np.square(pos - pos.mean(axis=0)), axis=1))
+    return float(np.max(tip)), float(np.max(dist))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.filterwarnings("ignore:invalid value")
+def test_state_extent_equals_numpy(dim):
+    from sessile.checks import state_extent
+
+    rng = np.random.default_rng(dim)
+    n = 500
+    pos = rng.normal(0.0, 30.0, (n, dim)) + 1e3
+    vel = rng.normal(0.0, 1.0, (n, dim))
+    omega = rng.normal(0.0, 2.0, n if dim == 2 else (n, 3))
+    length = rng.uniform(1.5, 5.0, n)
+    assert np.allclose(state_extent(pos, vel, omega, length), _extent_numpy(pos, vel, omega, length),
+                       rtol=1e-12, atol=0.0)
+    assert state_extent(pos[:0], vel[:0], omega[:0], length[:0]) == (0.0, 0.0)
+    # non-finite values come out as numpy's max gives them: NaN stays NaN, inf gives inf
+    for array, k, value in [(vel, 7, np.nan), (vel, 8, np.inf), (omega, 3, np.nan), (pos, 9, np.nan),
+                            (pos, 10, np.inf), (length, 11, np.inf)]:
+        bad = [a.copy() for a in (pos, vel, omega, length)]
+        which = [a is array for a in (pos, vel, omega, length)].index(True)
+        bad[which][k] = value
+        got, want = state_extent(*bad), _extent_numpy(*bad)
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+        np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
+
+
 @pytest.mark.parametrize("toml, fragment", [
     ("[growth]\nsplit_mean = 0.5\nsplit_min = 0.4\nsplit_max = 0.6\n", "shorter than one diameter"),
     ("[seed]\nlength = 20.0\n", "below seed.length"),

@@ -70,3 +70,11 @@ def test_the_list_does_not_depend_on_the_slot_order():
         prow, _ = _build(neighbours._build_parallel, x[perm], u[perm], h[perm], skin)
         mapped = {(min(perm[i], perm[int(j)]), max(perm[i], perm[int(j)])) for i, r in enumerate(prow) for j in r}
         assert mapped == _pairs(rows), f"case {case}"
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_centroid_equals_numpy_mean(dim):
+    from sessile.engine.cpu.neighbours import centroid
+
+    pos = np.random.default_rng(dim).normal(50.0, 20.0, (300, dim))
+    np.testing.assert_allclose(centroid(250, pos), pos[:250].mean(axis=0), rtol=1e-13)

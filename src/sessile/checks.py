@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from .errors import BlowUpError, InputError
 
@@ -361,16 +362,54 @@ def check_start_spread(colony, config, where: str) -> None:
 def state_extent(pos, vel, omega, length) -> tuple[float, float]:
     """(fastest tip speed |v| + |omega| l / 2 [d/sqrt(d/g)], largest distance of a centre from
     the centroid [d]) of centres ``pos`` and velocities ``vel`` (N, 2) or (N, 3), angular
-    velocities ``omega`` (N,) in 2D or (N, 3) in 3D, lengths (N,) [d]."""
+    velocities ``omega`` (N,) in 2D or (N, 3) in 3D, lengths (N,) [d]. Either is NaN when a
+    value it reads is NaN (inf when one is infinite), as numpy's max would give."""
     if len(pos) == 0:
         return 0.0, 0.0
     n = len(pos)
-    with np.errstate(all="ignore"):
-        # norms over the last axis: (N, 2) or (N, 3) vectors, omega (N,), (N, 1) or (N, 3)
-        spin = np.sqrt(np.sum(np.square(np.reshape(omega, (n, -1))), axis=1))
-        tip = np.sqrt(np.sum(np.square(vel), axis=1)) + spin * 0.5 * length
-        dist = np.sqrt(np.sum(np.square(pos - pos.mean(axis=0)), axis=1))
-        return float(np.max(tip)), float(np.max(dist))
+    pos = np.asarray(pos, dtype=np.float64)
+    spin = np.reshape(np.asarray(omega, dtype=np.float64), (n, -1))
+    return _extent(pos, np.asarray(vel, dtype=np.float64), spin, np.asarray(length, dtype=np.float64))
+
+
+@njit(cache=True)
+def _extent(pos, vel, spin, length):
+    """:func:`state_extent` in two passes over the rods. Hand-written because numpy's
+    reductions over the short last axis of (N, 2) arrays are slow: 3.2 ms at 2.5x10^4 cells
+    (against ~0.1 ms here), every CHECK_EVERY steps, about 6 % of the step time of a dense
+    colony (docs/performance.md, "sixth pass")."""
+    n, dim = pos.shape
+    centre = np.zeros(dim)
+    for i in range(n):
+        for k in range(dim):
+            centre[k] += pos[i, k]
+    for k in range(dim):
+        centre[k] /= n
+    tip_max = 0.0
+    dist_max = 0.0
+    tip_nan = False
+    dist_nan = False
+    for i in range(n):
+        v2 = 0.0
+        d2 = 0.0
+        for k in range(dim):
+            v2 += vel[i, k] * vel[i, k]
+            d = pos[i, k] - centre[k]
+            d2 += d * d
+        w2 = 0.0
+        for k in range(spin.shape[1]):
+            w2 += spin[i, k] * spin[i, k]
+        tip = math.sqrt(v2) + math.sqrt(w2) * 0.5 * length[i]
+        dist = math.sqrt(d2)
+        if tip != tip:
+            tip_nan = True
+        elif tip > tip_max:
+            tip_max = tip
+        if dist != dist:
+            dist_nan = True
+        elif dist > dist_max:
+            dist_max = dist
+    return (math.nan if tip_nan else tip_max), (math.nan if dist_nan else dist_max)
 
 
 def check_state(pos, vel, omega, length, config, *, reference=(0.0, 0.0), where: str = "") -> None:

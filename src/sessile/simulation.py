@@ -25,6 +25,7 @@ from . import checks
 from .colony import Colony
 from .config import Config
 from .engine.backend import get_backend
+from .engine.warmup import compile_with_notice
 from .errors import BlowUpError, InputError
 from .physics.geometry import segment_distance_2d
 from .physics.walls import wall_overlaps, wall_table
@@ -236,7 +237,11 @@ class Simulation:
             self._rate2 = self.backend.compute_forces(self.state)[1]
         # the blow-up bounds never go below the starting colony's own speed and size
         k = self._kinematics()
-        self._reference = checks.state_extent(k["x"], k["v"], k["omega"], k["length"])
+        # the first call compiles the check's kernel (~1.5 s, once after an install)
+        extent = []
+        compile_with_notice(lambda: extent.append(checks.state_extent(k["x"], k["v"], k["omega"], k["length"])),
+                            "blow-up checks", 1.0)
+        self._reference = extent[0]
         self._substeps()  # a starting state that already needs too many sub-steps fails here
 
     # ------------------------------------------------------------------ set-up

@@ -279,7 +279,7 @@ class CPUBackend:
             if largest <= nl.nbr.shape[1]:
                 break
             nl.grow_rows(int(largest * 1.25) + 1)
-        centre = r.pos[:n].mean(axis=0)
+        centre = neighbours.centroid(n, r.pos)
         nl.centre = (float(centre[0]), float(centre[1]))
         nl.lam_floor = 1.0
         # cell list of the reference midpoints (the centres now), for row refreshes

@@ -22,6 +22,7 @@ from ...physics import bodies, rigid
 from ...physics.contact3d import WALL_CYLINDER_INSIDE, WALL_PLANE
 from ..backend import StepReport
 from ..cpu import division as division2d
+from ..cpu.neighbours import centroid
 from ..cpu.threads import ThreadGovernor
 from ..state3d import EngineState3
 from ..warmup import compile_with_notice
@@ -272,7 +273,7 @@ class CPU3DBackend:
                 break
             nl.grow_rows(int(largest * 1.25) + 1)
         nl.moves[:n] = 0.0
-        centre = r.pos[:n].mean(axis=0)
+        centre = centroid(n, r.pos)
         nl.centre = (float(centre[0]), float(centre[1]), float(centre[2]))
         nl.rebuilds += 1
 
