@@ -1,10 +1,10 @@
-"""The Verlet-list build (half stencil over bin-ordered copies) against brute force.
+"""The Verlet-list build (windows over bin-ordered copies) against brute force.
 
-The build meets each pair from one of its two bins only, and evaluates the distance
-with the lower slot first; these tests cover what that could get wrong: pairs in the
-same bin, in every forward and backward neighbour bin, at the grid's edges, parallel
-axes (the midpoint rule), spheres (h = 0), and one long rod among short ones (the bin
-width follows the longest rod).
+The build meets each pair from the first of its two rods in bin order only, within that
+rod's window, and evaluates the distance with the lower slot first; these tests cover what
+that could get wrong: pairs in the same bin, in bins before and after in every direction,
+at the grid's edges, parallel axes (the midpoint rule), spheres (h = 0), and one long rod
+among short ones (every window reaches by the longest rod, over bins narrower than it).
 """
 import numpy as np
 import pytest

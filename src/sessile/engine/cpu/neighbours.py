@@ -96,9 +96,10 @@ def build_neighbours(n, rods, diameter, skin, lists):
                            lists.ref_ends)
 
 
-#: The forward half of the 5 x 5 bin stencil (offsets after (0, 0) in row-major order):
-#: a pair in different bins is met from exactly one of its two bins.
-_FORWARD = np.array([(0, 1), (0, 2)] + [(dx, dy) for dx in (1, 2) for dy in range(-2, 3)], dtype=np.int64)
+#: Bin width of the list build over (2 mean(h) + d + skin): measured on a grown default colony
+#: of 2.5x10^4 cells (h up to 3.9 d, mean 1.5 d), the search took 11.8-12.3 ms at 0.5-0.6 and
+#: 13.0 ms at 0.8 (one thread); with bins set by the longest rod it took 14.0 ms.
+BIN_FACTOR = 0.6
 
 
 @njit(parallel=True, cache=True)
@@ -106,14 +107,17 @@ def _build_parallel(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_ends
     """Fill the Verlet list from a cell list; record the reference axis segments.
 
     A pair enters the list when the closest-approach distance of the two axis
-    segments is below d + skin. Bins have side (2 max(h) + d + skin)/2, so every
-    such pair lies within two bins of each other. Each pair is tested once: from
-    the lower bin-order position within a bin, and from the earlier bin of the
-    forward half stencil :data:`_FORWARD` across bins (half the candidates of a full
-    stencil). The candidates are read from copies of the centres, axes and half-lengths
-    gathered in bin order, so the inner loop streams through memory. The test itself
+    segments is below d + skin. Each pair is tested once, from the rod that comes first
+    in bin order (bins column by column, slots in a bin in order): rod i searches the
+    rods after it in its own bin column and all rods of the later columns, within its
+    window |x_j - x_i|, |y_j - y_i| < R_i = h_i + max(h) + d + skin, which holds every
+    partner j (their centres are less than h_i + h_j + d + skin apart). A window's part of
+    a bin column is one contiguous run of the bin-ordered copies of the centres, axes and
+    half-lengths, so the inner loop streams through memory; the bins are narrower than the
+    longest rod (:data:`BIN_FACTOR`), so a short rod's window holds fewer candidates than a
+    stencil of whole bins sized by the longest rod would (2.4x fewer here). The test itself
     is always evaluated with the lower slot as "i", exactly as the pairwise definition
-    reads, so the list does not depend on the binning. Each rod's row first gets the
+    reads, so the list depends on neither the binning nor the slot order. Each rod's row first gets the
     partners it found (in parallel over rods), then a serial pass appends the mirror
     entries, and every row is sorted. Rows that would exceed the capacity of ``nbr``
     are truncated, but ``nbr_count`` holds the true count; the function returns the
@@ -121,11 +125,13 @@ def _build_parallel(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_ends
     ``nbr.shape[1]``.
     """
     hmax = 0.0
+    hsum = 0.0
     for i in range(n):
         hmax = max(hmax, half[i])
+        hsum += half[i]
     cutoff = diameter + skin
     cutoff2 = cutoff * cutoff
-    width = 0.5 * (2.0 * hmax + cutoff)  # half-width bins, 5 x 5 stencil: ~30 % fewer candidates than 3 x 3
+    width = BIN_FACTOR * (2.0 * hsum / n + cutoff)
     cell, start, order, nx, ny, xmin, ymin = _grid(n, pos, width)
     capacity = nbr.shape[1]
     # bin-ordered copies: x, y, ux, uy, h of the rod at bin position q
@@ -140,27 +146,21 @@ def _build_parallel(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_ends
     found = np.empty(n, dtype=np.int64)
     for p in prange(n):
         i = order[p]
-        g0 = cell[i]
-        ci = g0 // ny
-        cj = g0 % ny
+        ci = cell[i] // ny
         xi = packed[p, 0]
         yi = packed[p, 1]
         uxi = packed[p, 2]
         uyi = packed[p, 3]
         hi = packed[p, 4]
+        # the window's bins (a margin of 1e-7 d covers the rounding of the binning)
+        reach_max = hi + hmax + cutoff + 1e-7
+        last_column = min(int((xi + reach_max - xmin) / width), nx - 1)
+        low_row = max(int(math.floor((yi - reach_max - ymin) / width)), 0)
+        high_row = min(int((yi + reach_max - ymin) / width), ny - 1)
         count = 0
-        for k in range(-1, _FORWARD.shape[0]):
-            if k < 0:  # own bin: the positions after p
-                first = p + 1
-                last = start[g0 + 1]
-            else:
-                gx = ci + _FORWARD[k, 0]
-                gy = cj + _FORWARD[k, 1]
-                if gx >= nx or gy < 0 or gy >= ny:
-                    continue
-                g = gx * ny + gy
-                first = start[g]
-                last = start[g + 1]
+        for gx in range(ci, last_column + 1):
+            first = p + 1 if gx == ci else start[gx * ny + low_row]
+            last = start[gx * ny + high_row + 1]
             for q in range(first, last):
                 rx = xi - packed[q, 0]
                 ry = yi - packed[q, 1]
