@@ -202,10 +202,14 @@ def test_corrupt_axes_and_coordinates_in_a_file_give_one_line(tmp_path):
     _one_line_exit_2(["render", str(path), "--frame", "0", "--out", str(tmp_path / "d.png")], "Colony.x")
 
 
-def test_resume_is_exact_with_parallel_kernels_and_row_refreshes(tmp_path):
-    # above 2048 cells the parallel kernels run and rows are refreshed between rebuilds
+def test_resume_is_exact_with_parallel_kernels_and_row_refreshes(tmp_path, monkeypatch):
+    # above 2048 cells the parallel kernels run, and rows are refreshed between rebuilds
+    # (from 2048 cells here; the engine's own threshold is larger)
     from sessile import Colony
     from sessile.analysis.synthetic import planted_domains
+    from sessile.engine.cpu import backend
+
+    monkeypatch.setattr(backend, "REFRESH_MIN_CELLS", 2048)
 
     c, _ = planted_domains(n_side=11, seed=2)
     assert c.n > 2048

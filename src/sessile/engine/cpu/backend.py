@@ -31,8 +31,12 @@ PARALLEL_MIN_CELLS = 1024
 #: rebuilt (:func:`neighbours.refresh_rows`); more trigger a full rebuild. In a
 #: growing colony a rebuild is nearly always triggered by one or two fast rods.
 MAX_REFRESH = 64
-#: ... and only in colonies of at least this many cells.
-REFRESH_MIN_CELLS = 2048
+#: ... and only in colonies of at least this many cells. Below it a refresh (~60-200 us,
+#: ~7 us per rod, most of it the scans over all rods and the aged references) buys about
+#: one step, while a full build lasts ~16 steps: list upkeep growing a default colony to
+#: 3x10^4 cells took 1.24-1.37 s with 2048 here, 1.13 s with 4096, 0.98-1.01 s with 8192
+#: and 1.17 s with 16384 (docs/performance.md, "sixth pass").
+REFRESH_MIN_CELLS = 8192
 
 #: The "compiling kernels" line is logged when loading the kernels takes longer than this [s].
 COMPILE_NOTICE_AFTER = 1.0
