@@ -17,6 +17,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .engine.cpu.neighbours import centroid
 from .errors import BlowUpError, InputError
 
 __all__ = ["load_config_checked", "MAX_COORDINATE", "check_magnitudes", "MAX_SPREAD", "check_spread", "check_start_spread",
@@ -379,12 +380,7 @@ def _extent(pos, vel, spin, length):
     (against ~0.1 ms here), every CHECK_EVERY steps, about 6 % of the step time of a dense
     colony (docs/performance.md, "sixth pass")."""
     n, dim = pos.shape
-    centre = np.zeros(dim)
-    for i in range(n):
-        for k in range(dim):
-            centre[k] += pos[i, k]
-    for k in range(dim):
-        centre[k] /= n
+    centre = centroid(n, pos)
     tip_max = 0.0
     dist_max = 0.0
     tip_nan = False

@@ -360,12 +360,18 @@ def _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak):
     """Evaluate the ``m`` staged pairs and add them into ``buf`` in staging order (the order
     of the list); returns the running (max_overlap, max_peak), the latter the largest
     delta (c_i + c_j)^2 of the pairs in contact, c = ``compliance`` (see
-    :func:`_chunk_forces`), from which the chunk takes its frequency bound."""
+    :func:`_chunk_forces`), from which the chunk takes its frequency bound.
+
+    Pairs out of contact are added too, without a branch: their forces and torques are
+    +0.0 exactly, x + 0.0 and x - 0.0 are x (and a sum that starts at +0.0 never becomes
+    -0.0), and their overlap (<= 0) and peak (<= 0) never raise the maxima, which start at
+    0. So the sums are those of adding the contacts alone, bit for bit; in a grown colony
+    most staged pairs touch (2.5 contacts of 3.2 staged pairs per cell), and the branch
+    mispredicted (force kernel on a grown 2.5x10^4-cell colony, one thread, 4 alternations:
+    252-274 -> 229-240 ns per cell; the packed bench's state 180-184 -> 175-187)."""
     _pair_block(m, staged, out, law)
     for k in range(m):
         overlap = out[4, k]
-        if overlap <= 0.0:
-            continue
         i = pairs[0, k]
         j = pairs[1, k]
         fx = out[0, k]
