@@ -310,17 +310,22 @@ def _check_walls_clear_3d(x, u, length, config, where: str) -> None:
                          "place the cells inside it")
 
 
-def frame_bounds(n: int, config, reference: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:
+def frame_bounds(n: int, config, reference: tuple[float, float] = (0.0, 0.0),
+                 contact: float | None = None) -> tuple[float, float]:
     """(largest allowed tip speed, largest allowed centre distance from the centroid) for N
     cells; ``reference`` (speed, radius) of the starting colony raises them for an imported
     colony that starts larger or faster. In a channel of width w the colony grows along x:
     the scale is then at least N l_max d / w (the length N rods fill, twice the largest
-    distance from the centroid at full packing)."""
+    distance from the centroid at full packing). ``contact``: :func:`contact_speed` of
+    ``config`` when the caller has it (a run checks every few steps with the same config;
+    computing it took ~50 us, a tenth of a small colony's step)."""
     scale = colony_scale(n, config.growth.split_max, config.physics.diameter)
     walls = getattr(config, "walls", None)
     if walls is not None and walls.kind == "channel":
         scale = max(scale, max(int(n), 1) * config.growth.split_max * config.physics.diameter / walls.width)
-    speed = SPEED_FACTOR * max(config.growth.rate * scale, reference[0]) + contact_speed(config)
+    if contact is None:
+        contact = contact_speed(config)
+    speed = SPEED_FACTOR * max(config.growth.rate * scale, reference[0]) + contact
     spread = SPREAD_FACTOR * max(scale, reference[1])
     return speed, spread
 
@@ -408,11 +413,13 @@ def _extent(pos, vel, spin, length):
     return (math.nan if tip_nan else tip_max), (math.nan if dist_nan else dist_max)
 
 
-def check_state(pos, vel, omega, length, config, *, reference=(0.0, 0.0), where: str = "") -> None:
-    """Raise :class:`BlowUpError` when the state is not finite or exceeds :func:`frame_bounds`."""
+def check_state(pos, vel, omega, length, config, *, reference=(0.0, 0.0), where: str = "",
+                contact: float | None = None) -> None:
+    """Raise :class:`BlowUpError` when the state is not finite or exceeds :func:`frame_bounds`
+    (``contact`` as there)."""
     n = len(pos)
     speed, spread = state_extent(pos, vel, omega, length)
-    max_speed, max_spread = frame_bounds(n, config, reference)
+    max_speed, max_spread = frame_bounds(n, config, reference, contact)
     what = None
     if not (math.isfinite(speed) and math.isfinite(spread)):
         what = "non-finite positions or velocities"

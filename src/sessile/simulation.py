@@ -242,6 +242,7 @@ class Simulation:
         compile_with_notice(lambda: extent.append(checks.state_extent(k["x"], k["v"], k["omega"], k["length"])),
                             "blow-up checks", 1.0)
         self._reference = extent[0]
+        self._contact_speed = checks.contact_speed(config)  # the same for every check of this run
         self._substeps()  # a starting state that already needs too many sub-steps fails here
 
     # ------------------------------------------------------------------ set-up
@@ -559,7 +560,8 @@ class Simulation:
         can push them (bounds of :func:`sessile.checks.frame_bounds`)."""
         k = self._kinematics()
         try:
-            checks.check_state(k["x"], k["v"], k["omega"], k["length"], self.config, reference=self._reference)
+            checks.check_state(k["x"], k["v"], k["omega"], k["length"], self.config, reference=self._reference,
+                               contact=self._contact_speed)
         except BlowUpError as exc:
             self._blow_up(None, str(exc).split(": ", 1)[1])
 
