@@ -368,8 +368,8 @@ def check_start_spread(colony, config, where: str) -> None:
 def state_extent(pos, vel, omega, length) -> tuple[float, float]:
     """(fastest tip speed |v| + |omega| l / 2 [d/sqrt(d/g)], largest distance of a centre from
     the centroid [d]) of centres ``pos`` and velocities ``vel`` (N, 2) or (N, 3), angular
-    velocities ``omega`` (N,) in 2D or (N, 3) in 3D, lengths (N,) [d]. Either is NaN when a
-    value it reads is NaN (inf when one is infinite), as numpy's max would give."""
+    velocities ``omega`` (N,) in 2D or (N, 3) in 3D, lengths (N,) [d]. Non-finite inputs give
+    NaN or inf exactly where numpy's norms and max would."""
     if len(pos) == 0:
         return 0.0, 0.0
     n = len(pos)
@@ -382,7 +382,7 @@ def state_extent(pos, vel, omega, length) -> tuple[float, float]:
 def _extent(pos, vel, spin, length):
     """:func:`state_extent` in two passes over the rods. Hand-written because numpy's
     reductions over the short last axis of (N, 2) arrays are slow: 3.2 ms at 2.5x10^4 cells
-    (against ~0.1 ms here), every CHECK_EVERY steps, about 6 % of the step time of a dense
+    (0.4 ms here), every CHECK_EVERY steps, about 6 % of the step time of a dense
     colony (docs/performance.md, "sixth pass")."""
     n, dim = pos.shape
     centre = centroid(n, pos)
