@@ -419,10 +419,14 @@ def _stage(m, i, j, rod_i, pos, axis, half, vel, omega, mass_, staged, pairs):
     pairs[1, m] = j
 
 
-@njit(inline="always", cache=True)
+@njit(cache=True)
 def _wall_rows(first, last, pos, axis, half, vel, omega, mass_, inertia, table, wall_law, stiffness, radius, buf,
                max_overlap, max_rate2):
-    """Add the wall contacts of rods first..last-1 into ``buf``; returns the running maxima."""
+    """Add the wall contacts of rods first..last-1 into ``buf``; returns the running maxima.
+
+    A call, not inlined: it runs once per block, and inlining the wall law at its two call
+    sites made numba's inlining pass over :func:`_chunk_forces` take 5-6 s of the first
+    run's compilation (0.3 s without; docs/performance.md, "seventh pass")."""
     for i in range(first, last):
         for w in range(table.shape[0]):
             fx, fy, ti, overlap, stiff = rod_wall_force_2d(pos[i, 0], pos[i, 1], axis[i, 0], axis[i, 1], half[i],
@@ -476,7 +480,9 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_
     max_overlap = 0.0
     max_peak = 0.0  # the pairs' largest delta (c_i + c_j)^2
     max_rate2 = 0.0  # the walls' bound
-    m = 0
+    # np.int64, not the literal 0: typed Literal[int](0) on type inference's first pass, it made
+    # numba compile _pair_block a second time, for that literal (~1.5 s of a first run)
+    m = np.int64(0)
     walls_from = lo  # the first rod whose wall contacts are still to add
     for i in range(lo, hi):
         xi = pos[i, 0]
@@ -499,7 +505,7 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_
             m += 1
             if m == BLOCK:
                 max_overlap, max_peak = _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak)
-                m = 0
+                m = np.int64(0)
                 if has_walls:  # rows before i are complete now
                     max_overlap, max_rate2 = _wall_rows(walls_from, i, pos, axis, half, vel, omega, mass_, inertia,
                                                         table, wall_law, stiffness, radius, buf, max_overlap,
