@@ -51,6 +51,66 @@ def drift(n, nchunks, dt, growth, rods, body, ref_ends, moves, centre):
                            rods.length, rods.half, ref_ends, body, centre, moves)
 
 
+@njit(cache=True)
+def _chunk_drift(lo, hi, dt, growth, pos, quat, axis, vel, omega, force, torque, mass_, i_axis, i_perp, length, half,
+                 ref_ends, body, centre):
+    """The kick, drift, rotation and growth of rods lo..hi-1 (one chunk of
+    :func:`_drift_parallel`); returns the chunk's ``(r2_now, r2_ref, flag)``: the sums of
+    the squared distances of the centres from ``centre`` now and of the reference
+    midpoints, and 1.0 when a position or quaternion is not finite (else 0.0).
+
+    A function of its own for the reason given at :func:`_chunk_forces`.
+    """
+    diameter, density = body
+    cx, cy, cz = centre
+    h = 0.5 * dt
+    r2_now = 0.0
+    r2_ref = 0.0
+    flag = 0.0
+    for i in range(lo, hi):
+        m = mass_[i]
+        vx = vel[i, 0] + h * force[i, 0] / m
+        vy = vel[i, 1] + h * force[i, 1] / m
+        vz = vel[i, 2] + h * force[i, 2] / m
+        wx, wy, wz = kick(axis[i, 0], axis[i, 1], axis[i, 2], omega[i, 0], omega[i, 1], omega[i, 2],
+                          torque[i, 0], torque[i, 1], torque[i, 2], i_axis[i], i_perp[i], h)
+        vel[i, 0] = vx
+        vel[i, 1] = vy
+        vel[i, 2] = vz
+        x = pos[i, 0] + dt * vx
+        y = pos[i, 1] + dt * vy
+        z = pos[i, 2] + dt * vz
+        pos[i, 0] = x
+        pos[i, 1] = y
+        pos[i, 2] = z
+        q0, q1, q2, q3, ux, uy, uz, wx, wy, wz = free_rotation(quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3],
+                                                               wx, wy, wz, i_axis[i], i_perp[i], dt)
+        quat[i, 0] = q0
+        quat[i, 1] = q1
+        quat[i, 2] = q2
+        quat[i, 3] = q3
+        axis[i, 0] = ux
+        axis[i, 1] = uy
+        axis[i, 2] = uz
+        omega[i, 0] = wx
+        omega[i, 1] = wy
+        omega[i, 2] = wz
+        ll = length[i] * growth
+        length[i] = ll
+        half[i] = 0.5 * (ll - diameter)
+        mass_[i] = mass(ll, diameter, density)
+        i_axis[i] = inertia_axis(ll, diameter, density)
+        i_perp[i] = inertia_perp(ll, diameter, density)
+        r2_now += (x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2
+        r2_ref += ((0.5 * (ref_ends[i, 0] + ref_ends[i, 3]) - cx) ** 2
+                   + (0.5 * (ref_ends[i, 1] + ref_ends[i, 4]) - cy) ** 2
+                   + (0.5 * (ref_ends[i, 2] + ref_ends[i, 5]) - cz) ** 2)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(q0)
+                and math.isfinite(q1) and math.isfinite(q2) and math.isfinite(q3)):
+            flag = 1.0
+    return r2_now, r2_ref, flag
+
+
 @njit(parallel=True, cache=True)
 def _drift_parallel(n, nchunks, dt, growth, pos, quat, axis, vel, omega, force, torque, mass_, i_axis, i_perp,
                     length, half, ref_ends, body, centre, moves):
@@ -72,55 +132,12 @@ def _drift_parallel(n, nchunks, dt, growth, pos, quat, axis, vel, omega, force, 
     affinely, triggers far fewer rebuilds. Returns ``(max_move, lam, finite)``, finite
     False when a position or quaternion is not finite.
     """
-    diameter, density = body
     cx, cy, cz = centre
-    h = 0.5 * dt
     sums = np.zeros((nchunks, 3))
     for c in prange(nchunks):
-        r2_now = 0.0
-        r2_ref = 0.0
-        flag = 0.0
-        for i in range(c * n // nchunks, (c + 1) * n // nchunks):
-            m = mass_[i]
-            vx = vel[i, 0] + h * force[i, 0] / m
-            vy = vel[i, 1] + h * force[i, 1] / m
-            vz = vel[i, 2] + h * force[i, 2] / m
-            wx, wy, wz = kick(axis[i, 0], axis[i, 1], axis[i, 2], omega[i, 0], omega[i, 1], omega[i, 2],
-                              torque[i, 0], torque[i, 1], torque[i, 2], i_axis[i], i_perp[i], h)
-            vel[i, 0] = vx
-            vel[i, 1] = vy
-            vel[i, 2] = vz
-            x = pos[i, 0] + dt * vx
-            y = pos[i, 1] + dt * vy
-            z = pos[i, 2] + dt * vz
-            pos[i, 0] = x
-            pos[i, 1] = y
-            pos[i, 2] = z
-            q0, q1, q2, q3, ux, uy, uz, wx, wy, wz = free_rotation(quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3],
-                                                                   wx, wy, wz, i_axis[i], i_perp[i], dt)
-            quat[i, 0] = q0
-            quat[i, 1] = q1
-            quat[i, 2] = q2
-            quat[i, 3] = q3
-            axis[i, 0] = ux
-            axis[i, 1] = uy
-            axis[i, 2] = uz
-            omega[i, 0] = wx
-            omega[i, 1] = wy
-            omega[i, 2] = wz
-            ll = length[i] * growth
-            length[i] = ll
-            half[i] = 0.5 * (ll - diameter)
-            mass_[i] = mass(ll, diameter, density)
-            i_axis[i] = inertia_axis(ll, diameter, density)
-            i_perp[i] = inertia_perp(ll, diameter, density)
-            r2_now += (x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2
-            r2_ref += ((0.5 * (ref_ends[i, 0] + ref_ends[i, 3]) - cx) ** 2
-                       + (0.5 * (ref_ends[i, 1] + ref_ends[i, 4]) - cy) ** 2
-                       + (0.5 * (ref_ends[i, 2] + ref_ends[i, 5]) - cz) ** 2)
-            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(q0)
-                    and math.isfinite(q1) and math.isfinite(q2) and math.isfinite(q3)):
-                flag = 1.0
+        r2_now, r2_ref, flag = _chunk_drift(c * n // nchunks, (c + 1) * n // nchunks, dt, growth, pos, quat, axis,
+                                            vel, omega, force, torque, mass_, i_axis, i_perp, length, half,
+                                            ref_ends, body, centre)
         sums[c, 0] = r2_now
         sums[c, 1] = r2_ref
         sums[c, 2] = flag
@@ -172,6 +189,95 @@ def forces(n, nchunks, rods, lists, law, walls, field, buffer, dt):
                             gravity, drag, buffer, rods.force, rods.torque, dt)
 
 
+@njit(cache=True)
+def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, i_perp, nbr, nbr_count, law, table, wall_law, buf):
+    """The contacts of rows lo..hi-1 (one chunk of :func:`_forces_parallel`) into ``buf``
+    (cap, 6): rod-rod pairs j > i from the list, then each rod's wall contacts. Rows are
+    ascending, so only rows lo..top-1 are written (and zeroed). Returns ``(top,
+    max_overlap, max_rate2)``.
+
+    A function of its own rather than the body of the prange loop: the serial and the
+    parallel kernel share one compilation of it, and numba's parfor lowering of the large
+    body was the slowest step of the first run's compilation (docs/performance.md,
+    "seventh pass"); the operations, hence the results, are the same.
+    """
+    diameter = law[0]
+    stiffness = law[1]
+    radius = 0.5 * diameter
+    nwalls = table.shape[0]
+    top = hi
+    for i in range(lo, hi):
+        if nbr_count[i] > 0:
+            top = max(top, nbr[i, nbr_count[i] - 1] + 1)
+    for k in range(lo, top):
+        for e in range(6):
+            buf[k, e] = 0.0
+    max_overlap = 0.0
+    max_rate2 = 0.0
+    for i in range(lo, hi):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        zi = pos[i, 2]
+        arm_i = half[i] + radius
+        inv_i = 1.0 / mass_[i] + arm_i * arm_i / i_perp[i]
+        for q in range(nbr_count[i]):
+            j = nbr[i, q]
+            if j <= i:
+                continue
+            rx = xi - pos[j, 0]
+            ry = yi - pos[j, 1]
+            rz = zi - pos[j, 2]
+            reach = half[i] + half[j] + diameter
+            if rx * rx + ry * ry + rz * rz >= reach * reach:  # bounding spheres apart
+                continue
+            fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, overlap = pair_force_3d(i, j, pos, axis, half, vel,
+                                                                               omega, mass_, law)
+            if overlap <= 0.0:
+                continue
+            buf[i, 0] += fx
+            buf[i, 1] += fy
+            buf[i, 2] += fz
+            buf[i, 3] += tix
+            buf[i, 4] += tiy
+            buf[i, 5] += tiz
+            buf[j, 0] -= fx
+            buf[j, 1] -= fy
+            buf[j, 2] -= fz
+            buf[j, 3] += tjx
+            buf[j, 4] += tjy
+            buf[j, 5] += tjz
+            if overlap > max_overlap:
+                max_overlap = overlap
+            arm_j = half[j] + radius
+            rate2 = 1.5 * stiffness * math.sqrt(overlap) * (inv_i + 1.0 / mass_[j] + arm_j * arm_j / i_perp[j])
+            if rate2 > max_rate2:
+                max_rate2 = rate2
+        # walls: both end spheres (one for a sphere), rows of this chunk only
+        hh = half[i]
+        ends = 2 if hh > 0.0 else 1
+        for w in range(nwalls):
+            for e in range(ends):
+                sign = -1.0 if e == 0 else 1.0
+                fx, fy, fz, tx, ty, tz, overlap = sphere_wall_force(
+                    xi + sign * hh * axis[i, 0], yi + sign * hh * axis[i, 1], zi + sign * hh * axis[i, 2],
+                    xi, yi, zi, vel[i, 0], vel[i, 1], vel[i, 2], omega[i, 0], omega[i, 1], omega[i, 2],
+                    mass_[i], table[w], wall_law)
+                if overlap <= 0.0:
+                    continue
+                buf[i, 0] += fx
+                buf[i, 1] += fy
+                buf[i, 2] += fz
+                buf[i, 3] += tx
+                buf[i, 4] += ty
+                buf[i, 5] += tz
+                if overlap > max_overlap:
+                    max_overlap = overlap
+                rate2 = 1.5 * stiffness * math.sqrt(overlap) * inv_i
+                if rate2 > max_rate2:
+                    max_rate2 = rate2
+    return top, max_overlap, max_rate2
+
+
 @njit(parallel=True, cache=True)
 def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, i_axis, i_perp, nbr, nbr_count, law, table,
                      wall_law, gravity, drag, buffer, force, torque, dt):
@@ -190,87 +296,13 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, i_axis, i_p
     sum(1/m + (h + d/2)^2 / I_perp) over the bodies in contact (a wall, of infinite mass,
     adds no term of its own; a curved wall is no stiffer than a plane at the same overlap).
     """
-    diameter = law[0]
-    stiffness = law[1]
-    radius = 0.5 * diameter
-    nwalls = table.shape[0]
     stats = np.zeros((nchunks, 2))
     tops = np.empty(nchunks, dtype=np.int64)
     for c in prange(nchunks):
-        lo = c * n // nchunks
-        hi = (c + 1) * n // nchunks
-        top = hi
-        for i in range(lo, hi):
-            if nbr_count[i] > 0:
-                top = max(top, nbr[i, nbr_count[i] - 1] + 1)
+        top, max_overlap, max_rate2 = _chunk_forces(c * n // nchunks, (c + 1) * n // nchunks, pos, axis, half, vel,
+                                                    omega, mass_, i_perp, nbr, nbr_count, law, table, wall_law,
+                                                    buffer[c])
         tops[c] = top
-        buf = buffer[c]
-        for k in range(lo, top):
-            for e in range(6):
-                buf[k, e] = 0.0
-        max_overlap = 0.0
-        max_rate2 = 0.0
-        for i in range(lo, hi):
-            xi = pos[i, 0]
-            yi = pos[i, 1]
-            zi = pos[i, 2]
-            arm_i = half[i] + radius
-            inv_i = 1.0 / mass_[i] + arm_i * arm_i / i_perp[i]
-            for q in range(nbr_count[i]):
-                j = nbr[i, q]
-                if j <= i:
-                    continue
-                rx = xi - pos[j, 0]
-                ry = yi - pos[j, 1]
-                rz = zi - pos[j, 2]
-                reach = half[i] + half[j] + diameter
-                if rx * rx + ry * ry + rz * rz >= reach * reach:  # bounding spheres apart
-                    continue
-                fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, overlap = pair_force_3d(i, j, pos, axis, half, vel,
-                                                                                   omega, mass_, law)
-                if overlap <= 0.0:
-                    continue
-                buf[i, 0] += fx
-                buf[i, 1] += fy
-                buf[i, 2] += fz
-                buf[i, 3] += tix
-                buf[i, 4] += tiy
-                buf[i, 5] += tiz
-                buf[j, 0] -= fx
-                buf[j, 1] -= fy
-                buf[j, 2] -= fz
-                buf[j, 3] += tjx
-                buf[j, 4] += tjy
-                buf[j, 5] += tjz
-                if overlap > max_overlap:
-                    max_overlap = overlap
-                arm_j = half[j] + radius
-                rate2 = 1.5 * stiffness * math.sqrt(overlap) * (inv_i + 1.0 / mass_[j] + arm_j * arm_j / i_perp[j])
-                if rate2 > max_rate2:
-                    max_rate2 = rate2
-            # walls: both end spheres (one for a sphere), rows of this chunk only
-            hh = half[i]
-            ends = 2 if hh > 0.0 else 1
-            for w in range(nwalls):
-                for e in range(ends):
-                    sign = -1.0 if e == 0 else 1.0
-                    fx, fy, fz, tx, ty, tz, overlap = sphere_wall_force(
-                        xi + sign * hh * axis[i, 0], yi + sign * hh * axis[i, 1], zi + sign * hh * axis[i, 2],
-                        xi, yi, zi, vel[i, 0], vel[i, 1], vel[i, 2], omega[i, 0], omega[i, 1], omega[i, 2],
-                        mass_[i], table[w], wall_law)
-                    if overlap <= 0.0:
-                        continue
-                    buf[i, 0] += fx
-                    buf[i, 1] += fy
-                    buf[i, 2] += fz
-                    buf[i, 3] += tx
-                    buf[i, 4] += ty
-                    buf[i, 5] += tz
-                    if overlap > max_overlap:
-                        max_overlap = overlap
-                    rate2 = 1.5 * stiffness * math.sqrt(overlap) * inv_i
-                    if rate2 > max_rate2:
-                        max_rate2 = rate2
         stats[c, 0] = max_overlap
         stats[c, 1] = max_rate2
     for i in prange(n):
