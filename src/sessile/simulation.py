@@ -25,7 +25,7 @@ from . import checks
 from .colony import Colony
 from .config import Config
 from .engine.backend import get_backend
-from .engine.warmup import compile_with_notice
+from .engine.warmup import NOTICE_AFTER, compile_with_notice
 from .errors import BlowUpError, InputError
 from .physics.geometry import segment_distance_2d
 from .physics.walls import wall_overlaps, wall_table
@@ -175,6 +175,14 @@ class Simulation:
         # the backend gets the walls and the dynamics with the physics, and refuses what it
         # cannot run with one InputError line
         self.dim = int(run.dimensions)
+        self.rng = np.random.default_rng(run.seed)
+        if _restore is None:
+            # the seed is built and checked against the walls before the backend loads (on a
+            # first run: compiles, a minute) its kernels, so that a bad seed is refused at once
+            if colony is None:
+                colony = self._seed_colony()
+            checks.check_walls_clear(colony.x, colony.u, colony.length, config,
+                                     "seed" if config.seed.kind != "file" else f"seed.file {config.seed.file}")
         self.backend = get_backend(backend or run.backend, physics=config.engine_physics(), skin=run.skin,
                                    threads=run.threads, dimensions=self.dim)
         self._exits = config.walls.kind == "channel" and config.walls.length is not None
@@ -185,7 +193,6 @@ class Simulation:
         #: 3D: {"step", "t", "n"} at the first check (every CHECK_EVERY steps) that found a cell out
         #: of the first layer (axis wholly above z = 1 d, :mod:`sessile.analysis.measures.layers`)
         self.first_extrusion: dict | None = None
-        self.rng = np.random.default_rng(run.seed)
         self.step = 0
         self.t0 = 0.0  # simulated time at step 0
         self.writers: list = []
@@ -226,10 +233,6 @@ class Simulation:
             self.first_extrusion = _restore["state"].get("first_extrusion")
             self.backend.rebuild(self.state, sort=False)  # keep the slot order of the frame
         else:
-            if colony is None:
-                colony = self._seed_colony()
-            checks.check_walls_clear(colony.x, colony.u, colony.length, config,
-                                     "seed" if config.seed.kind != "file" else f"seed.file {config.seed.file}")
             self._load(colony)
             ids = colony.id
             self.next_id = int(ids.max()) + 1 if colony.n else 0
@@ -240,7 +243,7 @@ class Simulation:
         # the first call compiles the check's kernel (~1.5 s, once after an install)
         extent = []
         compile_with_notice(lambda: extent.append(checks.state_extent(k["x"], k["v"], k["omega"], k["length"])),
-                            "blow-up checks", 1.0)
+                            "blow-up checks", NOTICE_AFTER)
         self._reference = extent[0]
         self._contact_speed = checks.contact_speed(config)  # the same for every check of this run
         self._substeps()  # a starting state that already needs too many sub-steps fails here

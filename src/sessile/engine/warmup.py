@@ -11,7 +11,12 @@ import logging
 import threading
 import time
 
-__all__ = ["compile_with_notice"]
+__all__ = ["NOTICE_AFTER", "compile_with_notice"]
+
+#: Seconds after which loading kernels is announced as a compilation. Loading the plain 2D set
+#: from numba's disk cache took 0.9 s on the idle 2-core machine (more under load), so a 1 s
+#: threshold announced "compiling" on runs that compiled nothing; a compilation takes 20-80 s.
+NOTICE_AFTER = 3.0
 
 log = logging.getLogger("sessile.engine")
 

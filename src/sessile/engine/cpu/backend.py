@@ -13,7 +13,7 @@ from ...errors import InputError
 from ...physics import overdamped, walls as wall_physics
 from ..backend import StepReport
 from ..state import EngineState
-from ..warmup import compile_with_notice
+from ..warmup import NOTICE_AFTER, compile_with_notice
 from . import division, kernels, neighbours
 from .threads import ThreadGovernor
 
@@ -39,7 +39,7 @@ MAX_REFRESH = 64
 REFRESH_MIN_CELLS = 8192
 
 #: The "compiling kernels" line is logged when loading the kernels takes longer than this [s].
-COMPILE_NOTICE_AFTER = 1.0
+COMPILE_NOTICE_AFTER = NOTICE_AFTER
 
 # snapshot name -> (group, field)
 _SNAPSHOT = {
@@ -84,8 +84,8 @@ def warm_up(modes=()) -> float:
     ``modes`` ("walls", "overdamped") once per process, on a tiny state with the engine's own
     types, so that no compilation falls inside a timed run. A run without walls in inertial
     dynamics compiles only the plain kernels (about 60 % of the set). Logs one line when that
-    takes longer than :data:`COMPILE_NOTICE_AFTER` (a compilation, ~10-30 s; loading from
-    numba's disk cache takes well under 1 s). Returns the seconds spent (0 when already warm)."""
+    takes longer than :data:`COMPILE_NOTICE_AFTER` (a compilation, ~20-80 s on 2 cores; loading
+    from numba's disk cache, about 1 s). Returns the seconds spent (0 when already warm)."""
     global _warm
     with _warm_lock:
         todo = [m for m in modes if m not in _warm_modes]

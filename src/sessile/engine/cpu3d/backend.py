@@ -25,7 +25,7 @@ from ..cpu import division as division2d
 from ..cpu.neighbours import centroid
 from ..cpu.threads import ThreadGovernor
 from ..state3d import EngineState3
-from ..warmup import compile_with_notice
+from ..warmup import NOTICE_AFTER, compile_with_notice
 from . import division, kernels, neighbours
 
 log = logging.getLogger(__name__)
@@ -34,7 +34,7 @@ __all__ = ["CPU3DBackend", "substrate_walls", "channel_walls", "well_walls", "wa
            "exit_bound_from_config", "PARALLEL_MIN_CELLS", "warm_up"]
 
 #: The "compiling 3D kernels" line is logged when loading the kernels takes longer than this [s].
-COMPILE_NOTICE_AFTER = 1.0
+COMPILE_NOTICE_AFTER = NOTICE_AFTER
 
 #: Below this many cells the serial twins of the kernels run (same results).
 PARALLEL_MIN_CELLS = 2048

@@ -24,7 +24,7 @@ from numba import cuda
 from ...errors import InputError
 from ..backend import StepReport
 from ..state import EngineState, Lineage, NeighbourList, Rods, _LINEAGE_ARRAYS, _ROD_ARRAYS
-from ..warmup import compile_with_notice
+from ..warmup import NOTICE_AFTER, compile_with_notice
 from . import division, kernels, neighbours
 from .device import MAX_BLOCKS, SIMULATOR, launch
 from .reduce import exclusive_scan, sum_columns
@@ -34,7 +34,7 @@ __all__ = ["CUDABackend", "warm_up"]
 log = logging.getLogger(__name__)
 
 #: The "compiling CUDA kernels" line is logged when loading the kernels takes longer than this [s].
-COMPILE_NOTICE_AFTER = 1.0
+COMPILE_NOTICE_AFTER = NOTICE_AFTER
 
 # snapshot name -> (group, field)
 _SNAPSHOT = {
