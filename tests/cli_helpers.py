@@ -1,6 +1,8 @@
 """Running the ``sessile`` command line in-process, for the CLI tests."""
 from __future__ import annotations
 
+import re
+
 from sessile.cli import main
 
 
@@ -15,10 +17,16 @@ def run_cli(capsys, *args) -> tuple[int, str, str]:
     return code, captured.out, captured.err
 
 
+#: The one line a process logs while it compiles a kernel family the first time (any test can
+#: be the first user of a family in its pytest-xdist worker); not part of the error.
+_COMPILING = re.compile(r"^sessile: WARNING: compiling .+ \(first run only\)\.\.\.$")
+
+
 def assert_one_line_error(code: int, err: str, *fragments: str) -> None:
-    """Exit status 2 and exactly one ``sessile: error: ...`` line holding every fragment."""
+    """Exit status 2 and exactly one ``sessile: error: ...`` line holding every fragment
+    (besides a first run's "compiling ... (first run only)..." notice)."""
     assert code == 2, err
-    lines = err.strip().splitlines()
+    lines = [line for line in err.strip().splitlines() if not _COMPILING.match(line)]
     assert len(lines) == 1, err
     assert lines[0].startswith("sessile: error: ") and "Traceback" not in err
     for fragment in fragments:
