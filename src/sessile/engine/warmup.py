@@ -1,7 +1,8 @@
 """Loading a backend's kernels once per process, with one line when that is a compilation.
 
 numba compiles a kernel on its first call and caches it on disk; the first run after an
-install therefore spends 10-60 s compiling, silently, and a timed run would count it.
+install therefore spends 20-80 s compiling (2 cores; the 2D and 3D sets each), and a timed run
+would count it.
 Each backend's ``warm_up`` calls every kernel once on a tiny state through
 :func:`compile_with_notice`, before its first timed step.
 """
