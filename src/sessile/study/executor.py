@@ -62,7 +62,15 @@ def worker_init(watch_parent: bool = False) -> None:
         threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
     try:
         import numba
+        from numba.core import config as numba_config
 
+        # numba may be imported already: a spawned worker first re-imports the parent's main
+        # module, and the `sessile` console script imports sessile.cli (hence numba) at its top.
+        # Its config then holds the machine's thread count while the variable says 1, and the
+        # first compilation after the threads launch (a cold cache) failed with "Cannot set
+        # NUMBA_NUM_THREADS to a different value once the threads have been launched". Reload
+        # it before set_num_threads launches the threads, so that both say 1.
+        numba_config.reload_config()
         numba.set_num_threads(1)
     except Exception:  # pragma: no cover - numba's threading layer refused; not fatal
         log.debug("could not limit numba threads in a worker", exc_info=True)
