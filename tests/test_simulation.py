@@ -313,6 +313,26 @@ def test_a_compressed_colony_is_not_reported_as_an_unstable_step():
         unstable.run(until_cells=5000, progress=False)
 
 
+@pytest.mark.parametrize("walls, names", [
+    ({"kind": "channel", "width": 8.0, "length": 60.0},
+     r"In a channel .*wall friction.*physics\.friction_wall = 0\.8 or physics\.drag = 2\.79, shorten walls\.length = 60"),
+    ({"kind": "well", "radius": 10.0}, r"A well keeps every cell.*widen walls\.radius"),
+])
+def test_a_compressed_channel_or_well_names_its_own_cause(walls, names):
+    """In a channel the pressure comes from pushing cells along the walls to the open ends,
+    in a well from filling it: the compression message says so and names the knobs of that
+    geometry, not the open colony's radius (a thesis channel of 24 x 200 d was told about
+    "the fitted default near N = 4.9e4")."""
+    from sessile import load_config
+    from sessile.errors import BlowUpError
+    from sessile.simulation import Simulation
+
+    sim = Simulation(load_config(overrides={"run": {"threads": 1, "max_overlap": 0.1}, "walls": walls}))
+    with pytest.raises(BlowUpError, match=r"compressed beyond the overlaps .*" + names) as info:
+        sim.run(until_cells=3000, progress=False)
+    assert "radius (the fitted default" not in str(info.value) and "smaller run.dt" not in str(info.value)
+
+
 def test_the_smaller_daughter_is_set_by_fraction_max_too():
     """A mother splits at p in [fraction_min, fraction_max] into p L and (1 - p) L: with
     fraction_max = 0.95 a daughter can be 0.05 L, which the checks must see (they looked at

@@ -584,15 +584,14 @@ class Simulation:
             creeping = self._last_overlap >= COMPRESSED_FRACTION * self.config.run.max_overlap
             if self._rate2 > 0.0 and stability <= 2.0 and creeping:
                 p = self.config.physics
+                cause, knob = self._compression_cause()
                 raise BlowUpError(
                     f"{where}: overlap {rep.max_overlap:.3g} d > run.max_overlap = {self.config.run.max_overlap:g} "
                     f"with each sub-step inside its stability limit (dt * "
                     f"{'lambda' if self._overdamped else 'omega'} = {stability:.2g} < 2): the colony is compressed "
-                    "beyond the overlaps the contact model is meant for, not integrated unstably. Its growth "
-                    f"pressure rises with its radius (the fitted default gets here near N = 4.9e4, docs/model.md); "
-                    f"raise physics.stiffness = {p.stiffness:g} (overlaps scale as k_n^(-2/3)), lower physics.drag "
-                    f"= {p.drag:g}, or raise run.max_overlap if such overlaps are acceptable. No frame was written "
-                    "for this state.")
+                    f"beyond the overlaps the contact model is meant for, not integrated unstably. {cause}; "
+                    f"raise physics.stiffness = {p.stiffness:g} (overlaps scale as k_n^(-2/3)), {knob}, or raise "
+                    "run.max_overlap if such overlaps are acceptable. No frame was written for this state.")
         if what is None:
             what = ("non-finite positions" if not rep.finite
                     else f"overlap {rep.max_overlap:.3g} d > run.max_overlap = {self.config.run.max_overlap:g}")
@@ -603,6 +602,22 @@ class Simulation:
             f"the time step run.dt = {self.dt:g} is too large for physics.stiffness = "
             f"{self.config.physics.stiffness:g} (or a parameter drives the rods too hard); {remedy}. "
             f"No frame was written for this state.")
+
+    def _compression_cause(self) -> tuple[str, str]:
+        """What builds up the pressure of a compressed colony, and the parameter besides the
+        stiffness that lowers it, for the message of :meth:`_blow_up`."""
+        p, walls = self.config.physics, self.config.walls
+        if walls.kind == "channel":
+            return ("In a channel the growth pressure rises with the distance the cells are pushed along the "
+                    "walls, against the drag and the wall friction (docs/model.md, \"Walls and channels\")",
+                    f"lower physics.friction_wall = {p.friction_wall:g} or physics.drag = {p.drag:g}, "
+                    + ("give the channel a walls.length (cells leave through its ends)" if walls.length is None
+                       else f"shorten walls.length = {walls.length:g}"))
+        if walls.kind == "well":
+            return ("A well keeps every cell, so its pressure rises until the colony fills it",
+                    "stop earlier (run.until_cells) or widen walls.radius")
+        return ("Its growth pressure rises with its radius (the fitted default gets here near N = 4.9e4 "
+                "in open growth, docs/model.md)", f"lower physics.drag = {p.drag:g}")
 
     def _remove_exits(self):
         """Remove the cells whose centre left the channel through an open end in this step;
