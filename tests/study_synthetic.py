@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import io
+import json
 import math
 from pathlib import Path
 
@@ -263,7 +264,10 @@ def synthetic_files(folder) -> dict:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     traj = folder / "colony0.h5"
-    with TrajectoryWriter(traj, config_json="{}", dim=2) as writer:
+    # the frames have t = g / 2, i.e. alpha = 2 ln 2, which Fig 5.1 reads from the config to
+    # find the frames of its generations (with "{}" it found none and drew three notes)
+    config = json.dumps({"growth": {"rate": 2.0 * math.log(2.0)}})
+    with TrajectoryWriter(traj, config_json=config, dim=2) as writer:
         for k in range(23):
             writer.append_frame(drawn_colony(0, k / 2))
     real = {}

@@ -7,6 +7,7 @@ matplotlib.use("Agg")
 import math  # noqa: E402
 
 import matplotlib.image as mpimg  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
@@ -48,6 +49,15 @@ def test_every_figure_is_written_with_data(study, tmp_path, caplog):
     warnings = [r for r in caplog.records if r.levelname == "WARNING"]
     assert not warnings, [r.getMessage() for r in warnings]
     assert not _no_data_stems(caplog)
+    # nor a panel: a figure drawn with data may still note "no data" in one of its axes
+    ctx = figs._Context(tables=tables, settings=syn.settings(), **files)
+    for stem, draw in FIGURES:
+        fig, _ = figs.build_figure(stem, draw, ctx)
+        notes = [t.get_text() for ax in fig.axes for t in ax.texts if t.get_text().startswith("no data")]
+        assert not notes, (stem, notes)
+        plt.close(fig)
+    colonies, _ = figs.build_figure("fig5_01_colonies", figs.fig_colonies, ctx)
+    assert [ax.get_title() for ax in colonies.axes[:3]] == [f"g = {g}, N = {syn.DRAWN_CELLS}" for g in (7, 9, 11)]
 
 
 def test_no_tables_and_no_files_give_a_no_data_figure_each(tmp_path, caplog):
