@@ -250,11 +250,16 @@ def test_cuda_threads_setting_is_refused():
         CUDABackend(_physics(), skin=0.8, threads=2)
 
 
-def test_bad_launch_geometry_is_one_line():
-    p = subprocess.run([sys.executable, "-c", "import sessile.engine.cuda.device"], env=_env(SESSILE_CUDA_THREADS="3"),
+@pytest.mark.parametrize("setting, limit", [(("SESSILE_CUDA_THREADS", "3"), 512),
+                                            # 1024 threads of up to 94 registers exceed a multiprocessor's 65,536
+                                            (("SESSILE_CUDA_THREADS", "1024"), 512),
+                                            (("SESSILE_CUDA_BLOCKS", str(2 ** 31)), 2 ** 30)])
+def test_bad_launch_geometry_is_one_line(setting, limit):
+    name, raw = setting
+    p = subprocess.run([sys.executable, "-c", "import sessile.engine.cuda.device"], env=_env(**{name: raw}),
                        capture_output=True, text=True, timeout=120)
     assert p.returncode != 0
-    assert "SESSILE_CUDA_THREADS = '3': must be a power of two >= 1" in p.stderr
+    assert f"{name} = '{raw}': must be a power of two >= 1 and at most {limit}" in p.stderr
 
 
 def test_import_sessile_does_not_import_numba_cuda():

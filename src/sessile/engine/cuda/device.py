@@ -46,27 +46,39 @@ SHARED = 1024
 warnings.filterwarnings("ignore", message=r"Grid size \d+ will likely result in GPU under-utilization")
 
 
-def _geometry(name: str, default: int) -> int:
+#: Most threads per block a launch may ask for. Not the device's 1024: ptxas gives the
+#: kernels up to 94 registers per thread (sm_90: drift 68, list build 79, forces 90,
+#: division 94), and a block of 1024 such threads needs more than the 65,536 registers of a
+#: multiprocessor, so its launch would fail (CUDA_ERROR_LAUNCH_OUT_OF_RESOURCES; the
+#: simulator has no register file and runs it).
+MAX_THREADS = 512
+
+#: Most blocks of a grid (SESSILE_CUDA_BLOCKS): the largest power of two below the grid
+#: limit 2^31 - 1 in x.
+MAX_GRID = 2 ** 30
+
+
+def _geometry(name: str, default: int, limit: int) -> int:
     raw = os.environ.get(name, str(default))
     try:
         value = int(raw)
     except ValueError:
         value = 0
-    if value < 1 or value & (value - 1) or (name == "SESSILE_CUDA_THREADS" and value > SHARED):
+    if value < 1 or value & (value - 1) or value > limit:
         from ...errors import InputError
 
-        limit = f" and at most {SHARED}" if name == "SESSILE_CUDA_THREADS" else ""
-        raise InputError(f"{name} = {raw!r}: must be a power of two >= 1{limit}")
+        raise InputError(f"{name} = {raw!r}: must be a power of two >= 1 and at most {limit}")
     return value
 
 
-#: Threads per block (a power of two <= SHARED: the shared-memory reductions assume it). The
+#: Threads per block (a power of two <= MAX_THREADS <= SHARED: the shared-memory reductions
+#: assume a power of two). The
 #: environment variable SESSILE_CUDA_THREADS overrides it (the tests run other geometries
 #: to check that no result depends on it).
-THREADS = _geometry("SESSILE_CUDA_THREADS", 1 if SIMULATOR else 256)
+THREADS = _geometry("SESSILE_CUDA_THREADS", 1 if SIMULATOR else 256, MAX_THREADS)
 #: Largest grid (SESSILE_CUDA_BLOCKS): kernels loop over their items with a grid stride,
 #: so any grid is correct.
-MAX_BLOCKS = _geometry("SESSILE_CUDA_BLOCKS", 1 if SIMULATOR else 65536)
+MAX_BLOCKS = _geometry("SESSILE_CUDA_BLOCKS", 1 if SIMULATOR else 65536, MAX_GRID)
 
 _compiled = compile_functions(
     [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_contact_2d, contact.pair_force_2d,
