@@ -251,7 +251,7 @@ def test_cuda_threads_setting_is_refused():
 
 
 @pytest.mark.parametrize("setting, limit", [(("SESSILE_CUDA_THREADS", "3"), 512),
-                                            # 1024 threads of up to 94 registers exceed a multiprocessor's 65,536
+                                            # 1024 threads of up to 104 registers exceed a multiprocessor's 65,536
                                             (("SESSILE_CUDA_THREADS", "1024"), 512),
                                             (("SESSILE_CUDA_BLOCKS", str(2 ** 31)), 2 ** 30)])
 def test_bad_launch_geometry_is_one_line(setting, limit):

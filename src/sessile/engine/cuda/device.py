@@ -26,8 +26,8 @@ if _cuda_caching is not None and hasattr(_cuda_caching, "CacheImpl"):
     stamp_caches(Path(__file__).resolve().parents[2], _cuda_caching)
 from ...physics import bodies, contact, geometry
 
-__all__ = ["SIMULATOR", "THREADS", "launch", "pair_force_2d", "mass", "inertia_perp", "segment_parameters",
-           "distance_to_segment", "mul_rn", "derived"]
+__all__ = ["SIMULATOR", "THREADS", "launch", "pair_force_2d", "pair_contact_2d", "mass", "inertia_perp",
+           "segment_parameters", "distance_to_segment", "mul_rn", "derived"]
 
 #: True under the CUDA simulator (``NUMBA_ENABLE_CUDASIM=1``), where every GPU thread is a
 #: Python thread and every ``syncthreads`` a round of polling: launches then default to one
@@ -47,10 +47,10 @@ warnings.filterwarnings("ignore", message=r"Grid size \d+ will likely result in 
 
 
 #: Most threads per block a launch may ask for. Not the device's 1024: ptxas gives the
-#: kernels up to 94 registers per thread (sm_90: drift 68, list build 79, forces 90,
-#: division 94), and a block of 1024 such threads needs more than the 65,536 registers of a
+#: kernels up to 104 registers per thread (sm_90: drift 68, list build 79, division 94,
+#: forces 104), and a block of 1024 such threads needs more than the 65,536 registers of a
 #: multiprocessor, so its launch would fail (CUDA_ERROR_LAUNCH_OUT_OF_RESOURCES; the
-#: simulator has no register file and runs it).
+#: simulator has no register file and runs it). 512 threads of 128 registers fit.
 MAX_THREADS = 512
 
 #: Most blocks of a grid (SESSILE_CUDA_BLOCKS): the largest power of two below the grid
@@ -89,6 +89,7 @@ _compiled = compile_functions(
 clamp = _compiled["clamp"]
 segment_parameters = _compiled["segment_parameters"]
 pair_force_2d = _compiled["pair_force_2d"]
+pair_contact_2d = _compiled["pair_contact_2d"]
 mass = _compiled["mass"]
 inertia_perp = _compiled["inertia_perp"]
 

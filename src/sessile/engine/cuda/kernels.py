@@ -14,8 +14,8 @@ so these are deterministic.
 
 **Forces without float atomics.** The list is full (row i holds every neighbour of i,
 ascending), and thread i sums the forces on its own rod i over its row, in the row's
-order. A pair's force is evaluated as ``pair_force_2d(lo, hi)`` with lo < hi on both
-sides (the CPU backend's orientation), so the two rods receive exactly opposite forces
+order. A pair's force is evaluated as ``pair_contact_2d`` on the values of (lo, hi), lo < hi,
+from both sides (the CPU backend's orientation), so the two rods receive exactly opposite forces
 (Newton's third law holds bit for bit). Each pair is evaluated twice, once per rod: the
 price of a fixed summation order, hence of bit-for-bit reproducible runs and exact
 resume, independent of thread scheduling and launch geometry.
@@ -26,7 +26,7 @@ import math
 
 from numba import cuda, float64
 
-from .device import SHARED, derived, distance_to_segment, mul_rn, pair_force_2d
+from .device import SHARED, derived, distance_to_segment, mul_rn, pair_contact_2d
 from .reduce import block_max
 
 __all__ = ["reset_stats", "drift", "moves", "forces", "kick", "derive"]
@@ -161,28 +161,56 @@ def forces(rods, lists, law, drag, n, stats):
     diameter = law[0]
     stiffness = law[1]
     radius = 0.5 * diameter
-    pos, half, mass_, inertia = rods.pos, rods.half, rods.mass, rods.inertia
+    pos, axis, half, vel, omega = rods.pos, rods.axis, rods.half, rods.vel, rods.omega
+    mass_, inertia = rods.mass, rods.inertia
     nbr, count = lists.nbr, lists.count
     max_overlap = 0.0
     max_rate2 = 0.0
     for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+        # rod i's values once per row, in registers (read through the arrays per neighbour,
+        # they were ~20 global loads a pair: the compiler cannot keep them across the
+        # stores of the row)
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        uxi = axis[i, 0]
+        uyi = axis[i, 1]
+        hi_ = half[i]
+        vxi = vel[i, 0]
+        vyi = vel[i, 1]
+        wi = omega[i]
+        mi = mass_[i]
+        ii = inertia[i]
         fx = 0.0
         fy = 0.0
         tz = 0.0
         for q in range(count[i]):
             j = nbr[i, q]
-            lo = min(i, j)
-            hi = max(i, j)
-            rx = pos[lo, 0] - pos[hi, 0]
-            ry = pos[lo, 1] - pos[hi, 1]
-            reach = half[lo] + half[hi] + diameter
+            xj = pos[j, 0]
+            yj = pos[j, 1]
+            hj = half[j]
+            rx = xi - xj  # +-(x_lo - x_hi): the same square
+            ry = yi - yj
+            reach = hi_ + hj + diameter  # a + b == b + a in IEEE arithmetic
             if rx * rx + ry * ry >= reach * reach:  # bounding circles apart: no contact
                 continue
-            px, py, t_lo, t_hi, overlap = pair_force_2d(lo, hi, pos, rods.axis, half, rods.vel, rods.omega,
-                                                        mass_, law)
+            uxj = axis[j, 0]
+            uyj = axis[j, 1]
+            vxj = vel[j, 0]
+            vyj = vel[j, 1]
+            wj = omega[j]
+            mj = mass_[j]
+            ij = inertia[j]
+            first = i < j  # the pair is evaluated as (lo, hi) from both of its rods
+            px, py, t_lo, t_hi, overlap = pair_contact_2d(
+                xi if first else xj, yi if first else yj, uxi if first else uxj, uyi if first else uyj,
+                hi_ if first else hj, vxi if first else vxj, vyi if first else vyj, wi if first else wj,
+                mi if first else mj,
+                xj if first else xi, yj if first else yi, uxj if first else uxi, uyj if first else uyi,
+                hj if first else hi_, vxj if first else vxi, vyj if first else vyi, wj if first else wi,
+                mj if first else mi, law)
             if overlap <= 0.0:
                 continue
-            if i == lo:
+            if first:
                 fx += px
                 fy += py
                 tz += t_lo
@@ -192,16 +220,22 @@ def forces(rods, lists, law, drag, n, stats):
                 tz += t_hi
             if overlap > max_overlap:
                 max_overlap = overlap
-            arm_i = half[lo] + radius
-            arm_j = half[hi] + radius
-            inv_m = (1.0 / mass_[lo] + arm_i * arm_i / inertia[lo]
-                     + 1.0 / mass_[hi] + arm_j * arm_j / inertia[hi])
+            h_lo = hi_ if first else hj
+            h_hi = hj if first else hi_
+            m_lo = mi if first else mj
+            m_hi = mj if first else mi
+            i_lo = ii if first else ij
+            i_hi = ij if first else ii
+            arm_i = h_lo + radius
+            arm_j = h_hi + radius
+            inv_m = (1.0 / m_lo + arm_i * arm_i / i_lo
+                     + 1.0 / m_hi + arm_j * arm_j / i_hi)
             rate2 = 1.5 * stiffness * math.sqrt(overlap) * inv_m
             if rate2 > max_rate2:
                 max_rate2 = rate2
-        fx -= drag * mass_[i] * rods.vel[i, 0]
-        fy -= drag * mass_[i] * rods.vel[i, 1]
-        tz -= drag * inertia[i] * rods.omega[i]
+        fx -= drag * mi * vxi
+        fy -= drag * mi * vyi
+        tz -= drag * ii * wi
         rods.force[i, 0] = fx
         rods.force[i, 1] = fy
         rods.torque[i] = tz
