@@ -273,15 +273,7 @@ class CUDABackend:
 
     # ------------------------------------------------------------------ step
     def step(self, state: EngineState, dt: float, growth: float) -> StepReport:
-        """One velocity-Verlet step of length dt [sqrt(d/g)], lengths l -> growth * l.
-
-        One read-back per step: the forces are evaluated on the current list before the skin
-        test's result is known, and the test's, the drift's and the forces' figures come back
-        together. When a rod has left its skin, the list is rebuilt and the forces evaluated
-        again: they overwrite the first evaluation's, and its maxima (over the pairs of the old
-        list, a subset of the contacts) never exceed the second's, so the report and the state
-        are those of evaluating on the new list alone, bit for bit. The kick follows.
-        """
+        """One velocity-Verlet step of length dt [sqrt(d/g)], lengths l -> growth * l."""
         s = state
         n = s.n
         nl = s.nlist
@@ -295,30 +287,23 @@ class CUDABackend:
                             stats)
         sum_columns(x["partial"], n, x["sums"], x["blocks"])
         kernels.moves[grid](s.rods, nl.ref_ends, nl.centre, float(nl.lam_floor), x["sums"], n, nl.moves, stats)
+        report = stats.copy_to_host()
+        finite = not report[3] > 0.0
         if timings is not None:
-            cuda.synchronize()
             t1 = time.perf_counter()
             timings["drift"] += t1 - t0
-        kernels.forces[grid](s.rods, nl.arrays, self.law, self.drag, n, stats)
-        report = stats.copy_to_host()
-        if timings is not None:
-            t2 = time.perf_counter()
-            timings["forces"] += t2 - t1
-        finite = not report[3] > 0.0
         rebuilt = False
         if finite and report[0] > 0.5 * self.skin:
             self.rebuild(s, sort=False)
             rebuilt = True
-            if timings is not None:
-                cuda.synchronize()
-                t3 = time.perf_counter()
-                timings["list"] += t3 - t2
-                t2 = t3
-            kernels.forces[grid](s.rods, nl.arrays, self.law, self.drag, n, stats)
-            report = stats.copy_to_host()
-        kernels.kick[grid](s.rods, float(dt), n)
         if timings is not None:
             cuda.synchronize()
+            t2 = time.perf_counter()
+            timings["list"] += t2 - t1
+        kernels.forces[grid](s.rods, nl.arrays, self.law, self.drag, n, stats)
+        kernels.kick[grid](s.rods, float(dt), n)
+        report = stats.copy_to_host()
+        if timings is not None:
             timings["forces"] += time.perf_counter() - t2
         return StepReport(max_overlap=float(report[1]), max_rate2=float(report[2]), finite=finite,
                           rebuilt=rebuilt)
