@@ -26,7 +26,7 @@ if _cuda_caching is not None and hasattr(_cuda_caching, "CacheImpl"):
     stamp_caches(Path(__file__).resolve().parents[2], _cuda_caching)
 from ...physics import bodies, contact, geometry
 
-__all__ = ["SIMULATOR", "THREADS", "launch", "pair_force_2d", "pair_contact_2d", "mass", "inertia_perp",
+__all__ = ["SIMULATOR", "THREADS", "launch", "pair_contact_2d", "mass", "inertia_perp",
            "segment_parameters", "distance_to_segment", "mul_rn", "derived"]
 
 #: True under the CUDA simulator (``NUMBA_ENABLE_CUDASIM=1``), where every GPU thread is a
@@ -81,14 +81,13 @@ THREADS = _geometry("SESSILE_CUDA_THREADS", 1 if SIMULATOR else 256, MAX_THREADS
 MAX_BLOCKS = _geometry("SESSILE_CUDA_BLOCKS", 1 if SIMULATOR else 65536, MAX_GRID)
 
 _compiled = compile_functions(
-    [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_contact_2d, contact.pair_force_2d,
+    [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_contact_2d,
      bodies.mass, bodies.inertia_perp],
     cuda.jit(device=True),
 )
 
 clamp = _compiled["clamp"]
 segment_parameters = _compiled["segment_parameters"]
-pair_force_2d = _compiled["pair_force_2d"]
 pair_contact_2d = _compiled["pair_contact_2d"]
 mass = _compiled["mass"]
 inertia_perp = _compiled["inertia_perp"]
