@@ -10,7 +10,8 @@
         --threads 1 --cpu-grow-limit 3                              # the same script under the simulator (no GPU)
 
 Dense colonies for the step benchmark are packed patches of aligned, touching rods
-(:func:`sessile.analysis.synthetic.planted_domains`), relaxed for a few steps; the
+(:func:`sessile.analysis.synthetic.planted_domains`) with the preset's cell lengths and
+division lengths (:func:`dense_colony`), relaxed for a few steps; the
 step loop then runs the full engine (growth, forces, list upkeep, divisions). After it, one
 full list build, one force evaluation and one row refresh of the 32 rods that moved most
 (``refresh_32_ms``) are timed on the final state.
@@ -47,24 +48,53 @@ import numba
 import numpy as np
 
 from sessile import Colony, load_config
-from sessile.analysis.synthetic import patches_for_cells, planted_domains
+from sessile.analysis.synthetic import planted_domains
 from sessile.errors import BlowUpError
 from sessile.simulation import Simulation
 
 
-def dense_colony(n_cells: int, seed: int = 0, rate: float = 2 * np.log(2)):
-    """Packed patches of touching rods, moving with the affine expansion v = alpha (x - c) / 2
-    of a dense, exponentially growing colony (so the run does not start with a shock)."""
-    n_side = patches_for_cells(n_cells)
-    c, _ = planted_domains(n_side=n_side, seed=seed)
-    v = 0.5 * rate * (c.x - c.x.mean(axis=0))
-    return Colony(x=c.x, u=c.u, length=c.length, v=v)  # l_split drawn by the simulation
+def dense_colony(n_cells: int, config=None, seed: int = 0):
+    """About ``n_cells`` rods in packed patches of touching, aligned rods (:func:`planted_domains`),
+    with the cell lengths of the preset's own cell cycle and moving with the affine expansion
+    v = alpha (x - c) / 2 of a dense, exponentially growing colony (so the run does not start
+    with a shock).
+
+    ``config`` (a :class:`~sessile.config.Config`, default: the fitted default) sets the
+    lengths l, drawn uniformly from [<l_split>/2, <l_split>] (growth.split_mean; rods at a
+    patch edge are shortened to fit), the patch side 2 <l_split>, the growth rate alpha, and
+    each rod's division length: the preset's truncated Gaussian, conditioned on l_split > l
+    (a rod of length l has not divided yet), so the colony does not start with a burst of
+    divisions. Before the ninth pass of issue 8 (2026-12-23) the rods were 2-3 d for every
+    preset, about the thesis preset's cells: a "default" bench then timed cells 1.4x shorter
+    than the fitted model's, with a third fewer pairs per cell (docs/performance.md).
+    """
+    from scipy.stats import truncnorm
+
+    growth = (config if config is not None else load_config()).growth
+    length = (0.5 * growth.split_mean, growth.split_mean)
+    patch = 2.0 * growth.split_mean
+    # cells per patch from a 2 x 2 trial (all four patch orientations): the edge rods are
+    # shortened, so a patch holds more rods than its area over the mean drawn length
+    trial, _ = planted_domains(n_side=2, patch_size=patch, length=length, seed=seed)
+    n_side = max(1, int(round(np.sqrt(n_cells / (trial.n / 4.0)))))
+    c, _ = planted_domains(n_side=n_side, patch_size=patch, length=length, seed=seed)
+    low = np.maximum(c.length, growth.split_min)
+    if growth.split_std > 0:
+        std = growth.split_std
+        split = truncnorm.rvs((low - growth.split_mean) / std, (growth.split_max - growth.split_mean) / std,
+                              loc=growth.split_mean, scale=std, random_state=np.random.default_rng(seed))
+    else:
+        split = np.full(c.n, growth.split_mean)
+    split = np.maximum(split, np.nextafter(c.length, np.inf))  # a draw at the bound itself divides at once
+    v = 0.5 * growth.rate * (c.x - c.x.mean(axis=0))
+    return Colony(x=c.x, u=c.u, length=c.length, v=v, l_split=split)
 
 
 def contacts_per_cell(sim: Simulation) -> float:
     """Pairs in contact (axis distance < d, the Hertz law active) per cell of the simulation's
-    colony: ~0.2 for the packed patches below (planted 0.1 d apart), ~2.3-2.5 in a grown
-    colony (docs/performance.md, "Why a growing colony looks slower than the bench")."""
+    colony: 0.2-0.6 for the packed patches of :func:`dense_colony` (rows 1 d apart, rods 0.1 d
+    apart end to end; thesis and default preset), ~2.6 in a grown colony (docs/performance.md,
+    "Why a growing colony looks slower than the bench")."""
     from sessile.analysis.contacts import contact_network
 
     colony = sim.colony()
@@ -82,7 +112,7 @@ def _config(threads, preset, backend, **run):
 def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto", preset: str = "default",
                 backend: str = "cpu") -> dict:
     cfg = _config(threads, preset, backend, substeps=substeps)
-    sim = Simulation(cfg, colony=dense_colony(n_cells))
+    sim = Simulation(cfg, colony=dense_colony(n_cells, cfg))
     sim.run(steps=20, progress=False)  # relax and warm up
     n0 = sim.n
     b, s = sim.backend, sim.state

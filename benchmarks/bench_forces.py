@@ -89,7 +89,8 @@ def _state(kind: str, n_cells: int, preset: str) -> Simulation:
         sim.run(until_cells=n_cells, progress=False)
         sim.backend.rebuild(sim.state, sort=True)
     else:
-        sim = Simulation(bench_engine._config(1, preset, "cpu", substeps=1), colony=bench_engine.dense_colony(n_cells))
+        cfg = bench_engine._config(1, preset, "cpu", substeps=1)
+        sim = Simulation(cfg, colony=bench_engine.dense_colony(n_cells, cfg))
         sim.run(steps=20, progress=False)
     return sim
 

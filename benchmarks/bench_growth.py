@@ -2,27 +2,31 @@
 
     python benchmarks/bench_growth.py --cells 100000 --preset thesis --threads 1
     python benchmarks/bench_growth.py --cells 40000 --threads 1        # the fitted default (see below)
+    python benchmarks/bench_growth.py --cells 100000 --preset default --threads 2 --max-overlap 1.0 --repeats 4
+                                                                       # issue 8's comparison
     python benchmarks/bench_growth.py --smoke                          # tiny, seconds (run by the tests)
 
-For each repeat, interleaved so that the machine's load hits all three alike:
+For each repeat (the order of growth and packed bench swapped every other repeat, so that a
+drift of the machine's load hits them alike):
 
 1. **grow**: 2 -> N cells (``bench_engine.bench_grow``): particle-sub-steps/s and the
    share of the time in drift, list upkeep, forces, division and re-sorts;
 2. **packed**: ``bench_engine.bench_steps`` at N cells, the packed patches of aligned rods
-   the step benchmark uses (one sub-step per step, as there);
+   the step benchmark uses, with the preset's cell lengths (one sub-step per step, as there);
 3. **grown**: the same number of fixed-size steps continued on the grown colony of (1),
    sub-steps as the run chooses them, counted.
 
 Each row gives the contacts per cell (pairs whose axes are closer than d, i.e. the
 Hertz law is active, over N: half the mean contact number) of the state it timed:
-the packed patches relax apart and have ~0.2 contacts per cell, a grown colony ~2.5,
-so the step benchmark measures mostly list traversal, while a grown colony's step is
-dominated by contact evaluations (docs/performance.md, "Why a growing colony looks
-slower than the bench").
+the packed patches have 0.2-0.6 contacts per cell (thesis, default), a grown colony ~2.6,
+but the force kernel is branch-free (a pair whose bounding circles meet costs the same
+whether or not it touches), so the cost per cell follows the pairs per cell, which the cell
+lengths and the compression set, not the contacts (docs/performance.md, eighth and ninth
+passes).
 
-The fitted default cannot be grown past ~4.9x10^4 cells at run.dt = 1e-3 (its largest
-overlap reaches run.max_overlap, docs/model.md), so the 10^5 comparison uses the thesis
-preset.
+The fitted default cannot be grown past ~4.9x10^4 cells at run.dt = 1e-3 with its own
+run.max_overlap = 0.5 d (docs/model.md, compression); ``--max-overlap 1.0`` lets it reach 10^5
+(largest overlap there about 0.52 d), which is how issue 8's comparison is run.
 """
 from __future__ import annotations
 
@@ -41,9 +45,12 @@ import bench_engine  # noqa: E402  (the step and growth benchmarks themselves)
 from sessile.simulation import Simulation  # noqa: E402
 
 
-def grown_steps(n_cells: int, threads: int, steps: int, preset: str) -> tuple[dict, dict]:
-    """Grow 2 -> n_cells (timed, with the time shares), then time ``steps`` more steps of the grown colony."""
-    sim = Simulation(bench_engine._config(threads, preset, "cpu"))
+def grown_steps(n_cells: int, threads: int, steps: int, preset: str, max_overlap: float | None = None
+                ) -> tuple[dict, dict]:
+    """Grow 2 -> n_cells (timed, with the time shares), then time ``steps`` more steps of the grown colony.
+    ``max_overlap`` overrides run.max_overlap (the fitted default passes 0.5 d near 4.9x10^4 cells)."""
+    extra = {} if max_overlap is None else {"max_overlap": max_overlap}
+    sim = Simulation(bench_engine._config(threads, preset, "cpu", **extra))
     timings = sim.backend.profile(sim.state)
     t0 = time.perf_counter()
     sim.run(until_cells=n_cells, progress=False)
@@ -66,8 +73,8 @@ def grown_steps(n_cells: int, threads: int, steps: int, preset: str) -> tuple[di
 
 def packed_steps(n_cells: int, threads: int, steps: int, preset: str) -> dict:
     r = bench_engine.bench_steps(n_cells, threads, steps, substeps=1, preset=preset)
-    sim = Simulation(bench_engine._config(threads, preset, "cpu", substeps=1),
-                     colony=bench_engine.dense_colony(n_cells))
+    cfg = bench_engine._config(threads, preset, "cpu", substeps=1)
+    sim = Simulation(cfg, colony=bench_engine.dense_colony(n_cells, cfg))
     sim.run(steps=20, progress=False)  # the state the step benchmark starts timing from
     return {"cells": r["cells"], "steps": steps, "wall_s": r["wall_s"],
             "particle_substeps_per_s": r["particle_steps_per_s"], "mean_substeps": 1.0,
@@ -81,6 +88,8 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--steps", type=int, default=200, help="fixed-size steps of the packed and grown benches")
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--max-overlap", type=float, default=None,
+                    help="run.max_overlap of the growth run [d]; 1.0 lets the fitted default reach 1e5 cells")
     ap.add_argument("--smoke", action="store_true", help="tiny sizes (seconds)")
     args = ap.parse_args(argv)
     if args.smoke:
@@ -89,8 +98,12 @@ def main(argv=None) -> list[dict]:
           f"preset {args.preset}, {args.threads} thread(s)", flush=True)
     rows = []
     for rep in range(args.repeats):
-        grow, fixed = grown_steps(args.cells, args.threads, args.steps, args.preset)
-        packed = packed_steps(args.cells, args.threads, args.steps, args.preset)
+        if rep % 2:  # alternate the order, so that a drift of the machine's speed hits both alike
+            packed = packed_steps(args.cells, args.threads, args.steps, args.preset)
+            grow, fixed = grown_steps(args.cells, args.threads, args.steps, args.preset, args.max_overlap)
+        else:
+            grow, fixed = grown_steps(args.cells, args.threads, args.steps, args.preset, args.max_overlap)
+            packed = packed_steps(args.cells, args.threads, args.steps, args.preset)
         for name, r in (("grow", grow), ("grown", fixed), ("packed", packed)):
             rows.append({"bench": name, "repeat": rep, "preset": args.preset, "threads": args.threads, **r})
             print(json.dumps(rows[-1]), flush=True)
