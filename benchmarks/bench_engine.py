@@ -32,7 +32,9 @@ figures: the script only proves that it runs end to end.
 
 ``--contended`` starts one busy-loop competitor process (bounded: it exits after
 ``--competitor-s`` seconds at most, and is killed when the benchmark ends) and reports the
-growth run idle and under that load, for the default thread count and for one thread.
+growth run idle and under that load, for the default thread count and for one thread, then
+a table of the idle and contended medians side by side with the contended default / 1-thread
+ratio (issue 8's target: at most 1.2).
 """
 from __future__ import annotations
 
@@ -48,12 +50,12 @@ import numba
 import numpy as np
 
 from sessile import Colony, load_config
-from sessile.analysis.synthetic import planted_domains
+from sessile.analysis.synthetic import patches_for_cells, planted_domains
 from sessile.errors import BlowUpError
 from sessile.simulation import Simulation
 
 
-def dense_colony(n_cells: int, config=None, seed: int = 0):
+def dense_colony(n_cells: int, config=None, seed: int = 0, old: bool = False):
     """About ``n_cells`` rods in packed patches of touching, aligned rods (:func:`planted_domains`),
     with the cell lengths of the preset's own cell cycle and moving with the affine expansion
     v = alpha (x - c) / 2 of a dense, exponentially growing colony (so the run does not start
@@ -67,10 +69,15 @@ def dense_colony(n_cells: int, config=None, seed: int = 0):
     divisions. Before the ninth pass of issue 8 (2026-12-23) the rods were 2-3 d for every
     preset, about the thesis preset's cells: a "default" bench then timed cells 1.4x shorter
     than the fitted model's, with a third fewer pairs per cell (docs/performance.md).
+    ``old=True`` gives that colony (2-3 d rods in 8 d patches, division lengths left to the
+    simulation), for comparisons with the earlier figures (``bench_growth.py --old-packed``).
     """
     from scipy.stats import truncnorm
 
     growth = (config if config is not None else load_config()).growth
+    if old:
+        c, _ = planted_domains(n_side=patches_for_cells(n_cells), seed=seed)
+        return Colony(x=c.x, u=c.u, length=c.length, v=0.5 * growth.rate * (c.x - c.x.mean(axis=0)))
     length = (0.5 * growth.split_mean, growth.split_mean)
     patch = 2.0 * growth.split_mean
     # cells per patch from a 2 x 2 trial (all four patch orientations): the edge rods are
@@ -110,9 +117,9 @@ def _config(threads, preset, backend, **run):
 
 
 def bench_steps(n_cells: int, threads: int, steps: int, substeps="auto", preset: str = "default",
-                backend: str = "cpu") -> dict:
+                backend: str = "cpu", old_colony: bool = False) -> dict:
     cfg = _config(threads, preset, backend, substeps=substeps)
-    sim = Simulation(cfg, colony=dense_colony(n_cells, cfg))
+    sim = Simulation(cfg, colony=dense_colony(n_cells, cfg, old=old_colony))
     sim.run(steps=20, progress=False)  # relax and warm up
     n0 = sim.n
     b, s = sim.backend, sim.state
@@ -262,7 +269,24 @@ def bench_contended(n_cells: int, preset: str, repeats: int, competitor_s: float
             if proc is not None:
                 proc.terminate()
                 proc.wait()
+    print(contended_table(rows))
     return rows
+
+
+def contended_table(rows: list[dict]) -> str:
+    """Idle and contended wall times side by side (medians over the repeats), and the two
+    figures of issue 8: contended default / contended 1 thread (target <= 1.2) and idle
+    default / idle 1 thread."""
+    import statistics
+
+    med = {(load, s): statistics.median(r["wall_s"] for r in rows if r["competitor"] == load and r["setting"] == s)
+           for load, s in {(r["competitor"], r["setting"]) for r in rows}}
+    lines = ["", "# wall time [s], median of the repeats", f"# {'threads':8s} {'idle':>8s} {'contended':>10s}"]
+    for s in ("default", 1):
+        lines.append(f"  {str(s):8s} {med[(False, s)]:8.3f} {med[(True, s)]:10.3f}")
+    lines.append(f"# contended: default / 1 thread = {med[(True, 'default')] / med[(True, 1)]:.2f} (target <= 1.2); "
+                 f"idle: default / 1 thread = {med[(False, 'default')] / med[(False, 1)]:.2f}")
+    return "\n".join(lines)
 
 
 def main(argv=None) -> list[dict]:

@@ -14,7 +14,9 @@ drift of the machine's load hits them alike):
 2. **packed**: ``bench_engine.bench_steps`` at N cells, the packed patches of aligned rods
    the step benchmark uses, with the preset's cell lengths (one sub-step per step, as there);
 3. **grown**: the same number of fixed-size steps continued on the grown colony of (1),
-   sub-steps as the run chooses them, counted.
+   sub-steps as the run chooses them, counted;
+4. with ``--old-packed``, **packed_old**: (2) on the packed colony used before the ninth pass
+   of issue 8 (2-3 d rods for every preset), for comparison with the earlier figures.
 
 Each row gives the contacts per cell (pairs whose axes are closer than d, i.e. the
 Hertz law is active, over N: half the mean contact number) of the state it timed:
@@ -71,10 +73,10 @@ def grown_steps(n_cells: int, threads: int, steps: int, preset: str, max_overlap
     return grow, fixed
 
 
-def packed_steps(n_cells: int, threads: int, steps: int, preset: str) -> dict:
-    r = bench_engine.bench_steps(n_cells, threads, steps, substeps=1, preset=preset)
+def packed_steps(n_cells: int, threads: int, steps: int, preset: str, old: bool = False) -> dict:
+    r = bench_engine.bench_steps(n_cells, threads, steps, substeps=1, preset=preset, old_colony=old)
     cfg = bench_engine._config(threads, preset, "cpu", substeps=1)
-    sim = Simulation(cfg, colony=bench_engine.dense_colony(n_cells, cfg))
+    sim = Simulation(cfg, colony=bench_engine.dense_colony(n_cells, cfg, old=old))
     sim.run(steps=20, progress=False)  # the state the step benchmark starts timing from
     return {"cells": r["cells"], "steps": steps, "wall_s": r["wall_s"],
             "particle_substeps_per_s": r["particle_steps_per_s"], "mean_substeps": 1.0,
@@ -90,27 +92,33 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--max-overlap", type=float, default=None,
                     help="run.max_overlap of the growth run [d]; 1.0 lets the fitted default reach 1e5 cells")
+    ap.add_argument("--old-packed", action="store_true",
+                    help="also time the packed bench of 2-3 d rods used before the ninth pass of issue 8")
     ap.add_argument("--smoke", action="store_true", help="tiny sizes (seconds)")
     args = ap.parse_args(argv)
     if args.smoke:
         args.cells, args.steps, args.repeats = 300, 10, 1
     print(f"# {numba.config.NUMBA_NUM_THREADS} hardware threads, numba {numba.__version__}, "
           f"preset {args.preset}, {args.threads} thread(s)", flush=True)
+    names = ["grow", "grown", "packed"] + (["packed_old"] if args.old_packed else [])
     rows = []
     for rep in range(args.repeats):
-        if rep % 2:  # alternate the order, so that a drift of the machine's speed hits both alike
-            packed = packed_steps(args.cells, args.threads, args.steps, args.preset)
-            grow, fixed = grown_steps(args.cells, args.threads, args.steps, args.preset, args.max_overlap)
-        else:
-            grow, fixed = grown_steps(args.cells, args.threads, args.steps, args.preset, args.max_overlap)
-            packed = packed_steps(args.cells, args.threads, args.steps, args.preset)
-        for name, r in (("grow", grow), ("grown", fixed), ("packed", packed)):
-            rows.append({"bench": name, "repeat": rep, "preset": args.preset, "threads": args.threads, **r})
+        jobs = ["grow", "packed"] + (["packed_old"] if args.old_packed else [])
+        if rep % 2:  # reverse the order, so that a drift of the machine's speed hits all alike
+            jobs.reverse()
+        got = {}
+        for job in jobs:
+            if job == "grow":
+                got["grow"], got["grown"] = grown_steps(args.cells, args.threads, args.steps, args.preset,
+                                                        args.max_overlap)
+            else:
+                got[job] = packed_steps(args.cells, args.threads, args.steps, args.preset, old=job == "packed_old")
+        for name in names:
+            rows.append({"bench": name, "repeat": rep, "preset": args.preset, "threads": args.threads, **got[name]})
             print(json.dumps(rows[-1]), flush=True)
     rate = {name: statistics.median(r["particle_substeps_per_s"] for r in rows if r["bench"] == name)
-            for name in ("grow", "grown", "packed")}
-    summary = {"bench": "summary", "grow_over_packed": round(rate["grow"] / rate["packed"], 3),
-               "grow_over_grown": round(rate["grow"] / rate["grown"], 3),
+            for name in names}
+    summary = {"bench": "summary", **{f"grow_over_{k}": round(rate["grow"] / rate[k], 3) for k in names[1:]},
                **{f"{k}_Msubsteps_per_s": round(v / 1e6, 3) for k, v in rate.items()}}
     rows.append(summary)
     print(json.dumps(summary), flush=True)

@@ -22,7 +22,7 @@ def test_bench_engine_smoke(capsys):
     assert "particle_steps_per_s" in capsys.readouterr().out
 
 
-def test_bench_engine_contended_smoke():
+def test_bench_engine_contended_smoke(capsys):
     spec = importlib.util.spec_from_file_location("bench_engine", BENCHMARKS / "bench_engine.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -30,3 +30,7 @@ def test_bench_engine_contended_smoke():
     assert sorted((r["competitor"], str(r["setting"])) for r in rows) == [
         (False, "1"), (False, "default"), (True, "1"), (True, "default")]
     assert all(r["cells"] >= 200 and r["wall_s"] > 0 for r in rows)
+    out = capsys.readouterr().out
+    wall = {(r["competitor"], str(r["setting"])): r["wall_s"] for r in rows}
+    assert f"contended: default / 1 thread = {wall[(True, 'default')] / wall[(True, '1')]:.2f}" in out
+    assert f"  default  {wall[(False, 'default')]:8.3f} {wall[(True, 'default')]:10.3f}" in out

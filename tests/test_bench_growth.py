@@ -8,15 +8,20 @@ from sessile import load_config
 
 
 def test_bench_growth_smoke(capsys):
-    rows = load_benchmark("bench_growth").main(["--smoke"])
+    rows = load_benchmark("bench_growth").main(["--smoke", "--old-packed"])
     benches = [r["bench"] for r in rows]
-    assert benches == ["grow", "grown", "packed", "summary"]
-    for r in rows[:3]:
+    assert benches == ["grow", "grown", "packed", "packed_old", "summary"]
+    for r in rows[:4]:
         assert r["cells"] >= 200 and r["particle_substeps_per_s"] > 0
     assert rows[0]["cells"] >= 300 and set(rows[0]["share"]) >= {"drift", "list", "forces", "division", "other"}
     summary = rows[-1]
     assert summary["grow_over_packed"] == pytest.approx(
         summary["grow_Msubsteps_per_s"] / summary["packed_Msubsteps_per_s"], rel=0.01)
+    assert summary["grow_over_packed_old"] == pytest.approx(
+        summary["grow_Msubsteps_per_s"] / summary["packed_old_Msubsteps_per_s"], rel=0.01)
+    # the old colony is the one of before the ninth pass: 2-3 d rods (thesis preset here)
+    old = load_benchmark("bench_engine").dense_colony(300, old=True)
+    assert old.length.max() <= 3.0 and not np.isfinite(old.l_split).any()
     assert '"bench": "summary"' in capsys.readouterr().out
 
 

@@ -312,6 +312,19 @@ def test_cli_simulate_and_resume_under_the_simulator(tmp_path):
         assert json.loads(traj.config_json)["run"]["backend"] == "cuda"
 
 
+def test_cli_auto_says_which_backend_it_chose(tmp_path):
+    """``sessile simulate --backend auto`` tells the user, in one line, which backend it runs."""
+    from numba import cuda
+
+    if cuda.is_available():
+        pytest.skip("a GPU is present")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}
+    p = _sessile("simulate", "--backend", "auto", "--steps", "5", "-o", str(tmp_path / "x.h5"), "-q", env=env)
+    assert p.returncode == 0, p.stderr[-2000:]
+    lines = [line for line in p.stderr.splitlines() if "backend" in line]
+    assert lines == ["sessile: INFO: backend 'auto': using the CPU backend (no usable GPU)"]
+
+
 def test_cli_cuda_without_gpu_is_one_line(tmp_path):
     from numba import cuda
 

@@ -100,6 +100,9 @@ def _setup_logging() -> None:
         handler.setFormatter(logging.Formatter("sessile: %(levelname)s: %(message)s"))
         root.addHandler(handler)
         root.setLevel(logging.WARNING)
+        # the one line that says which backend run.backend = 'auto' chose (logged at INFO, once
+        # per process, by sessile.engine.backend.get_backend)
+        logging.getLogger("sessile.engine.backend").setLevel(logging.INFO)
 
 
 def _is_usage_error(exc: BaseException) -> bool:

@@ -387,8 +387,9 @@ class Simulation:
     def resume(cls, path, *, backend: str | None = None, threads: int | None = None) -> "Simulation":
         """Continue the run stored in the trajectory ``path`` from its last frame.
 
-        The trajectory keeps growing in place. On the CPU with the same thread
-        count the continued run equals an uninterrupted one bit for bit.
+        The trajectory keeps growing in place. With the same backend, and the same thread
+        count (CPU) or the same device (CUDA), the continued run equals an uninterrupted one
+        bit for bit.
         """
         from .io.trajectory import Trajectory
 
