@@ -41,6 +41,7 @@ def kernels_and_args():
         ("reset_stats int", kernels.reset_stats, (istats,)),
         ("derive", kernels.derive, (rods, body, 4)),
         ("drift", kernels.drift, (rods, lists.ref_ends, body, np.zeros(2), 1e-3, 1.001, 4, f2, stats)),
+        ("extent", kernels.extent, (rods, np.zeros((1, 2)), 4, stats)),
         ("moves", kernels.moves, (rods, lists.ref_ends, np.zeros(2), 1.0, np.zeros((1, 2)), 4, f1, stats)),
         ("forces", kernels.forces, (rods, lists, law, 2.79, 4, stats)),
         ("kick", kernels.kick, (rods, 1e-3, 4)),

@@ -105,7 +105,24 @@ def check_forces(out: Path) -> None:
             res[f"{name}_after_{key}"] = v
         count = s.nlist.count if name == "cpu" else s.nlist.count.copy_to_host()
         res[f"{name}_after_count"] = count[: s.n].copy()
+        res[f"{name}_extent"] = _extents(b, colony)
     np.savez(out / "forces.npz", **res)
+
+
+def _extents(backend, colony) -> np.ndarray:
+    """The blow-up check's (tip speed, distance) of ``colony`` on ``backend``, then with a NaN
+    velocity, then with a NaN position as well (rows of a (3, 2) array)."""
+    rows = []
+    for bad in ((), ("v",), ("v", "x")):
+        c = colony.subset(np.arange(colony.n))
+        if "v" in bad:
+            c.v[7, 1] = np.nan
+        if "x" in bad:
+            c.x[11, 0] = np.nan
+        s = backend.allocate(16)
+        backend.load(s, c)
+        rows.append(backend.extent(s))
+    return np.array(rows)
 
 
 CHECKPOINTS = (1, 10, 50, 100, 200)
@@ -218,8 +235,13 @@ def check_geometry(out: Path) -> None:
     """:func:`check_determinism` once, 15 steps (run it with another launch geometry)."""
     from sessile.engine.cuda import device
 
+    from sessile.engine.backend import get_backend
+
     check_determinism(out, steps=(15,), reps=1)
     (out / "determinism.npz").rename(out / f"geometry_{device.THREADS}x{device.MAX_BLOCKS}.npz")
+    cfg = _config("cuda")
+    np.save(out / f"extent_{device.THREADS}x{device.MAX_BLOCKS}.npy",
+            _extents(get_backend("cuda", physics=cfg.physics, skin=cfg.run.skin), jammed_colony()))
 
 
 def check_warmup(out: Path) -> None:

@@ -108,6 +108,21 @@ def test_forces_equal_cpu(runs):
     assert r["cpu_stats"][0] > 0.5  # badly overlapping
 
 
+def test_blow_up_extent_is_reduced_on_the_device(runs):
+    """The blow-up check's two numbers (fastest tip speed, largest distance from the
+    centroid), reduced on the device, equal the CPU's to round-off, with the default launch
+    geometry and with 2 x 2 (block maxima and atomics across blocks), and NaN where the CPU
+    gives NaN (a NaN velocity; then a NaN position as well)."""
+    r = _load(runs, "forces")
+    cpu = r["cpu_extent"]
+    assert cpu.shape == (3, 2) and np.all(cpu[0] > 0) and np.isnan(cpu[1, 0]) and np.isfinite(cpu[1, 1])
+    assert np.isnan(cpu[2]).all()
+    for gpu in (r["cuda_extent"], np.load(runs / f"extent_{GEOMETRY[0]}x{GEOMETRY[1]}.npy")):
+        np.testing.assert_array_equal(np.isnan(gpu), np.isnan(cpu))
+        np.testing.assert_allclose(gpu[0], cpu[0], rtol=1e-12)
+        np.testing.assert_allclose(gpu[1, 1], cpu[1, 1], rtol=1e-12)
+
+
 def test_remove_equals_cpu(runs):
     """Removing rods (the channel's exits; here four slots of the jammed state) compacts the
     survivors in order and rebuilds the list, exactly as on the CPU."""

@@ -22,7 +22,7 @@ from .errors import BlowUpError, InputError
 
 __all__ = ["load_config_checked", "MAX_COORDINATE", "check_magnitudes", "MAX_SPREAD", "check_spread", "check_start_spread",
            "MAX_SUBSTEPS", "SPEED_FACTOR", "SPREAD_FACTOR", "REFERENCE_OVERLAP", "validate_physics",
-           "estimated_substeps", "smallest_daughter_fraction", "colony_scale", "frame_bounds", "check_state",
+           "estimated_substeps", "smallest_daughter_fraction", "colony_scale", "frame_bounds", "check_state", "judge_extent",
            "check_walls_clear", "overdamped_friction", "OVERDAMPED_TARGET"]
 
 #: Most sub-steps per step a run may need ("auto") or ask for (an integer); beyond it a step
@@ -417,8 +417,15 @@ def check_state(pos, vel, omega, length, config, *, reference=(0.0, 0.0), where:
                 contact: float | None = None) -> None:
     """Raise :class:`BlowUpError` when the state is not finite or exceeds :func:`frame_bounds`
     (``contact`` as there)."""
-    n = len(pos)
-    speed, spread = state_extent(pos, vel, omega, length)
+    judge_extent(state_extent(pos, vel, omega, length), len(pos), config, reference=reference, where=where,
+                 contact=contact)
+
+
+def judge_extent(extent, n: int, config, *, reference=(0.0, 0.0), where: str = "",
+                 contact: float | None = None) -> None:
+    """:func:`check_state` on the (fastest tip speed, largest distance from the centroid) of
+    :func:`state_extent` (or of a backend's ``extent``) of ``n`` rods."""
+    speed, spread = extent
     max_speed, max_spread = frame_bounds(n, config, reference, contact)
     what = None
     if not (math.isfinite(speed) and math.isfinite(spread)):

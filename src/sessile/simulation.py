@@ -239,11 +239,9 @@ class Simulation:
             self.backend.rebuild(self.state)
             self._rate2 = self.backend.compute_forces(self.state)[1]
         # the blow-up bounds never go below the starting colony's own speed and size
-        k = self._kinematics()
         # the first call compiles the check's kernel (~1.5 s, once after an install)
         extent = []
-        compile_with_notice(lambda: extent.append(checks.state_extent(k["x"], k["v"], k["omega"], k["length"])),
-                            "blow-up checks", NOTICE_AFTER)
+        compile_with_notice(lambda: extent.append(self.backend.extent(self.state)), "blow-up checks", NOTICE_AFTER)
         self._reference = extent[0]
         self._contact_speed = checks.contact_speed(config)  # the same for every check of this run
         self._substeps()  # a starting state that already needs too many sub-steps fails here
@@ -261,10 +259,6 @@ class Simulation:
     @property
     def n(self) -> int:
         return self.state.n
-
-    def _kinematics(self) -> dict:
-        """Views (or host copies) of x, v, omega, length for the blow-up checks."""
-        return self.backend.snapshot(self.state, ("x", "v", "omega", "length"), copy=False)
 
     def _draw_split(self, k: int) -> np.ndarray:
         """k division lengths from N(split_mean, split_std) truncated to [split_min, split_max]."""
@@ -562,10 +556,9 @@ class Simulation:
     def _check_state(self) -> None:
         """Stop with :class:`BlowUpError` when rods fly apart or move far faster than growth
         can push them (bounds of :func:`sessile.checks.frame_bounds`)."""
-        k = self._kinematics()
         try:
-            checks.check_state(k["x"], k["v"], k["omega"], k["length"], self.config, reference=self._reference,
-                               contact=self._contact_speed)
+            checks.judge_extent(self.backend.extent(self.state), self.n, self.config, reference=self._reference,
+                                contact=self._contact_speed)
         except BlowUpError as exc:
             self._blow_up(None, str(exc).split(": ", 1)[1])
 

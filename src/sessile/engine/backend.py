@@ -57,6 +57,12 @@ class Backend(Protocol):
         theta (n,); 3D: q (n, 4)). Vectors are (n, dim); omega and torque are (n,) in 2D
         (about z) and (n, 3) in 3D."""
 
+    def extent(self, state: EngineState) -> tuple[float, float]:
+        """(fastest tip speed |v| + |omega| l/2 [d/sqrt(d/g)], largest distance of a centre from
+        the centroid [d]) of the live rods, NaN where an input is NaN, as
+        :func:`sessile.checks.state_extent` computes them: what the driver's blow-up check
+        needs, two numbers instead of four arrays (a device backend reduces on the device)."""
+
     def counters(self, state: EngineState) -> dict:
         """Diagnostics: list rebuilds, row refreshes, mean neighbours per rod."""
 

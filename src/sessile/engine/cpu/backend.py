@@ -256,6 +256,14 @@ class CPUBackend:
             out[name] = arr.copy() if copy else arr
         return out
 
+    def extent(self, state: EngineState) -> tuple[float, float]:
+        """(fastest tip speed, largest distance from the centroid) of the live rods: see
+        :meth:`sessile.engine.backend.Backend.extent` (:func:`sessile.checks.state_extent` on views)."""
+        from ...checks import state_extent
+
+        k = self.snapshot(state, ("x", "v", "omega", "length"), copy=False)
+        return state_extent(k["x"], k["v"], k["omega"], k["length"])
+
     def counters(self, state: EngineState) -> dict:
         """Full list builds and row refreshes so far, the active thread count and how often it
         changed, and the mean row length."""

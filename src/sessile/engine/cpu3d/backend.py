@@ -249,6 +249,14 @@ class CPU3DBackend:
             out[name] = arr.copy() if copy else arr
         return out
 
+    def extent(self, state: EngineState3) -> tuple[float, float]:
+        """(fastest tip speed, largest distance from the centroid) of the live rods: see
+        :meth:`sessile.engine.backend.Backend.extent` (:func:`sessile.checks.state_extent` on views)."""
+        from ...checks import state_extent
+
+        k = self.snapshot(state, ("x", "v", "omega", "length"), copy=False)
+        return state_extent(k["x"], k["v"], k["omega"], k["length"])
+
     def counters(self, state: EngineState3) -> dict:
         """Full list builds so far, the active thread count and the mean row length."""
         nl = state.nlist

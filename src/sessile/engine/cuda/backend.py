@@ -96,6 +96,7 @@ def _load_kernels() -> None:
     backend.divide(s, mothers, np.full(mothers.size, 0.5), np.full(2 * mothers.size, 4.0),
                    np.arange(10, 10 + 2 * mothers.size, dtype=np.int64), 0.0)
     backend.snapshot(s)
+    backend.extent(s)
     backend.counters(s)
     cuda.synchronize()
 
@@ -223,6 +224,23 @@ class CUDABackend:
             arr = getattr(getattr(state, group), field)
             out[name] = arr[:n].copy_to_host() if n else np.zeros((0,) + arr.shape[1:], dtype=arr.dtype)
         return out
+
+    def extent(self, state: EngineState) -> tuple[float, float]:
+        """(fastest tip speed, largest distance from the centroid) of the live rods, reduced on
+        the device (:func:`sessile.engine.cuda.kernels.extent`; 32 B back instead of the four
+        arrays x, v, omega, length): see :meth:`sessile.engine.backend.Backend.extent`. The
+        centroid's sums run in the fixed tree order of :func:`sum_columns`, not the CPU's
+        sequential order, so the values agree with the CPU's to round-off."""
+        n = state.n
+        if n == 0:
+            return 0.0, 0.0
+        x = self._scratch(state)
+        out = x.setdefault("extent", _zeros(4, np.float64))
+        kernels.reset_stats[1, 1](out)
+        sum_columns(state.rods.pos, n, x["sums"], x["blocks"])
+        kernels.extent[launch(n)](state.rods, x["sums"], n, out)
+        tip, dist, tip_nan, dist_nan = out.copy_to_host()
+        return (float("nan") if tip_nan > 0.0 else float(tip)), (float("nan") if dist_nan > 0.0 else float(dist))
 
     def counters(self, state: EngineState) -> dict:
         """Full list builds so far, row refreshes (always 0: every upkeep is a full build) and

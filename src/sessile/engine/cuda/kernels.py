@@ -29,7 +29,7 @@ from numba import cuda, float64
 from .device import SHARED, derived, distance_to_segment, mul_rn, pair_contact_2d
 from .reduce import block_max
 
-__all__ = ["reset_stats", "drift", "moves", "forces", "kick", "derive"]
+__all__ = ["reset_stats", "drift", "extent", "moves", "forces", "kick", "derive"]
 
 
 @cuda.jit(cache=True)
@@ -105,6 +105,47 @@ def drift(rods, ref_ends, body, centre, dt, growth, n, partial, stats):
     bad = block_max(buf, bad)
     if cuda.threadIdx.x == 0 and bad > 0.0:
         cuda.atomic.max(stats, 3, bad)
+
+
+@cuda.jit(cache=True)
+def extent(rods, sums, n, out):
+    """:func:`sessile.checks.state_extent` on the device: ``out[0]`` the fastest tip speed
+    |v| + |omega| l/2 [d/sqrt(d/g)], ``out[1]`` the largest distance of a centre from the
+    centroid ``sums[0] / n`` (``sums[0]``: the column sums of the centres) [d], ``out[2]``,
+    ``out[3]`` > 0 where a tip speed or a distance is NaN (then the CPU returns NaN). ``out``
+    must be zero on entry; maxima are exact in any order, so the blocks combine them with
+    atomics."""
+    buf = cuda.shared.array(SHARED, float64)
+    cx = sums[0, 0] / n
+    cy = sums[0, 1] / n
+    pos, vel, omega, length = rods.pos, rods.vel, rods.omega, rods.length
+    tip_max = 0.0
+    dist_max = 0.0
+    tip_nan = 0.0
+    dist_nan = 0.0
+    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+        w2 = omega[i] * omega[i]
+        tip = math.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]) + math.sqrt(w2) * 0.5 * length[i]
+        dx = pos[i, 0] - cx
+        dy = pos[i, 1] - cy
+        dist = math.sqrt(dx * dx + dy * dy)
+        if tip != tip:
+            tip_nan = 1.0
+        elif tip > tip_max:
+            tip_max = tip
+        if dist != dist:
+            dist_nan = 1.0
+        elif dist > dist_max:
+            dist_max = dist
+    tip_max = block_max(buf, tip_max)
+    dist_max = block_max(buf, dist_max)
+    tip_nan = block_max(buf, tip_nan)
+    dist_nan = block_max(buf, dist_nan)
+    if cuda.threadIdx.x == 0:
+        cuda.atomic.max(out, 0, tip_max)
+        cuda.atomic.max(out, 1, dist_max)
+        cuda.atomic.max(out, 2, tip_nan)
+        cuda.atomic.max(out, 3, dist_nan)
 
 
 @cuda.jit(cache=True)
