@@ -72,9 +72,13 @@ def _check_file(path: Path, reported: int) -> int:
 def test_sigkill_at_random_moments_leaves_finished_frames_readable(tmp_path):
     rng = random.Random(20240607)
     path = tmp_path / "killed.h5"
+    # up to 12 trials in 15 s, but never fewer than 6 with 2 resumes (a loaded machine once
+    # managed only 6 trials with 1 resume in 15 s); 180 s is only a guard against a hang
     deadline = time.monotonic() + 15.0
+    guard = time.monotonic() + 180.0
     trials = frames_seen = resumed_trials = 0
-    while trials < 12 and time.monotonic() < deadline:
+    while trials < 12 and (time.monotonic() < deadline or trials < 6 or resumed_trials < 2) \
+            and time.monotonic() < guard:
         resume = path.exists() and trials % 2 == 1
         child = subprocess.Popen([sys.executable, "-c", CHILD, str(path), "1" if resume else "0", str(TESTS_DIR)],
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
