@@ -151,7 +151,7 @@ def test_killed_3d_run_leaves_readable_frames_that_resume_exactly(tmp_path):
     child = subprocess.Popen([sys.executable, "-c", CHILD, str(cfg), str(path)], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + 300.0  # the loop ends at 6 frames; a cold cache compiles first
         frames = 0
         while time.monotonic() < deadline and frames < 6:
             time.sleep(0.05)

@@ -212,9 +212,10 @@ def test_sigkill_during_an_overwrite_keeps_the_old_or_a_valid_new_file(tmp_path)
     cols = _trajectory(path)
     delays = [0.0, 0.0] + [rng.uniform(0.0, 0.3) for _ in range(4)]
     deadline = time.monotonic() + 15.0
+    guard = time.monotonic() + 180.0  # at least 3 trials however slow the machine; this only stops a hang
     trials = 0
     outcomes = set()
-    while trials < 6 and time.monotonic() < deadline:
+    while trials < 6 and (time.monotonic() < deadline or trials < 3) and time.monotonic() < guard:
         child = subprocess.Popen([sys.executable, "-c", OVERWRITER, str(path), str(TESTS_DIR)],
                                  stdout=subprocess.PIPE, text=True)
         assert child.stdout.readline().strip() == "ready"

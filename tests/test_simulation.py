@@ -68,7 +68,7 @@ def test_a_killed_run_leaves_every_finished_frame_readable_and_resumes(tmp_path)
     out = tmp_path / "killed.h5"
     proc = subprocess.Popen(_simulate_cmd(out, "--steps", "100000"), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
-    deadline = time.time() + 60
+    deadline = time.time() + 300  # the loop ends at 8 frames; a cold numba cache compiles first
     frames = 0
     while time.time() < deadline and frames < 8:
         time.sleep(0.3)
