@@ -42,6 +42,7 @@ import argparse
 import copy
 import json
 import platform
+import statistics
 import subprocess
 import sys
 import time
@@ -277,8 +278,6 @@ def contended_table(rows: list[dict]) -> str:
     """Idle and contended wall times side by side (medians over the repeats), and the two
     figures of issue 8: contended default / contended 1 thread (target <= 1.2) and idle
     default / idle 1 thread."""
-    import statistics
-
     med = {(load, s): statistics.median(r["wall_s"] for r in rows if r["competitor"] == load and r["setting"] == s)
            for load, s in {(r["competitor"], r["setting"]) for r in rows}}
     lines = ["", "# wall time [s], median of the repeats", f"# {'threads':8s} {'idle':>8s} {'contended':>10s}"]
