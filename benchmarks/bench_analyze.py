@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from sessile.analysis import analyze_colony, write_outputs
+from sessile import analyze_colony, write_outputs
 from sessile.analysis.synthetic import patches_for_cells, planted_domains
 from sessile.config import AnalysisConfig
 

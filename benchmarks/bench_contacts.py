@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from sessile.analysis.contacts import candidate_pairs, contact_network
+from sessile.analysis.network.contacts import candidate_pairs, contact_network
 from sessile.analysis.synthetic import patches_for_cells, planted_domains
 
 

@@ -103,7 +103,7 @@ def contacts_per_cell(sim: Simulation) -> float:
     colony: 0.2-0.6 for the packed patches of :func:`dense_colony` (rows 1 d apart, rods 0.1 d
     apart end to end; thesis and default preset), ~2.6 in a grown colony (docs/performance.md,
     "Why a growing colony looks slower than the bench")."""
-    from sessile.analysis.contacts import contact_network
+    from sessile.analysis.network.contacts import contact_network
 
     colony = sim.colony()
     net = contact_network(colony, contact_distance=float(sim.config.physics.diameter))

@@ -19,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from sessile.analysis.contacts import contact_network
-from sessile.analysis.domains import enclosing_radius, silhouette
-from sessile.analysis.order import domain_nematic_order, radial_nematic_order
-from sessile.analysis.packing import packing_fraction
-from sessile.analysis.pipeline import colony_measures
-from sessile.analysis.structure import polar_pair_correlation, radial_distribution
+from sessile.analysis.network.contacts import contact_network
+from sessile.analysis.measures.domains import enclosing_radius, silhouette
+from sessile.analysis.measures.order import domain_nematic_order, radial_nematic_order
+from sessile.analysis.measures.packing import packing_fraction
+from sessile.reporting.pipeline import colony_measures
+from sessile.analysis.measures.correlation import polar_pair_correlation
+from sessile.analysis.measures.density import radial_distribution
 from sessile.analysis.synthetic import patches_for_cells, planted_domains
 from sessile.viz.figures import colony_figure, save_figure
 

@@ -7,7 +7,7 @@ Both modes grow from the same seeds with the same physics (stiffness, growth, di
 the overdamped run uses v = F/(zeta l), omega = T/(zeta l^3/12) with the default zeta =
 drag rho pi d^2/4 (or --zeta) and auto sub-steps under dt lambda <= 1. For each it reports
 the wall time, the mean sub-steps per step (the time step), particle-steps/s, and the
-microdomain analysis of the final colony at c_t = 0.96 (:func:`sessile.analysis.analyze_colony`):
+microdomain analysis of the final colony at c_t = 0.96 (:func:`sessile.reporting.pipeline.analyze_colony`):
 contacts per cell (bulk), domain counts, S_sigma, silhouette, and the global order S.
 """
 from __future__ import annotations
@@ -18,7 +18,7 @@ import time
 import pandas as pd
 
 from sessile import load_config
-from sessile.analysis import analyze_colony
+from sessile import analyze_colony
 from sessile.simulation import Simulation
 
 COLUMNS = ["contact_number_mean", "bulk_contact_number_mean", "n_domains_mean", "domain_size_mean",

@@ -82,7 +82,7 @@ def run(n_cells: int, cts, repeats: int, skip_reference: bool = False, rounds: i
     ratios (a load change on the shared machine then hits both alike)."""
     import statistics
 
-    from sessile.analysis.contacts import contact_network
+    from sessile.analysis.network.contacts import contact_network
     from sessile.analysis.synthetic import patches_for_cells, planted_domains
     from sessile.commands.analyze import analyze_file
     from sessile.config import AnalysisConfig

@@ -7,7 +7,7 @@
 Mappings heaviside (connected components), signum and linear; c_t = 0.5 .. 0.99. The
 contact network is built once; its time is included. Each (mapping, c_t) also computes
 the normalised quality of every repeat (part of detection). Leiden runs
-``sessile.analysis.communities.LEIDEN_ITERATIONS`` iterations (``--converged``: -1).
+``sessile.analysis.detection.communities.LEIDEN_ITERATIONS`` iterations (``--converged``: -1).
 """
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
-from sessile.analysis.communities import detect_communities
-from sessile.analysis.contacts import contact_network
+from sessile.analysis.detection.communities import detect_communities
+from sessile.analysis.network.contacts import contact_network
 from sessile.analysis.synthetic import patches_for_cells, planted_domains
 
 

@@ -1,4 +1,4 @@
-"""Layout of sessile.analysis (issue 10): families, old names as aliases, one colony check, no viz."""
+"""Layout of sessile.analysis: one name per module, the public API in __all__, one colony check, no viz."""
 import importlib
 import subprocess
 import sys
@@ -9,17 +9,39 @@ import pytest
 from sessile.colony import Colony
 from sessile.errors import InputError
 
-MOVED = {"contacts": "network", "mappings": "network", "communities": "detection", "louvain": "detection",
-         "similarity": "detection", "resampling": "detection", "order": "measures", "structure": "measures",
-         "packing": "measures", "domains": "measures"}
+def test_every_module_has_one_name():
+    """No module of the package replaces itself in sys.modules with another (no alias layer)."""
+    import pkgutil
+
+    import sessile
+
+    for info in pkgutil.walk_packages(sessile.__path__, "sessile."):
+        if info.name.startswith("sessile.engine.cuda") or info.name == "sessile.__main__":
+            continue  # cuda: its kernels compile on import (the CUDA tests cover it); __main__ runs the CLI
+        module = importlib.import_module(info.name)
+        assert module.__name__ == info.name, f"{info.name} is an alias of {module.__name__}"
 
 
-@pytest.mark.parametrize("name, family", sorted(MOVED.items()))
-def test_old_module_names_are_the_moved_modules(name, family):
-    old = importlib.import_module(f"sessile.analysis.{name}")
-    new = importlib.import_module(f"sessile.analysis.{family}.{name}")
-    assert old is new
-    assert getattr(importlib.import_module("sessile.analysis"), name) is new
+def test_analysis_exports_its_public_api():
+    import sessile.analysis as analysis
+
+    assert len(analysis.__all__) == len(set(analysis.__all__))
+    for name in analysis.__all__:
+        value = getattr(analysis, name)
+        home = importlib.import_module(analysis._HOMES[name], "sessile.analysis")
+        assert getattr(home, name) is value
+        assert name in getattr(home, "__all__", [name]), f"{name} is not in {home.__name__}.__all__"
+        assert home.__name__.startswith("sessile.analysis.")
+    with pytest.raises(AttributeError):
+        analysis.analyze_colony  # the pipeline lives one layer up, in sessile.reporting
+
+
+def test_importing_analysis_loads_no_reporting_or_viz():
+    code = ("import sys, sessile.analysis as a\n"
+            "[getattr(a, n) for n in a.__all__]\n"
+            "print(sorted(m for m in sys.modules if m.startswith(('sessile.viz', 'sessile.reporting'))))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
 
 
 def test_no_analysis_module_imports_viz():
@@ -36,7 +58,7 @@ def test_one_colony_check_for_contacts_measures_and_pipeline():
     from sessile.analysis.network.contacts import contact_network
     from sessile.analysis.measures.order import radial_nematic_order
     from sessile.analysis.measures.packing import packing_fraction
-    from sessile.analysis.pipeline import analyze_colony
+    from sessile.reporting.pipeline import analyze_colony
 
     bad = np.array([[0.0, 0.0], [np.nan, 1.0]])
     colony = Colony(x=[[0.0, 0.0], [1.0, 0.0]], u=[[1.0, 0.0], [1.0, 0.0]], length=[2.0, 2.0])

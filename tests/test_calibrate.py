@@ -8,7 +8,7 @@ import pytest
 from scipy.sparse import csgraph
 
 from cli_helpers import assert_one_line_error, run_cli
-from sessile.analysis.contacts import contact_network
+from sessile.analysis.network.contacts import contact_network
 from sessile.calibrate.search import DEFAULT_RANGES, calibrate, candidate_config, parse_fit, trial_key
 from sessile.calibrate.statistics import colony_statistics, distance, statistic_names
 from sessile.config import ConfigError, load_config, preset_config

@@ -16,7 +16,7 @@ from sessile.colony import Colony
 from sessile.commands.analyze import analyze_file, parse_ct, parse_mappings, resolve_config
 from sessile.config import AnalysisConfig, ConfigError
 from sessile.errors import InputError
-from sessile.analysis.report import read_domains_h5
+from sessile.reporting.report import read_domains_h5
 from sessile.io.experimental import example_k12_path
 from sessile.io.trajectory import read_colony, write_colony
 

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from reference.naive_network import naive_quality
-from sessile.analysis.communities import (
+from sessile.analysis.detection.communities import (
     Partition, connected_components, detect_communities, normalised_quality, optimise, signed_quality,
 )
-from sessile.analysis.contacts import ContactNetwork, contact_network
-from sessile.analysis.louvain import louvain, relabel
-from sessile.analysis.mappings import get_mapping
+from sessile.analysis.network.contacts import ContactNetwork, contact_network
+from sessile.analysis.detection.louvain import louvain, relabel
+from sessile.analysis.network.mappings import get_mapping
 from sessile.analysis.synthetic import planted_domains, random_rods
 from sessile.errors import InputError
 

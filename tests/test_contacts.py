@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from reference.naive_network import naive_contact_edges, naive_segment_distances
-from sessile.analysis.contacts import ContactNetwork, contact_network
+from sessile.analysis.network.contacts import ContactNetwork, contact_network
 from sessile.analysis.synthetic import planted_domains, random_rods
 from sessile.colony import Colony
 from sessile.errors import InputError

@@ -2,8 +2,9 @@ import numpy as np
 import pytest
 
 from reference.naive_measures import naive_enclosing_circle, naive_silhouette
-from sessile.analysis.domains import (
-    domain_sizes, enclosing_radius, silhouette, smallest_enclosing_circle,
+from sessile.analysis.geometry import smallest_enclosing_circle
+from sessile.analysis.measures.domains import (
+    domain_sizes, enclosing_radius, silhouette,
 )
 from sessile.colony import Colony
 from sessile.errors import InputError

@@ -166,14 +166,14 @@ def test_k12_contact_network_has_about_three_contacts_per_cell(image_number):
 
 
 def test_k12_colony_analyses_cleanly_with_the_contact_network():
-    contacts = pytest.importorskip("sessile.analysis.contacts")
+    contacts = pytest.importorskip("sessile.analysis.network.contacts")
     colony = read_cellprofiler(example_k12_path())
     colony.validate_finite()
     network = contacts.contact_network(colony, 1.2)
     assert network.contact_number.mean() == pytest.approx(mean_contact_number(colony, 1.2), rel=1e-12)
     assert np.all((network.angle >= 0) & (network.angle <= 1))
-    communities = pytest.importorskip("sessile.analysis.communities")
-    order = pytest.importorskip("sessile.analysis.order")
+    communities = pytest.importorskip("sessile.analysis.detection.communities")
+    order = pytest.importorskip("sessile.analysis.measures.order")
     whole = order.nematic_order(colony.u)
     for mapping in ("heaviside", "linear"):
         partitions = communities.detect_communities(network, mapping, ct=0.96, repeats=2, seed=0)

@@ -285,7 +285,7 @@ def small_colony_file(tmp_path_factory):
 
 
 def test_reused_analysis_folder_is_cleared_and_marked_complete(small_colony_file, tmp_path, capsys):
-    from sessile.analysis.report import MANIFEST, MARKER
+    from sessile.reporting.report import MANIFEST, MARKER
 
     out = tmp_path / "out"
     args = ["analyze", small_colony_file, "--repeats", "1", "-q", "--out", out]
@@ -308,7 +308,7 @@ def test_reused_analysis_folder_is_cleared_and_marked_complete(small_colony_file
 
 
 def test_a_killed_analysis_leaves_no_marker_and_is_cleared_next_time(small_colony_file, tmp_path, monkeypatch):
-    from sessile.analysis import report
+    from sessile.reporting import report
     from sessile.commands.analyze import analyze_file
     from sessile.config import AnalysisConfig
 

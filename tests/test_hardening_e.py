@@ -44,7 +44,7 @@ def _scaled(col: Colony, factor: float) -> Colony:
 
 @pytest.mark.parametrize("distance", [1e4, 1e5, 9e5])
 def test_a_stray_cell_leaves_the_packing_fraction_fast_and_unchanged(colony, distance):
-    from sessile.analysis.packing import _ghost_shell, axis_points, packing_fraction
+    from sessile.analysis.measures.packing import _ghost_shell, axis_points, packing_fraction
 
     near = packing_fraction(colony).eta
     strayed = _with_stray(colony, distance)
@@ -61,7 +61,7 @@ def test_a_stray_cell_leaves_the_packing_fraction_fast_and_unchanged(colony, dis
 
 
 def test_a_colony_in_the_wrong_units_is_fast_and_each_cell_is_isolated(colony):
-    from sessile.analysis.packing import packing_fraction
+    from sessile.analysis.measures.packing import packing_fraction
 
     big = _scaled(colony, 1000.0)
     t0 = time.monotonic()
@@ -76,7 +76,7 @@ def test_a_colony_in_the_wrong_units_is_fast_and_each_cell_is_isolated(colony):
 def test_ghost_shell_keeps_its_distance_and_encloses_every_point():
     from scipy.spatial import ConvexHull, cKDTree
 
-    from sessile.analysis.packing import _ghost_shell
+    from sessile.analysis.measures.packing import _ghost_shell
 
     rng = np.random.default_rng(4)
     pts = np.vstack([rng.uniform(0, 20, (300, 2)), [[5e4, -3e3]], rng.uniform(-1, 1, (5, 2)) + [-2e3, 7e2]])

@@ -12,9 +12,9 @@ signed mappings at several c_t, over 10 repeats each:
 import numpy as np
 import pytest
 
-from sessile.analysis.communities import LEIDEN_ITERATIONS, detect_communities
-from sessile.analysis.contacts import contact_network
-from sessile.analysis.similarity import nmi
+from sessile.analysis.detection.communities import LEIDEN_ITERATIONS, detect_communities
+from sessile.analysis.network.contacts import contact_network
+from sessile.analysis.detection.similarity import nmi
 from sessile.analysis.synthetic import planted_domains
 from sessile.errors import InputError
 

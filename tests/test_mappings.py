@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.special import expit
 
-from sessile.analysis.mappings import (
+from sessile.analysis.network.mappings import (
     MAPPINGS, HeavisideMapping, LinearMapping, Mapping, SigmoidMapping, SignumMapping, get_mapping,
     register_mapping,
 )

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 
 from reference.naive_measures import naive_nematic_order, naive_radial_order
-from sessile.analysis.order import (
+from sessile.analysis.measures.order import (
     ISOTROPIC_RADIAL_ORDER, domain_nematic_order, nematic_order, radial_nematic_order,
 )
-from sessile.analysis.structure import centre_of_mass
+from sessile.analysis.geometry import centre_of_mass
 from sessile.colony import Colony
 from sessile.errors import InputError
 

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 
 from reference.naive_measures import raster_clipped_areas
-from sessile.analysis.packing import (
+from sessile.analysis.measures.packing import (
     _clipped_voronoi_areas, axis_points, packing_fraction, radial_packing_fraction,
 )
-from sessile.analysis.structure import cell_area
+from sessile.analysis.geometry import cell_area
 from sessile.colony import Colony
 from sessile.errors import InputError
 

@@ -3,7 +3,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from sessile.analysis.structure import bulk_mask, polar_pair_correlation, radial_distribution
+from sessile.analysis.geometry import bulk_mask
+from sessile.analysis.measures.correlation import polar_pair_correlation
+from sessile.analysis.measures.density import radial_distribution
 from sessile.analysis.synthetic import planted_domains, random_rods
 
 

@@ -10,15 +10,15 @@ import pandas as pd
 import pytest
 
 from reference.naive_measures import naive_enclosing_circle, naive_nematic_order, naive_silhouette
-from sessile.analysis import pipeline
-from sessile.analysis.communities import detect_communities
-from sessile.analysis.contacts import contact_network
-from sessile.analysis.report import read_domains_h5
-from sessile.analysis.pipeline import analyze_colony, representative_ct
+from sessile.reporting import pipeline
+from sessile.analysis.detection.communities import detect_communities
+from sessile.analysis.network.contacts import contact_network
+from sessile.reporting.report import read_domains_h5
+from sessile.reporting.pipeline import analyze_colony, representative_ct
 from sessile.viz.report import write_outputs
 from sessile.viz.report import consensus_image
-from sessile.analysis.similarity import consensus_matrix, consensus_order, nmi
-from sessile.analysis.summary import mean_pairwise_nmi
+from sessile.analysis.detection.similarity import consensus_matrix, consensus_order, nmi
+from sessile.reporting.summary import mean_pairwise_nmi
 from sessile.analysis.synthetic import planted_domains
 from sessile.colony import Colony
 from sessile.config import AnalysisConfig, load_config
@@ -237,7 +237,7 @@ def test_figures_drawn_in_two_processes_equal_those_drawn_in_one(small, tmp_path
 
 
 def test_a_failed_figure_process_is_redrawn_here(small, tmp_path, monkeypatch):
-    from sessile.analysis import report
+    from sessile.reporting import report
 
     _, _, _, res = small
     real = report._fork
@@ -253,12 +253,12 @@ def test_a_failed_figure_process_is_redrawn_here(small, tmp_path, monkeypatch):
 
 
 def test_the_data_writer_draws_only_the_figures_it_is_given(small, tmp_path):
-    """sessile.analysis.report draws nothing itself; sessile.analysis.write_outputs is the full writer."""
+    """sessile.reporting.report draws nothing itself; sessile.analysis.write_outputs is the full writer."""
     import subprocess
     import sys
 
     from sessile import analysis
-    from sessile.analysis import report
+    from sessile.reporting import report
     from sessile.viz import report as viz_report
 
     _, _, _, res = small
@@ -267,7 +267,7 @@ def test_the_data_writer_draws_only_the_figures_it_is_given(small, tmp_path):
     assert not [p for p in paths if p.suffix == ".png"] and (tmp_path / "data" / "COMPLETE").is_file()
     with pytest.raises(InputError, match="figures"):
         report.write_outputs(res, tmp_path / "x", figures=True)
-    code = ("import sys, sessile.analysis.pipeline, sessile.analysis.report, sessile.analysis.packing; "
+    code = ("import sys, sessile.reporting.pipeline, sessile.reporting.report, sessile.analysis.measures.packing; "
             "print(sorted(m for m in sys.modules if m.startswith('sessile.viz')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
@@ -286,8 +286,8 @@ def test_parallel_workers_give_the_same_partitions(small):
 
 
 def test_resampled_network_test_is_reported_per_mapping_and_ct():
-    from sessile.analysis.contacts import contact_network
-    from sessile.analysis.resampling import resampled_network_test
+    from sessile.analysis.network.contacts import contact_network
+    from sessile.analysis.detection.resampling import resampled_network_test
     from sessile.analysis.synthetic import planted_domains
     from sessile.config import AnalysisConfig
 
@@ -316,8 +316,8 @@ def test_domains_h5_names_close_ct_values_apart(tmp_path):
 def test_layout_families_and_the_old_homes_are_the_same_objects():
     """Measures by family (density, correlation), reporting above the analysis, and the old
     module names still resolving to the same objects."""
-    import sessile.analysis.pipeline as old_pipeline
-    import sessile.analysis.structure as old_structure
+    import sessile.reporting.pipeline as old_pipeline
+    import sessile.analysis.measures.structure as old_structure
     from sessile.analysis.measures import correlation, density
     from sessile.reporting import pipeline, report, summary
 

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sessile.analysis.contacts import ContactNetwork, contact_network
-from sessile.analysis.resampling import permute_angles, resampled_network_test
+from sessile.analysis.network.contacts import ContactNetwork, contact_network
+from sessile.analysis.detection.resampling import permute_angles, resampled_network_test
 from sessile.analysis.synthetic import planted_domains
 from sessile.errors import InputError
 

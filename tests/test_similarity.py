@@ -2,9 +2,9 @@ import igraph
 import numpy as np
 import pytest
 
-from sessile.analysis.communities import detect_communities
-from sessile.analysis.contacts import contact_network
-from sessile.analysis.similarity import consensus_matrix, consensus_order, entropy, mutual_information, nmi
+from sessile.analysis.detection.communities import detect_communities
+from sessile.analysis.network.contacts import contact_network
+from sessile.analysis.detection.similarity import consensus_matrix, consensus_order, entropy, mutual_information, nmi
 from sessile.analysis.synthetic import planted_domains
 from sessile.errors import InputError
 

@@ -3,11 +3,11 @@ import pytest
 from scipy.spatial.distance import pdist, squareform
 
 from reference.naive_measures import naive_pair_histograms
-from sessile.analysis.structure import (
-    bulk_contact_statistics, bulk_mask, cell_area, contact_angle_distribution, contact_numbers,
-    default_margin, first_zero_crossing, pearson_correlation, polar_pair_correlation,
-    radial_distribution,
-)
+from sessile.analysis.measures.structure import bulk_contact_statistics, contact_angle_distribution
+from sessile.analysis.geometry import bulk_mask, cell_area, default_margin
+from sessile.analysis.network.contacts import contact_numbers
+from sessile.analysis.measures.correlation import first_zero_crossing, pearson_correlation, polar_pair_correlation
+from sessile.analysis.measures.density import radial_distribution
 from sessile.colony import Colony
 from sessile.errors import InputError
 
@@ -205,7 +205,8 @@ def test_pair_search_memory_does_not_grow_with_a_stray_cell():
     import time
 
     from sessile.analysis.synthetic import patches_for_cells, planted_domains
-    from sessile.analysis.structure import polar_pair_correlation, radial_distribution
+    from sessile.analysis.measures.correlation import polar_pair_correlation
+    from sessile.analysis.measures.density import radial_distribution
     from sessile.colony import Colony
 
     col, _ = planted_domains(n_side=patches_for_cells(400), patch_size=8.0, angle_noise=0.2, seed=1)
@@ -218,7 +219,7 @@ def test_pair_search_memory_does_not_grow_with_a_stray_cell():
     g_far = radial_distribution(far, bins=edges, margin=centres_margin)
     assert time.perf_counter() - t0 < 30
     # against a brute-force count over the same centres (O(N^2) NumPy)
-    from sessile.analysis.structure import bulk_mask
+    from sessile.analysis.geometry import bulk_mask
 
     centres = np.flatnonzero(bulk_mask(far, centres_margin))
     d = np.hypot(*(far.x[centres, None, :2] - far.x[None, :, :2]).transpose(2, 0, 1))

@@ -116,8 +116,8 @@ def test_changed_setting_recomputes_only_its_dependents(tiny, tmp_path):
 
 def test_aggregates_match_direct_computation(tiny):
     """Each aggregate against a direct computation on the stored trajectories."""
-    from sessile.analysis.order import nematic_order
-    from sessile.analysis.pipeline import analyze_colony
+    from sessile.analysis.measures.order import nematic_order
+    from sessile.reporting.pipeline import analyze_colony
     from sessile.config import AnalysisConfig
     from sessile.io.trajectory import Trajectory, read_colony
 

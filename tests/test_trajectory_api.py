@@ -53,8 +53,8 @@ def test_trajectory_is_iterable_and_sliceable(run_file):
 
 
 def test_analyze_trajectory_stacks_frames_and_equals_single_frames(run_file, tmp_path, capsys):
-    from sessile.analysis import analyze_trajectory
-    from sessile.analysis.pipeline import analyze_colony
+    from sessile import analyze_trajectory
+    from sessile.reporting.pipeline import analyze_colony
 
     res = analyze_trajectory(run_file, CONFIG, frames=slice(1, 5, 2), keep_results=True)
     assert res.frames == [1, 3] and list(res.summary.columns[:1]) == ["frame"]

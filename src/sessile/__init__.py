@@ -5,7 +5,8 @@ The main entry points are importable from the package::
     from sessile import Simulation, analyze_colony, load_config, Trajectory
 
 ``Simulation`` (:mod:`sessile.simulation`), ``analyze_colony`` and ``analyze_trajectory``
-(:mod:`sessile.analysis.pipeline`) and ``Trajectory`` (:mod:`sessile.io.trajectory`) are
+(:mod:`sessile.reporting.pipeline`), ``write_outputs`` (:mod:`sessile.viz.report`: an
+analysis folder with its figures) and ``Trajectory`` (:mod:`sessile.io.trajectory`) are
 imported on first use, so ``import sessile`` stays light.
 """
 from __future__ import annotations
@@ -51,6 +52,7 @@ _LAZY = {
     "analyze_colony": ("sessile.reporting.pipeline", "analyze_colony"),
     "analyze_trajectory": ("sessile.reporting.pipeline", "analyze_trajectory"),
     "Trajectory": ("sessile.io.trajectory", "Trajectory"),
+    "write_outputs": ("sessile.viz.report", "write_outputs"),
 }
 
 __all__ = ["Colony", "Config", "load_config", "SessileError", "InputError", "BlowUpError", "__version__",

@@ -4,7 +4,7 @@
   :func:`checked_edges`, :func:`_points_2d` (centres of a Colony or an (N, 2) array);
 - cells: :func:`cell_area` (spherocylinder area [d^2]), :func:`centre_of_mass` [d];
 - circles: :func:`smallest_enclosing_circle` (Welzl), and the per-domain version used by
-  :func:`sessile.analysis.domains.enclosing_radius`;
+  :func:`sessile.analysis.measures.domains.enclosing_radius`;
 - the bulk: :func:`default_margin`, :func:`bulk_mask` (centres more than a margin inside
   the smallest enclosing circle of all centres);
 - radial profiles: :class:`RadialProfile`, :func:`radial_profile` (shell means).
@@ -47,7 +47,7 @@ def checked_colony(colony, *, allow_empty: bool = False) -> Colony:
 
 
 def checked_network(network):
-    """``network`` if it is a :class:`~sessile.analysis.contacts.ContactNetwork`, else
+    """``network`` if it is a :class:`~sessile.analysis.network.contacts.ContactNetwork`, else
     :class:`InputError` naming ``network``."""
     from .network.contacts import ContactNetwork
 

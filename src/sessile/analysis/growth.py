@@ -1,7 +1,7 @@
 """Generation and growth rate of a colony, once for the whole package (MODEL-NOTES: the
 generation g = t alpha / ln 2 is shown next to N wherever a simulated time is).
 
-``sessile analyze``, ``sessile render``, :func:`sessile.analysis.pipeline.analyze_trajectory`
+``sessile analyze``, ``sessile render``, :func:`sessile.reporting.pipeline.analyze_trajectory`
 and the Python API all use these, so their tables agree. Units: t in sqrt(d/g), the growth
 rate alpha in 1/sqrt(d/g) (elongation rate dl/dt = alpha l, thesis §2.3).
 """

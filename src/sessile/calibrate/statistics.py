@@ -17,7 +17,7 @@ hundred cells and almost no bulk), in this order (:func:`statistic_names`):
   typical cell sees; per-domain quantiles are 1 whenever most domains are singletons).
   Heaviside domains are the connected components of the edges with c >= c_t
   (deterministic); linear domains come from
-  :func:`sessile.analysis.communities.detect_communities` (Leiden, CPM at resolution
+  :func:`sessile.analysis.detection.communities.detect_communities` (Leiden, CPM at resolution
   0), the best of ``linear_repeats`` repeats by quality.
 
 The distance of a candidate to the real colonies (:func:`distance`) is
@@ -34,8 +34,8 @@ import math
 
 import numpy as np
 
-from ..analysis.communities import detect_communities
-from ..analysis.contacts import DEFAULT_CONTACT_DISTANCE, contact_network
+from ..analysis.detection.communities import detect_communities
+from ..analysis.network.contacts import DEFAULT_CONTACT_DISTANCE, contact_network
 from ..colony import Colony
 from ..errors import InputError
 

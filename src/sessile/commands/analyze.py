@@ -85,7 +85,7 @@ def parse_ct(text: str) -> list[float]:
 
 def parse_mappings(text: str) -> list[str]:
     """Mapping names from ``--mapping`` (comma-separated), checked against the registry."""
-    from ..analysis.mappings import MAPPINGS
+    from ..analysis.network.mappings import MAPPINGS
 
     names = [s.strip().lower() for s in str(text).split(",")]
     if not all(names):
@@ -139,14 +139,14 @@ def analyze_file(path, out_dir, *, frame: int = -1, config: AnalysisConfig | Non
     """Analyse frame ``frame`` of the sessile file ``path`` and write everything to ``out_dir``.
 
     ``config`` defaults to ``AnalysisConfig()``. Prints one line (unless ``quiet``) and
-    returns the :class:`~sessile.analysis.pipeline.AnalysisResult`. Bad input raises
+    returns the :class:`~sessile.reporting.pipeline.AnalysisResult`. Bad input raises
     :class:`InputError` with a one-line message. A folder holding an earlier analysis is
     refused unless ``overwrite`` (the command line's ``--overwrite``); it is checked before
     the analysis starts. ``csv``, ``pdf``, ``figures``: as in
     :func:`sessile.viz.report.write_outputs` (domains.csv, PDF figures, any figures).
-    ``workers``: as in :func:`~sessile.analysis.pipeline.analyze_colony` (default "auto":
+    ``workers``: as in :func:`~sessile.reporting.pipeline.analyze_colony` (default "auto":
     one process per CPU for sweeps of at least
-    :data:`~sessile.analysis.pipeline.PARALLEL_MIN_WORK` cells x groups x repeats, this
+    :data:`~sessile.reporting.pipeline.PARALLEL_MIN_WORK` cells x groups x repeats, this
     process only below; the partitions do not depend on it; docs/performance.md).
     """
     from ..reporting.pipeline import analyze_colony

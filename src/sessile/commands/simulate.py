@@ -51,7 +51,7 @@ def _stored_config(path):
 
 def _check_mappings(cfg) -> None:
     """Unknown analysis mappings are reported before the run, not after it."""
-    from ..analysis.mappings import MAPPINGS
+    from ..analysis.network.mappings import MAPPINGS
 
     unknown = [m for m in cfg.analysis.mappings if str(m).strip().lower() not in MAPPINGS]
     if unknown:

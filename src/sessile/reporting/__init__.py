@@ -3,7 +3,4 @@
 :mod:`.summary` (per-partition measures and their summary over repeats) and
 :mod:`.report` (an analysis folder's data files; the figures are drawn by
 :mod:`sessile.viz.report`). The study (:mod:`sessile.study`) builds on this layer.
-
-``sessile.analysis.pipeline``, ``.summary`` and ``.report`` remain aliases of these
-modules, and ``from sessile.analysis import analyze_colony`` keeps working.
 """

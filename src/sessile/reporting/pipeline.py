@@ -4,16 +4,16 @@
 measures once (nematic order S, g(r), C2(r) and its first zero crossing, S_r(r), eta(r),
 bulk contact statistics), runs community detection for every mapping x c_t x repeat on
 that one network, measures every partition, and returns an :class:`AnalysisResult` with
-tidy tables. :func:`sessile.viz.report.write_outputs` (also ``sessile.analysis.write_outputs``)
+tidy tables. :func:`sessile.viz.report.write_outputs` (also ``sessile.write_outputs``)
 writes the tables, the resolved configuration and the figures; the data files alone are
-:func:`sessile.analysis.report.write_outputs`.
+:func:`sessile.reporting.report.write_outputs`.
 
 Tables (pandas DataFrames):
 
 - ``domains``: one row per cell, mapping, c_t and repeat: ``mapping, ct, repeat, seed,
   id, domain``;
 - ``repeats``: one row per partition: ``mapping, ct, repeat, seed, algorithm, quality``
-  and the measures of :data:`sessile.analysis.summary.PARTITION_COLUMNS`;
+  and the measures of :data:`sessile.reporting.summary.PARTITION_COLUMNS`;
 - ``summary``: one row per mapping and c_t, means and standard deviations over the
   repeats, mean pairwise NMI, and the colony-level columns of
   :meth:`ColonyMeasures.row`.

@@ -1,9 +1,9 @@
-"""Write an :class:`~sessile.analysis.pipeline.AnalysisResult` to a folder: domain
+"""Write an :class:`~sessile.reporting.pipeline.AnalysisResult` to a folder: domain
 memberships, tables, resolved configuration, and the figures handed in (PNG; PDF on
 request). This module draws nothing and does not import :mod:`sessile.viz`: the figures
 come as (stem, builder) pairs, e.g. from :func:`sessile.viz.report.analysis_figures`;
 :func:`sessile.viz.report.write_outputs` (what ``sessile analyze`` uses, also
-``sessile.analysis.write_outputs``) passes them. It writes them with :func:`save_figure`,
+``sessile.write_outputs``) passes them. It writes them with :func:`save_figure`,
 in two processes when there are several and the machine has two CPUs.
 
 Layout of ``out_dir``::

@@ -88,7 +88,7 @@ def mean_pairwise_nmi(memberships) -> float:
     """Mean NMI (eq 4.8, natural logs, arithmetic normalisation) over all pairs of partitions.
 
     ``memberships``: sequence of R (N,) integer label arrays (or Partitions). NaN when
-    R < 2. Gives the same values as :func:`sessile.analysis.similarity.nmi` on each pair
+    R < 2. Gives the same values as :func:`sessile.analysis.detection.similarity.nmi` on each pair
     (tested), but relabels and counts each partition once and skips identical pairs
     (NMI 1), so that 45 pairs of 10 repeats cost a few milliseconds.
     """

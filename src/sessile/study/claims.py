@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from ..analysis.structure import pearson_correlation
+from ..analysis.measures.correlation import pearson_correlation
 
 __all__ = ["CLAIM_COLUMNS", "THESIS_CT", "normalise_tables", "ISOTROPIC_S_R", "S_R_TOLERANCE", "PEARSON_THRESHOLD", "ALPHA", "evaluate_claims"]
 

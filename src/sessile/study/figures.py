@@ -446,7 +446,7 @@ def fig_radial_distribution(ctx: _Context) -> Figure:
 def fig_domains(ctx: _Context) -> Figure:
     """Fig 5.7: colony 0 coloured by domain, linear, c_t in {0.56, 0.86, 0.96}, at the snapshot
     generations (``settings["snapshot_generations"]``; default the first and last in the table)."""
-    from ..analysis.contacts import contact_network
+    from ..analysis.network.contacts import contact_network
     from ..viz.colony import plot_colony
 
     mem = ctx.table("memberships", ("colony", "frame", "generation", "mapping", "ct", "id", "domain"))
@@ -699,7 +699,7 @@ def correlation_matrix(ctx: _Context) -> tuple[pd.DataFrame, float]:
     """Pearson r (eq 4.21) between ensemble-averaged time series (Fig 5.14): the C2 zero
     crossing, and r_sigma and N_sigma of each mapping at the series c_t nearest the
     representative one. Returns (matrix, c_t)."""
-    from ..analysis.structure import pearson_correlation
+    from ..analysis.measures.correlation import pearson_correlation
 
     frames = _sim(ctx.table("frames", ("source", "colony", "generation", "C2_zero_crossing")))
     rows = _series_rows(ctx, ("domain_size_mean", "r_sigma_mean"))

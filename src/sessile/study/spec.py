@@ -84,7 +84,7 @@ def _check_ct(values: list[float]) -> list[float]:
 
 
 def _check_mappings(values: list[str]) -> list[str]:
-    from ..analysis.mappings import get_mapping
+    from ..analysis.network.mappings import get_mapping
 
     if not values:
         raise ValueError("give at least one contact-angle mapping")

@@ -30,7 +30,7 @@ frames
 partitions
     One row per analysed frame x analysis x mapping x c_t, summarised over repeats:
     :data:`PARTITION_KEYS` + the ``*_mean``/``*_std`` columns of
-    :func:`sessile.analysis.summary.summarise_repeats` (n_domains, domain_size, r_sigma,
+    :func:`sessile.reporting.summary.summarise_repeats` (n_domains, domain_size, r_sigma,
     S_sigma, silhouette, quality), ``nmi_mean`` (mean pairwise NMI of the repeats),
     ``repeats``, and, where the resampled-network test ran (§5.6), ``resamples,
     resample_observed_size_mean, resample_permuted_size_mean, resample_F, resample_p``.

@@ -8,8 +8,8 @@ record. ``params`` is the JSON-able dict that the key was computed from.
 
 The rows of the tables (:mod:`sessile.study.tables`) that one analysis contributes are
 built here by :func:`analyse_snapshot`, from the
-:class:`~sessile.analysis.pipeline.AnalysisResult` of
-:func:`~sessile.analysis.pipeline.analyze_colony`.
+:class:`~sessile.reporting.pipeline.AnalysisResult` of
+:func:`~sessile.reporting.pipeline.analyze_colony`.
 """
 from __future__ import annotations
 
@@ -140,11 +140,13 @@ def analyse_snapshot(colony: Colony, meta: dict, common: dict, opts: dict) -> di
     (and domain_size_mappings, default all),
     resample_n and resample_ct, nmi, consensus_ct, memberships_ct.
     """
-    from ..analysis.domains import enclosing_radius, smallest_enclosing_circle
+    from ..analysis.geometry import smallest_enclosing_circle
+    from ..analysis.measures.domains import enclosing_radius
     from ..reporting.pipeline import analyze_colony
-    from ..analysis.resampling import resampled_network_test
-    from ..analysis.similarity import consensus_matrix, consensus_order, nmi
-    from ..analysis.structure import cell_area, centre_of_mass, polar_pair_correlation
+    from ..analysis.detection.resampling import resampled_network_test
+    from ..analysis.detection.similarity import consensus_matrix, consensus_order, nmi
+    from ..analysis.geometry import cell_area, centre_of_mass
+    from ..analysis.measures.correlation import polar_pair_correlation
 
     cfg = _analysis_config(common, opts)
     result = analyze_colony(colony, cfg)

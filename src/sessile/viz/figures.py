@@ -1,7 +1,7 @@
 """Analysis figures (thesis chapter 5), written as PNG (and PDF on request) with :func:`save_figure`.
 
 Every ``*_figure`` function takes plain arrays (so it works on results of any
-origin, e.g. ``res.r, res.g`` of :func:`sessile.analysis.structure.radial_distribution`),
+origin, e.g. ``res.r, res.g`` of :func:`sessile.analysis.measures.structure.radial_distribution`),
 draws into ``ax`` when given (to overlay several curves, e.g. successive times)
 or into a new Figure, and returns the Figure. Figures are built without pyplot,
 so nothing needs a screen and nothing accumulates in pyplot's global state.

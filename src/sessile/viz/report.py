@@ -2,10 +2,10 @@
 
 The analysis layer (:mod:`sessile.analysis`) computes and hands over data; this module
 draws it. :func:`analysis_figures` lists the standard figures of an
-:class:`~sessile.analysis.pipeline.AnalysisResult` as (stem, builder) pairs, built only
+:class:`~sessile.reporting.pipeline.AnalysisResult` as (stem, builder) pairs, built only
 when drawn; :func:`write_outputs` writes the analysis folder
-(:func:`sessile.analysis.report.write_outputs`) with these figures. ``sessile analyze``
-uses it, and ``sessile.analysis.write_outputs`` is this function.
+(:func:`sessile.reporting.report.write_outputs`) with these figures. ``sessile analyze``
+uses it, and ``sessile.write_outputs`` is this function.
 
 Figures (stems, in ``figures/``): colony_orientation, colony_domains_<mapping>_ct<c_t>,
 consensus_<mapping>_ct<c_t> (at the representative c_t), g_r, c2_r, s_r, eta_r,
@@ -144,7 +144,7 @@ def write_outputs(result: "AnalysisResult", out_dir, *, overwrite: bool = True, 
                   pdf: bool = False, figures: bool = True, processes="auto") -> list[Path]:
     """Write memberships, tables, resolved config and (unless ``figures=False``) the
     standard figures of ``result`` into ``out_dir``, as
-    :func:`sessile.analysis.report.write_outputs` documents (``csv``, ``pdf``,
+    :func:`sessile.reporting.report.write_outputs` documents (``csv``, ``pdf``,
     ``overwrite``, ``processes``). Returns the paths written."""
     return _outputs.write_outputs(result, out_dir, overwrite=overwrite, csv=csv, pdf=pdf,
                                   figures=analysis_figures(result) if figures else None, processes=processes)

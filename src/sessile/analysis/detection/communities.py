@@ -19,7 +19,7 @@ the edges with J > 0, so these are computed directly and deterministically
   0.01 of the NMI between converged runs (``tests/test_leiden_iterations.py``), for 1.5-5x
   less time. igraph draws from Python's ``random`` module; it is seeded with ``seed``
   before the call and its state restored after.
-- ``"louvain"``: :func:`sessile.analysis.louvain.louvain`, our own signed Louvain.
+- ``"louvain"``: :func:`sessile.analysis.detection.louvain.louvain`, our own signed Louvain.
 - ``"components"``: only for J >= 0; refused for signed weights.
 
 :attr:`Partition.algorithm` records what actually ran.
@@ -246,7 +246,7 @@ def detect_communities(network: ContactNetwork, mapping: str | Mapping = "linear
     Parameters
     ----------
     network : ContactNetwork
-        From :func:`sessile.analysis.contacts.contact_network`.
+        From :func:`sessile.analysis.network.contacts.contact_network`.
     mapping : str or Mapping
         A registered mapping name (``"heaviside"``, ``"signum"``, ``"linear"``,
         ``"sigmoid"``) or a :class:`Mapping` object; ``mapping_params`` go to

@@ -84,7 +84,7 @@ def resampled_network_test(network: ContactNetwork, mapping: str | Mapping = "li
     network : ContactNetwork
         The real contact network.
     mapping, ct, algorithm, mapping_params
-        As for :func:`~sessile.analysis.communities.detect_communities`.
+        As for :func:`~sessile.analysis.detection.communities.detect_communities`.
     n_resamples : int
         Number of permutations; permutation k uses seed ``seed + k``.
     repeats : int

@@ -80,7 +80,7 @@ def consensus_matrix(memberships, dense: bool = False):
     Parameters
     ----------
     memberships : (R, N) integer array-like, or a sequence of R objects with a
-        ``membership`` attribute (e.g. :class:`~sessile.analysis.communities.Partition`).
+        ``membership`` attribute (e.g. :class:`~sessile.analysis.detection.communities.Partition`).
     dense : bool
         Return a dense (N, N) float32 array instead of the default sparse matrix.
 

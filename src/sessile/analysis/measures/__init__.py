@@ -5,7 +5,4 @@
 - correlation (:mod:`.correlation`): C2(r), its zero crossing, Pearson's r;
 - contact structure (:mod:`.structure`): contact numbers and contact-angle statistics of the bulk;
 - domains (:mod:`.domains`): sizes, enclosing radii, silhouette;
-- layers (:mod:`.layers`, 3D): the fraction of cells out of the first layer.
-
-The old names ``sessile.analysis.<module>`` stay aliases of these modules, and
-:mod:`.structure` still re-exports g(r) and C2(r) under their old home."""
+- layers (:mod:`.layers`, 3D): the fraction of cells out of the first layer."""

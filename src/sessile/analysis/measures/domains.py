@@ -3,7 +3,7 @@
 A partition is given as ``labels``, an (N,) integer array with the domain of each
 cell (any integer values; they are compressed internally). Contact edges are two
 (E,) integer arrays ``i, j`` of cell indices, as returned by
-:func:`sessile.analysis.contacts.contact_network`.
+:func:`sessile.analysis.network.contacts.contact_network`.
 
 Lengths are in cell diameters d.
 
@@ -24,12 +24,10 @@ import numpy as np
 from ... import jit as _jit  # noqa: F401  (before any @njit: stamps numba's cache, sessile.jit)
 from ...colony import Colony
 from ...errors import InputError
-from ..geometry import (  # noqa: F401 - Circle and smallest_enclosing_circle re-exported (their old home)
-    Circle, _grouped_min_discs, _points_2d, checked_edges as _checked_edges, smallest_enclosing_circle,
-)
+from ..geometry import _grouped_min_discs, _points_2d, checked_edges as _checked_edges
 
 __all__ = [
-    "Circle", "smallest_enclosing_circle", "DomainRadii", "enclosing_radius",
+    "DomainRadii", "enclosing_radius",
     "DomainSizes", "domain_sizes", "Silhouette", "silhouette", "domain_adjacency",
 ]
 

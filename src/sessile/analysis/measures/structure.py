@@ -1,7 +1,7 @@
 """Contact structure of the bulk: contact numbers and contact-angle statistics (thesis §5.2.1).
 
-g(r) lives in :mod:`.density` and C2(r) and Pearson's r in :mod:`.correlation`; they,
-and the geometry helpers, are re-exported here under their old home.
+g(r) lives in :mod:`.density`, C2(r) and Pearson's r in :mod:`.correlation`, the bulk
+and cell geometry in :mod:`sessile.analysis.geometry`.
 
 Lengths are in cell diameters d. Positions are the cell centres; the colony lies
 on a substrate, so 3D colonies are measured in their xy projection (the axes keep
@@ -20,22 +20,10 @@ import numpy as np
 
 from ...colony import Colony
 from ...errors import InputError
-from ..network.contacts import contact_numbers  # noqa: F401 - re-exported (its old home)
-from ..geometry import (  # noqa: F401 - cell_area ... bulk_mask re-exported (their old home)
-    RadialProfile, bulk_mask, cell_area, centre_of_mass, checked_colony, default_margin, radial_profile,
-)
-from .correlation import (  # noqa: F401 - re-exported (their old home)
-    PairCorrelation, Pearson, first_zero_crossing, pearson_correlation, polar_pair_correlation,
-)
-from .density import RadialDistribution, radial_distribution  # noqa: F401 - re-exported (their old home)
+from ..geometry import bulk_mask, checked_colony
+from ..network.contacts import contact_numbers
 
-__all__ = [
-    "cell_area", "centre_of_mass", "RadialProfile", "radial_profile",
-    "default_margin", "bulk_mask", "RadialDistribution", "radial_distribution",
-    "PairCorrelation", "polar_pair_correlation", "first_zero_crossing",
-    "contact_numbers", "ContactStatistics", "bulk_contact_statistics",
-    "Histogram", "contact_angle_distribution", "Pearson", "pearson_correlation",
-]
+__all__ = ["ContactStatistics", "bulk_contact_statistics", "Histogram", "contact_angle_distribution"]
 
 
 # --------------------------------------------------------------------------- contacts

@@ -1,8 +1,0 @@
-"""Moved to :mod:`sessile.reporting.summary` (reporting lives above the analysis); this name
-stays an alias of that module (the same module object, so its private names and
-monkeypatches work as before)."""
-import sys
-
-from ..reporting import summary as _moved
-
-sys.modules[__name__] = _moved
