@@ -253,16 +253,16 @@ def test_a_failed_figure_process_is_redrawn_here(small, tmp_path, monkeypatch):
 
 
 def test_the_data_writer_draws_only_the_figures_it_is_given(small, tmp_path):
-    """sessile.reporting.report draws nothing itself; sessile.analysis.write_outputs is the full writer."""
+    """sessile.reporting.report draws nothing itself; sessile.write_outputs is the full writer."""
     import subprocess
     import sys
 
-    from sessile import analysis
+    import sessile
     from sessile.reporting import report
     from sessile.viz import report as viz_report
 
     _, _, _, res = small
-    assert analysis.write_outputs is viz_report.write_outputs
+    assert sessile.write_outputs is viz_report.write_outputs
     paths = report.write_outputs(res, tmp_path / "data")
     assert not [p for p in paths if p.suffix == ".png"] and (tmp_path / "data" / "COMPLETE").is_file()
     with pytest.raises(InputError, match="figures"):
