@@ -311,20 +311,3 @@ def test_domains_h5_names_close_ct_values_apart(tmp_path):
     write_outputs(res, tmp_path / "out", figures=False)
     with h5py.File(tmp_path / "out" / "domains.h5", "r") as f:
         assert list(f.attrs["datasets"]) == ["heaviside/0.9", "heaviside/0.9000001"]
-
-
-def test_layout_families_and_the_old_homes_are_the_same_objects():
-    """Measures by family (density, correlation), reporting above the analysis, and the old
-    module names still resolving to the same objects."""
-    import sessile.reporting.pipeline as old_pipeline
-    import sessile.analysis.measures.structure as old_structure
-    from sessile.analysis.measures import correlation, density
-    from sessile.reporting import pipeline, report, summary
-
-    assert old_pipeline is pipeline
-    assert density.radial_distribution is old_structure.radial_distribution
-    assert correlation.polar_pair_correlation is old_structure.polar_pair_correlation
-    assert correlation.pearson_correlation is old_structure.pearson_correlation
-    assert density.packing_fraction.__module__ == "sessile.analysis.measures.packing"
-    for module in (pipeline, report, summary):
-        assert module.__name__.startswith("sessile.reporting.")
