@@ -1,7 +1,7 @@
 """Layers of a 3D colony on a substrate: which cells have left the first layer.
 
 A cell is **out of the first layer** when its whole axis segment lies above z = 1 d, the
-extrusion criterion of issue 9 (a cell of the first layer lies flat at z ~ d/2, its axis
+extrusion criterion (a cell of the first layer lies flat at z ~ d/2, its axis
 at height d/2; a cell resting on top of it has its axis at about 3d/2). The lowest point
 of the axis of a rod with centre height z, axis u and length l is z - (l - d)/2 |u_z|.
 

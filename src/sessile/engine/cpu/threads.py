@@ -3,7 +3,7 @@
 numba's OpenMP threads meet at a barrier several times per step, and a static chunk waits
 for the slowest thread. With another busy process on one of two cores, the thread that
 shares that core gets a time slice only every few milliseconds, and a 2-thread run took
-4-14x as long as a 1-thread run (issue 8). The governor measures, every
+4-14x as long as a 1-thread run. The governor measures, every
 :data:`SAMPLE_S` of wall time, how much CPU time *other* processes used (all CPUs' busy
 time from ``/proc/stat`` minus this process's own CPU time) and runs the parallel kernels
 on the cores left free, between 1 and the chunk count.
