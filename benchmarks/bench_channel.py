@@ -29,32 +29,18 @@ import pandas as pd
 from sessile import load_config
 from sessile.analysis.channel import channel_alignment_in_time, channel_profiles, orientation_order
 from sessile.simulation import Simulation
+from sessile.writers import WriterBase
 
 
-class _Frames:
+class _Frames(WriterBase):
     """A writer that keeps the colony of every frame in memory (no file)."""
 
     def __init__(self, interval):
-        self.interval = interval
+        super().__init__(interval)
         self.colonies = []
-
-    def open(self, sim):
-        pass
-
-    def add_lineage(self, *a):
-        pass
-
-    def add_divisions(self, *a):
-        pass
-
-    def add_exits(self, *a):
-        pass
 
     def write(self, sim):
         self.colonies.append(sim.colony())
-
-    def close(self):
-        pass
 
 
 def run_channel(width, length, until, seed, preset, interval=0.25, threads=None, dimensions=2, top=None,

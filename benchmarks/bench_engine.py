@@ -2,7 +2,7 @@
 
     python benchmarks/bench_engine.py              # full sizes (1e3, 1e4, 1e5), 1 and 2 threads, growth
     python benchmarks/bench_engine.py --smoke      # tiny sizes, seconds (run in CI by the tests)
-    python benchmarks/bench_engine.py --sizes 100000 --grow 100000   # the issue-8 comparison
+    python benchmarks/bench_engine.py --sizes 100000 --grow 100000   # growth against the bench at 1e5
     python benchmarks/bench_engine.py --sizes --grow 10000 --contended   # idle vs one busy competitor
     python benchmarks/bench_engine.py --backend cuda                # GPU: 1e4, 1e5, 1e6 cells, growth 2 -> 1e6,
                                                                     # and the CPU figures beside them
@@ -34,7 +34,7 @@ figures: the script only proves that it runs end to end.
 ``--competitor-s`` seconds at most, and is killed when the benchmark ends) and reports the
 growth run idle and under that load, for the default thread count and for one thread, then
 a table of the idle and contended medians side by side with the contended default / 1-thread
-ratio (issue 8's target: at most 1.2).
+ratio (the target: at most 1.2).
 """
 from __future__ import annotations
 
@@ -67,11 +67,11 @@ def dense_colony(n_cells: int, config=None, seed: int = 0, old: bool = False):
     patch edge are shortened to fit), the patch side 2 <l_split>, the growth rate alpha, and
     each rod's division length: the preset's truncated Gaussian, conditioned on l_split > l
     (a rod of length l has not divided yet), so the colony does not start with a burst of
-    divisions. Before the ninth pass of issue 8 (2026-12-23) the rods were 2-3 d for every
-    preset, about the thesis preset's cells: a "default" bench then timed cells 1.4x shorter
-    than the fitted model's, with a third fewer pairs per cell (docs/performance.md).
-    ``old=True`` gives that colony (2-3 d rods in 8 d patches, division lengths left to the
-    simulation), for comparisons with the earlier figures (``bench_growth.py --old-packed``).
+    divisions. Rods of 2-3 d for every preset would be about the thesis preset's cells and
+    would time a "default" bench on cells 1.4x shorter than the fitted model's, with a third
+    fewer pairs per cell. ``old=True`` gives that former colony (2-3 d rods in 8 d patches,
+    division lengths left to the simulation), for comparison with figures measured on it
+    (``bench_growth.py --old-packed``).
     """
     from scipy.stats import truncnorm
 
@@ -102,7 +102,7 @@ def contacts_per_cell(sim: Simulation) -> float:
     """Pairs in contact (axis distance < d, the Hertz law active) per cell of the simulation's
     colony: 0.2-0.6 for the packed patches of :func:`dense_colony` (rows 1 d apart, rods 0.1 d
     apart end to end; thesis and default preset), ~2.6 in a grown colony (docs/performance.md,
-    "Why a growing colony looks slower than the bench")."""
+    "Known limits")."""
     from sessile.analysis.network.contacts import contact_network
 
     colony = sim.colony()
@@ -276,7 +276,7 @@ def bench_contended(n_cells: int, preset: str, repeats: int, competitor_s: float
 
 def contended_table(rows: list[dict]) -> str:
     """Idle and contended wall times side by side (medians over the repeats), and the two
-    figures of issue 8: contended default / contended 1 thread (target <= 1.2) and idle
+    figures to compare: contended default / contended 1 thread (target <= 1.2) and idle
     default / idle 1 thread."""
     med = {(load, s): statistics.median(r["wall_s"] for r in rows if r["competitor"] == load and r["setting"] == s)
            for load, s in {(r["competitor"], r["setting"]) for r in rows}}

@@ -17,7 +17,7 @@ figure includes the two substrate contacts of every cell.
 centres 4 d apart), fitted default physics, gravity g = 1 and mu_cw = 0.8, automatic
 sub-steps (n = ceil(dt omega_max / 1.5), as the driver). Reports the wall time, the mean
 sub-step count, and the cell number at the first extrusion: the first cell whose axis lies
-wholly above z = 1 d (issue 9).
+wholly above z = 1 d.
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""When does a colony on the substrate first extrude a cell into a second layer? (issue 9)
+"""When does a colony on the substrate first extrude a cell into a second layer?
 
     python benchmarks/bench_extrusion.py                      # the default grid below, 3 seeds each
     python benchmarks/bench_extrusion.py --friction-wall 0 0.4 0.8 --gravity 1 --seeds 3

@@ -7,7 +7,7 @@
 For each state, one thread, serial kernels (one chunk), alternated ``--rounds`` times, best of 3:
 
 - **blocked**: ``sessile.engine.cpu.kernels.forces_serial``, the engine's kernel (pairs staged
-  into blocks and evaluated in a vectorised loop, docs/performance.md "Issue 8, fourth pass");
+  into blocks and evaluated in a vectorised loop, docs/performance.md, "Vectorised pair blocks");
 - **pair by pair**: :func:`pair_by_pair` below, the loop the engine ran before: each candidate
   pair evaluated by ``pair_force_2d`` as it is met. Its forces must equal the blocked kernel's
   bit for bit (``identical``; the frequency bound to 1e-12, summed in another order).

@@ -1,9 +1,9 @@
-"""Issue 8's comparison: a growing colony against the fixed-size step benchmark, same run.
+"""A growing colony against the fixed-size step benchmark, in the same run.
 
     python benchmarks/bench_growth.py --cells 100000 --preset thesis --threads 1
     python benchmarks/bench_growth.py --cells 40000 --threads 1        # the fitted default (see below)
     python benchmarks/bench_growth.py --cells 100000 --preset default --threads 2 --max-overlap 1.0 --repeats 4
-                                                                       # issue 8's comparison
+                                                                       # the default at 1e5
     python benchmarks/bench_growth.py --smoke                          # tiny, seconds (run by the tests)
 
 For each repeat (the order of growth and packed bench swapped every other repeat, so that a
@@ -15,20 +15,19 @@ drift of the machine's load hits them alike):
    the step benchmark uses, with the preset's cell lengths (one sub-step per step, as there);
 3. **grown**: the same number of fixed-size steps continued on the grown colony of (1),
    sub-steps as the run chooses them, counted;
-4. with ``--old-packed``, **packed_old**: (2) on the packed colony used before the ninth pass
-   of issue 8 (2-3 d rods for every preset), for comparison with the earlier figures.
+4. with ``--old-packed``, **packed_old**: (2) on the former packed colony (2-3 d rods for
+   every preset), for comparison with figures measured on it.
 
 Each row gives the contacts per cell (pairs whose axes are closer than d, i.e. the
 Hertz law is active, over N: half the mean contact number) of the state it timed:
 the packed patches have 0.2-0.6 contacts per cell (thesis, default), a grown colony ~2.6,
 but the force kernel is branch-free (a pair whose bounding circles meet costs the same
 whether or not it touches), so the cost per cell follows the pairs per cell, which the cell
-lengths and the compression set, not the contacts (docs/performance.md, eighth and ninth
-passes).
+lengths and the compression set, not the contacts (docs/performance.md, "Known limits").
 
 The fitted default cannot be grown past ~4.9x10^4 cells at run.dt = 1e-3 with its own
 run.max_overlap = 0.5 d (docs/model.md, compression); ``--max-overlap 1.0`` lets it reach 10^5
-(largest overlap there about 0.52 d), which is how issue 8's comparison is run.
+(largest overlap there about 0.52 d), which is how the comparison at 10^5 is run.
 """
 from __future__ import annotations
 
@@ -93,7 +92,7 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--max-overlap", type=float, default=None,
                     help="run.max_overlap of the growth run [d]; 1.0 lets the fitted default reach 1e5 cells")
     ap.add_argument("--old-packed", action="store_true",
-                    help="also time the packed bench of 2-3 d rods used before the ninth pass of issue 8")
+                    help="also time the former packed bench of 2-3 d rods for every preset")
     ap.add_argument("--smoke", action="store_true", help="tiny sizes (seconds)")
     args = ap.parse_args(argv)
     if args.smoke:

@@ -5,10 +5,12 @@
 
 The colony is :func:`sessile.analysis.synthetic.planted_domains` (dense aligned patches
 of about 50 cells, rod lengths 2-3 d) and the partition is the planted one; the
-silhouette is also timed on a coarse partition (16 patches per domain). Times exclude
+silhouette is also timed on a coarse partition (16 patches per domain) and on the Heaviside
+partition at c_t = 0.25, near percolation, where one domain touches hundreds of others (about
+160 (cell, adjacent domain) pairs per cell at 1e5 cells). Times exclude
 the first (JIT) call and are the best of ``--repeat`` runs. "packing (delaunay ref)" is
 the Qhull-tessellation reference of the packing fraction (same areas), and "per-frame" the
-contact network and all colony-level measures of one frame (issue 10: < 5 s at 1e5 cells).
+contact network and all colony-level measures of one frame (the target: < 5 s at 1e5 cells).
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sessile.analysis.detection.communities import detect_communities
 from sessile.analysis.network.contacts import contact_network
 from sessile.analysis.measures.domains import enclosing_radius, silhouette
 from sessile.analysis.measures.order import domain_nematic_order, radial_nematic_order
@@ -45,12 +48,14 @@ def run(sizes, repeat):
         colony, labels = planted_domains(n_side=patches_for_cells(target), patch_size=8.0, angle_noise=0.1, seed=0)
         net = contact_network(colony)
         coarse = labels // 16
+        percolating = detect_communities(net, "heaviside", 0.25, repeats=1)[0].membership
         cases = {
             "S_sigma": lambda: domain_nematic_order(colony.u, labels),
             "S_r": lambda: radial_nematic_order(colony),
             "r_sigma": lambda: enclosing_radius(colony, labels),
             "silhouette": lambda: silhouette(colony.u, labels, net.i, net.j),
             "silhouette_coarse": lambda: silhouette(colony.u, coarse, net.i, net.j),
+            "silhouette_heaviside_0.25": lambda: silhouette(colony.u, percolating, net.i, net.j),
             "g(r)": lambda: radial_distribution(colony),
             "C2(r)": lambda: polar_pair_correlation(colony),
             "packing": lambda: packing_fraction(colony),

@@ -1,4 +1,4 @@
-"""Wall time to grow a colony to N cells in each mode of the engine (issue 9's benchmark).
+"""Wall time to grow a colony to N cells in each mode of the engine.
 
     python benchmarks/bench_modes.py                          # 2 -> 10^4 cells, all modes, 1 thread
     python benchmarks/bench_modes.py --modes 2d 3d --cells 5000 --threads 2

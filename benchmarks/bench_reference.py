@@ -17,7 +17,7 @@ outputs.
 in-process and warm): reading the file, contact network, all colony measures, detection,
 every partition's measures, NMI, tables, and the default outputs written to a folder.
 
-The ratio ``analyze / reference`` is the number to quote (issue 10: at most 1): the
+The ratio ``analyze / reference`` is the number to quote (the target: at most 1): the
 machine is shared, so absolute times drift; both run in one process, interleaved over
 ``--rounds`` rounds (default 5), and the median of the per-round ratios is reported.
 Also reported: the ratio of CPU seconds (ours including the forked worker and figure
@@ -144,7 +144,7 @@ def run(n_cells: int, cts, repeats: int, skip_reference: bool = False, rounds: i
 
 def one_frame(n_cells: int, rounds: int) -> dict:
     """Median seconds of one-frame ``sessile analyze`` with the default settings (linear,
-    c_t = 0.96, 10 repeats) and default outputs, in-process and warm (issue 10: < 3 s at
+    c_t = 0.96, 10 repeats) and default outputs, in-process and warm (the target: < 3 s at
     4,000 cells)."""
     import statistics
 

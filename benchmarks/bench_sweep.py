@@ -3,8 +3,9 @@
     python benchmarks/bench_sweep.py                       # Leiden (default)
     python benchmarks/bench_sweep.py --algorithm louvain   # our signed Louvain
     python benchmarks/bench_sweep.py --smoke               # tiny size, for the test suite
+    python benchmarks/bench_sweep.py --cells 100000 --ct-min 0.05   # 10^5 cells, c_t 0.05 .. 0.99
 
-Mappings heaviside (connected components), signum and linear; c_t = 0.5 .. 0.99. The
+Mappings heaviside (connected components), signum and linear; c_t = 0.5 (--ct-min) .. 0.99. The
 contact network is built once; its time is included. Each (mapping, c_t) also computes
 the normalised quality of every repeat (part of detection). Leiden runs
 ``sessile.analysis.detection.communities.LEIDEN_ITERATIONS`` iterations (``--converged``: -1).
@@ -12,6 +13,7 @@ the normalised quality of every repeat (part of detection). Leiden runs
 from __future__ import annotations
 
 import argparse
+import resource
 import time
 
 import numpy as np
@@ -21,11 +23,11 @@ from sessile.analysis.network.contacts import contact_network
 from sessile.analysis.synthetic import patches_for_cells, planted_domains
 
 
-def run(n_cells, n_ct, repeats, algorithm, n_iterations=None):
+def run(n_cells, n_ct, repeats, algorithm, n_iterations=None, ct_min=0.5):
     colony, _ = planted_domains(n_side=patches_for_cells(n_cells), patch_size=8.0, angle_noise=0.15, seed=0)
     warm = contact_network(colony)
     detect_communities(warm, "linear", 0.9, repeats=1, algorithm="louvain")  # load numba caches
-    cts = np.linspace(0.5, 0.99, n_ct)
+    cts = np.linspace(ct_min, 0.99, n_ct)
     t0 = time.perf_counter()
     net = contact_network(colony)
     per_mapping = {}
@@ -41,6 +43,7 @@ def run(n_cells, n_ct, repeats, algorithm, n_iterations=None):
     for mapping, (t, k) in per_mapping.items():
         print(f"  {mapping:10s} {t:7.2f} s   <K> from {k[0]:.0f} (c_t = {cts[0]:.2f}) to {k[-1]:.0f} (c_t = {cts[-1]:.2f})")
     print(f"  total      {total:7.2f} s")
+    print(f"  peak RSS   {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:7.0f} MB")
     return total, per_mapping
 
 
@@ -50,11 +53,12 @@ def main(argv=None):
     parser.add_argument("--algorithm", default="leiden", choices=["leiden", "louvain"])
     parser.add_argument("--converged", action="store_true", help="Leiden to convergence (n_iterations=-1)")
     parser.add_argument("--cells", type=int, default=4096)
+    parser.add_argument("--ct-min", type=float, default=0.5, help="lowest of the 20 c_t (default 0.5)")
     args = parser.parse_args(argv)
     iterations = -1 if args.converged else None
     if args.smoke:
         return run(200, 3, 2, args.algorithm, iterations)
-    return run(args.cells, 20, 10, args.algorithm, iterations)
+    return run(args.cells, 20, 10, args.algorithm, iterations, ct_min=args.ct_min)
 
 
 if __name__ == "__main__":

@@ -22,11 +22,11 @@ import numpy as np
 def kernels_and_args():
     """(name, kernel, example host arguments with the backend's types)."""
     from sessile.engine.cuda import division, kernels, neighbours, reduce
-    from sessile.engine.state import _LINEAGE_ARRAYS, _ROD_ARRAYS, Lineage, ListArrays, Rods
+    from sessile.engine.state import LINEAGE_ARRAYS, ROD_ARRAYS, Lineage, ListArrays, Rods
 
     cap = 8
-    rods = Rods(**{k: np.zeros((cap,) + s, dtype=d) for k, (s, d) in _ROD_ARRAYS.items()})
-    lineage = Lineage(**{k: np.zeros((cap,) + s, dtype=d) for k, (s, d) in _LINEAGE_ARRAYS.items()})
+    rods = Rods(**{k: np.zeros((cap,) + s, dtype=d) for k, (s, d) in ROD_ARRAYS.items()})
+    lineage = Lineage(**{k: np.zeros((cap,) + s, dtype=d) for k, (s, d) in LINEAGE_ARRAYS.items()})
     lists = ListArrays(np.zeros((cap, 4), np.int32), np.zeros(cap, np.int32), np.zeros((cap, 5)))
     f2 = np.zeros((cap, 2))
     f1 = np.zeros(cap)

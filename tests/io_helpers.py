@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from sessile.colony import Colony
+from sessile.writers import WriterBase
 
 
 def synthetic_colony(n: int = 20, dim: int = 2, seed: int = 0, t: float = 0.0, step: int = 0,
@@ -31,23 +32,14 @@ def assert_colony_equal(a: Colony, b: Colony) -> None:
     assert (a.t, a.step, a.diameter, a.dim) == (b.t, b.step, b.diameter, b.dim)
 
 
-class FrameRecorder:
+class FrameRecorder(WriterBase):
     """A writer (the Simulation writer protocol) that keeps every frame's ids and centres,
     ``frames[step] = {id: x}``, and the channel's exit events ``exits = [(id, t), ...]``."""
 
     def __init__(self, interval):
-        self.interval = interval
+        super().__init__(interval)
         self.frames = {}
         self.exits = []
-
-    def open(self, sim):
-        pass
-
-    def add_lineage(self, ids, parents, birth_time):
-        pass
-
-    def add_divisions(self, ids, time):
-        pass
 
     def add_exits(self, ids, time):
         self.exits.extend(zip(np.asarray(ids).tolist(), np.asarray(time).tolist()))
@@ -55,9 +47,6 @@ class FrameRecorder:
     def write(self, sim):
         a = sim.backend.snapshot(sim.state, ("id", "x"))
         self.frames[sim.step] = dict(zip(a["id"].tolist(), a["x"].tolist()))
-
-    def close(self):
-        pass
 
 
 def assert_exits_at_the_open_ends(rec: FrameRecorder, dt: float, half: float, near: float, last_step: int) -> None:

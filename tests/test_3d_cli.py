@@ -1,4 +1,4 @@
-"""3D runs end to end (issue 9): config -> simulate -> trajectory -> resume, crash safety, the
+"""3D runs end to end: config -> simulate -> trajectory -> resume, crash safety, the
 refusals, and the downstream commands on a 3D trajectory. Tiny colonies (<= 40 cells)."""
 from __future__ import annotations
 

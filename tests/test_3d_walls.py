@@ -1,4 +1,4 @@
-"""3D channels and wells (issue 9): the cylinder primitive and the side planes against an
+"""3D channels and wells: the cylinder primitive and the side planes against an
 independent numpy law and the analytic Hertz rest, confinement in a well, channel exits
 (removal, lineage, the compacted Verlet list, exact resume), seeds, refusals, and the
 downstream analysis and commands on a 3D channel run. Small colonies (< 60 cells)."""

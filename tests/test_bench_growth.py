@@ -1,4 +1,4 @@
-"""Issue 8's growth comparison runs at its smoke size, and the step benchmark's packed colony
+"""The growth-against-bench comparison runs at its smoke size, and the step benchmark's packed colony
 has the chosen preset's cells."""
 import numpy as np
 import pytest
@@ -19,7 +19,7 @@ def test_bench_growth_smoke(capsys):
         summary["grow_Msubsteps_per_s"] / summary["packed_Msubsteps_per_s"], rel=0.01)
     assert summary["grow_over_packed_old"] == pytest.approx(
         summary["grow_Msubsteps_per_s"] / summary["packed_old_Msubsteps_per_s"], rel=0.01)
-    # the old colony is the one of before the ninth pass: 2-3 d rods (thesis preset here)
+    # the former packed colony: 2-3 d rods for every preset, division lengths left to the run
     old = load_benchmark("bench_engine").dense_colony(300, old=True)
     assert old.length.max() <= 3.0 and not np.isfinite(old.l_split).any()
     assert '"bench": "summary"' in capsys.readouterr().out

@@ -1,4 +1,4 @@
-"""The mode and first-extrusion benchmarks (issue 9) run at their smoke sizes, so they cannot rot."""
+"""The mode and first-extrusion benchmarks run at their smoke sizes, so they cannot rot."""
 from bench_helpers import load_benchmark
 
 

@@ -137,10 +137,19 @@ def test_failed_trials_are_recorded_not_raised(tmp_path, real_small):
     assert all(t["state"] == "fail" and "blow-up" in t["error"] for t in res.trials)
     trials = pd.read_csv(tmp_path / "fail" / "trials.csv")
     assert (trials["state"] == "FAIL").all() and np.isinf(trials["distance"]).all()
-    res = calibrate([path], "split_min", tmp_path / "invalid", base=preset_config("thesis"), budget=3, seeds=1,
-                    workers=1, progress=False, ranges=["split_min=4.2:4.9"])
-    assert res.best is None and res.simulated == 0
-    assert all("split_mean" in t["error"] for t in res.trials)
+    # split_min above the thesis split_mean 4 is an invalid config: a failed trial, never simulated
+    res = calibrate([path], "split_min", tmp_path / "invalid", base=preset_config("thesis"), budget=8, seeds=1,
+                    workers=1, progress=False, ranges=["split_min=2.5:4.9"], predictive=0)
+    bad = [t for t in res.trials if t["params"]["growth.split_min"] > 4.0]
+    good = [t for t in res.trials if t["params"]["growth.split_min"] < 4.0]
+    assert bad and good and res.simulated == len(good)
+    assert all(t["state"] == "fail" and "split_mean" in t["error"] for t in bad)
+    assert all(t["state"] == "ok" for t in good)
+    # a range of invalid configs only is refused before anything is written
+    with pytest.raises(InputError, match="no valid configuration in growth.split_min=4.2:4.9"):
+        calibrate([path], "split_min", tmp_path / "none", base=preset_config("thesis"), budget=3, seeds=1,
+                  workers=1, progress=False, ranges=["split_min=4.2:4.9"])
+    assert not (tmp_path / "none").exists()
 
 
 def test_a_second_run_resumes_from_the_trial_store(tmp_path, real_small):
@@ -179,7 +188,7 @@ def test_parameter_recovery_of_drag_and_split_mean(tmp_path):
     path = tmp_path / "real200.h5"
     _grow(path, 200, 1000, TRUTH)
     res = calibrate([path], "drag,split_mean", tmp_path / "fit", base=preset_config("thesis"), budget=135,
-                    seeds=3, workers=2, progress=False, ranges=["drag=0.3:30", "split_mean=3.5:6"])
+                    seeds=3, workers=2, progress=False, ranges=["drag=0.3:30", "split_mean=3.5:6"], predictive=0)
     got = res.best["params"]
     print(f"recovered {got} at distance {res.best['distance']:.3g} (truth {TRUTH})")
     assert abs(got["growth.split_mean"] - 4.6) < 0.25, got
@@ -211,3 +220,203 @@ def test_internal_errors_are_not_stored_as_failed_trials(tmp_path, real_small, m
     res = calibrate([path], "drag", out, base=preset_config("thesis"), budget=2, seeds=1, workers=1, progress=False)
     assert res.best is None and all("simulated internal error" in t["error"] for t in res.trials)
     assert not list((out / "trials").glob("*.json"))
+
+
+# --------------------------------------------------------------------------- hardening
+# Cheap calibrations: the 60-cell colony of real_small, one seed per candidate, one worker.
+CHEAP = dict(seeds=1, workers=1, progress=False, ranges=["drag=0.5:10"])
+
+
+def _trial_files(out):
+    return sorted(p.stem for p in (out / "trials").glob("*.json"))
+
+
+def test_out_must_be_empty_new_or_a_calibration(tmp_path, capsys, real_small):
+    path, _ = real_small
+    cmd = ["calibrate", path, "--fit", "drag", "--range", "drag=0.5:10", "--budget", "2", "--seeds", "1",
+           "--workers", "1"]
+    other = tmp_path / "notes"
+    other.mkdir()
+    (other / "notes.txt").write_text("not a calibration")
+    code, _, err = run_cli(capsys, *cmd, "--out", other)
+    assert_one_line_error(code, err, "--out", str(other), "other than a sessile calibration")
+    assert sorted(p.name for p in other.iterdir()) == ["notes.txt"]
+    fake = tmp_path / "fake"
+    fake.mkdir()
+    (fake / "calibration.json").write_text('{"kind": "something else"}')
+    code, _, err = run_cli(capsys, *cmd, "--out", fake)
+    assert_one_line_error(code, err, "--out", str(fake))
+    assert sorted(p.name for p in fake.iterdir()) == ["calibration.json"]
+    code, _, err = run_cli(capsys, *cmd, "--out", "")
+    assert_one_line_error(code, err, "--out", "empty path")
+    # a new folder becomes a calibration; running again resumes it, simulating nothing
+    out = tmp_path / "cal"
+    code, stdout, err = run_cli(capsys, *cmd, "--out", out)
+    assert code == 0, err
+    assert "2 simulated now, 0 trials reused" in stdout
+    assert (out / "calibration.json").is_file() and not (out / "calibration.json.lock").exists()
+    code, stdout, err = run_cli(capsys, *cmd, "--out", out)
+    assert code == 0, err
+    assert "0 simulated now, 2 trials reused" in stdout
+    # a calibration written before the marker existed (trials/ and trials.csv) resumes too
+    (out / "calibration.json").unlink()
+    code, stdout, err = run_cli(capsys, *cmd, "--out", out)
+    assert code == 0 and "0 simulated now, 2 trials reused" in stdout, err
+    # an empty folder is accepted
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    res = calibrate([path], "drag", empty, base=preset_config("thesis"), budget=1, write=False, **CHEAP)
+    assert res.simulated == 1 and len(_trial_files(empty)) == 1
+
+
+def test_a_second_driver_on_the_same_folder_is_refused(tmp_path, real_small):
+    from sessile.io.safe import WriterLock
+
+    path, _ = real_small
+    out = tmp_path / "busy"
+    out.mkdir()
+    (out / "calibration.json").write_text('{"kind": "sessile calibration"}')
+    with WriterLock(out / "calibration.json"):
+        with pytest.raises(InputError, match="another sessile process"):
+            calibrate([path], "drag", out, base=preset_config("thesis"), budget=1, **CHEAP)
+    assert sorted(p.name for p in out.iterdir()) == ["calibration.json"]
+
+
+def test_damaged_trial_records_are_reported_and_recomputed(tmp_path, real_small, caplog):
+    """Valid JSON of the wrong shape is never a KeyError: it is reported, moved aside and its
+    trial recomputed (the same candidate when its parameters survived); the top sampler seed
+    2^32 - 1 is accepted."""
+    import json
+    import logging
+
+    path, _ = real_small
+    out = tmp_path / "damaged"
+    kw = dict(base=preset_config("thesis"), budget=4, sampler_seed=2 ** 32 - 1, **CHEAP)
+    first = calibrate([path], "drag", out, **kw)
+    keys = [t["key"] for t in sorted(first.trials, key=lambda t: t["number"])]
+    assert len(set(keys)) == 4 and _trial_files(out) == sorted(keys)
+    records = {k: json.loads((out / "trials" / f"{k}.json").read_text()) for k in keys}
+    # 1: a statistic missing (parameters intact); 2: a statistic that is a string;
+    # 3: a list instead of a record; 4 stays intact
+    bad = records[keys[0]]
+    del bad["seeds_results"][0]["results"]["60"]["stats"]["length_mean"]
+    (out / "trials" / f"{keys[0]}.json").write_text(json.dumps(bad))
+    bad = records[keys[1]]
+    bad["seeds_results"][0]["results"]["60"]["stats"]["contacts_mean"] = "3.1"
+    (out / "trials" / f"{keys[1]}.json").write_text(json.dumps(bad))
+    (out / "trials" / f"{keys[2]}.json").write_text("[]")
+    with caplog.at_level(logging.WARNING, logger="sessile"):
+        second = calibrate([path], "drag", out, **kw)
+    warned = [r.getMessage() for r in caplog.records if "damaged trial record" in r.getMessage()]
+    assert len(warned) == 3, warned
+    for k, fragment in [(keys[0], "length_mean"), (keys[1], "contacts_mean"), (keys[2], "valid dictionary")]:
+        assert any(k in w and fragment in w for w in warned), (k, warned)
+        assert (out / "trials" / f"{k}.damaged").is_file()
+    assert second.reused == 1 and second.simulated == 3
+    got = [t["key"] for t in second.trials]
+    assert len(got) == len(set(got)) == 4
+    # the two records with readable parameters are recomputed as the same candidates
+    assert {keys[0], keys[1], keys[3]} <= set(got)
+    for k in (keys[0], keys[1]):
+        again = next(t for t in second.trials if t["key"] == k)
+        assert again["state"] == "ok" and again["params"] == records[k]["params"]
+    trials = pd.read_csv(out / "trials.csv")
+    assert len(trials) == 4 and trials["key"].is_unique
+
+
+CHILD = r"""
+import sys
+from sessile.calibrate.search import calibrate
+from sessile.config import preset_config
+calibrate([sys.argv[1]], "drag", sys.argv[2], base=preset_config("thesis"), budget=int(sys.argv[3]), seeds=1,
+          workers=1, progress=False, ranges=["drag=0.5:10"], sampler_seed=7)
+"""
+
+
+def test_a_killed_calibration_resumes_without_duplicates_and_as_if_uninterrupted(tmp_path, real_small):
+    """SIGKILL the driver (and its worker) once two trials are stored, run it again: every
+    trial key appears once in trials.csv, the full budget of distinct trials is there, and,
+    with one candidate in flight (workers = seeds = 1), the candidates are those of an
+    uninterrupted run: the same trial keys in the same order (two random start-up trials
+    and two TPE ones after the kill)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path, _ = real_small
+    budget = 6
+    out = tmp_path / "killed"
+    child = subprocess.Popen([sys.executable, "-c", CHILD, str(path), str(out), str(budget)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 240.0
+    while time.monotonic() < deadline and child.poll() is None:
+        if (out / "trials").is_dir() and len(_trial_files(out)) >= 2:
+            break
+        time.sleep(0.01)
+    os.killpg(child.pid, signal.SIGKILL)
+    _, err = child.communicate()
+    assert child.returncode == -signal.SIGKILL, err
+    stored = _trial_files(out)
+    assert 2 <= len(stored) < budget, stored
+
+    kw = dict(base=preset_config("thesis"), budget=budget, sampler_seed=7, **CHEAP)
+    resumed = calibrate([path], "drag", out, **kw)
+    assert resumed.reused == len(stored) and resumed.simulated == budget - len(stored)
+    trials = pd.read_csv(out / "trials.csv")
+    assert trials["key"].is_unique and len(trials) == budget
+    assert sorted(trials["number"]) == list(range(budget))
+    assert len(_trial_files(out)) == budget and not list((out / "trials").glob(".*.tmp"))
+
+    whole = calibrate([path], "drag", tmp_path / "whole", **kw)
+    order = lambda res: [t["key"] for t in sorted(res.trials, key=lambda t: t["number"])]  # noqa: E731
+    assert order(resumed) == order(whole)
+    assert resumed.best["key"] == whole.best["key"] and resumed.best["distance"] == whole.best["distance"]
+
+
+def test_range_refusals_name_the_option_field_and_limit(tmp_path, capsys, real_small):
+    path, _ = real_small
+    cmd = ["calibrate", path, "--budget", "2", "--seeds", "1", "--workers", "1"]
+    out = tmp_path / "o"
+    for args, fragments in [
+        (["--fit", "drag", "--range", "drag=0.5:2", "--range", "drag=1:3"],
+         ["--range", "physics.drag is given twice", "drag=0.5:2", "drag=1:3"]),
+        (["--fit", "drag", "--range", "drag=0.5:2,drag=0.5:2"], ["--range", "physics.drag is given twice"]),
+        (["--fit", "fraction_min", "--range", "fraction_min=0.3:1.5"],
+         ["--range", "growth.fraction_min high 1.5 must be < 1"]),
+        (["--fit", "split_mean", "--range", "split_mean=0.1:3"],
+         ["--range", "growth.split_mean low 0.1 must be >= 2.25"]),
+        (["--fit", "split_mean,split_min", "--range", "split_mean=1:5"],
+         ["--range", "growth.split_mean low 1 must be >= 2", "physics.diameter"]),
+        (["--fit", "friction_cell", "--range", "friction_cell=-0.5:1"],
+         ["--range", "physics.friction_cell low -0.5 must be >= 0"]),
+        (["--fit", "drag", "--sampler-seed", "-1"], ["--sampler-seed", "-1", "2^32"]),
+        (["--fit", "drag", "--sampler-seed", str(2 ** 32)], ["--sampler-seed", str(2 ** 32), "2^32"]),
+    ]:
+        code, _, err = run_cli(capsys, *cmd, *args, "--out", out)
+        assert_one_line_error(code, err, *fragments)
+        assert not out.exists(), args
+
+
+def test_range_limits_are_the_config_fields_own():
+    """Just outside each constrained field's bound, the config model refuses the value and so
+    does --range; the default ranges lie inside every limit."""
+    from sessile.config import GrowthConfig, PhysicsConfig
+
+    fitted = parse_fit(",".join(DEFAULT_RANGES))
+    assert [p.key for p in fitted] == list(DEFAULT_RANGES)
+    cases = [("physics.drag", -0.01, "low", "drag=-0.01:1:lin", "drag=0:1:lin"),
+             ("physics.friction_cell", -0.01, "low", "friction_cell=-0.01:1", "friction_cell=0:1"),
+             ("physics.stiffness", 0.0, "low", "stiffness=0:10:lin", "stiffness=0.01:10:lin"),
+             ("growth.fraction_max", 1.0, "high", "fraction_max=0.5:1", "fraction_max=0.5:0.99"),
+             ("growth.fraction_min", 0.0, "low", "fraction_min=0:0.5", "fraction_min=0.01:0.5"),
+             ("growth.rate", 0.0, "low", "rate=0:2", "rate=0.01:2")]
+    models = {"physics": PhysicsConfig, "growth": GrowthConfig}
+    for key, value, end, outside, inside in cases:
+        section, _, name = key.partition(".")
+        with pytest.raises(ValueError):
+            models[section](**{name: value})
+        with pytest.raises(InputError, match=f"{key} {end} {value:g} must be"):
+            parse_fit(name, [outside])
+        assert parse_fit(name, [inside])[0].key == key  # just inside the bound: accepted

@@ -154,7 +154,7 @@ def test_simulate_reports_the_cells_that_left(tmp_path, capsys):
     assert left > 20 and f"; {left} cells left the channel" in out
 
 
-def test_a_writer_without_add_exits_is_refused_before_the_run():
+def test_a_writer_without_add_exits_is_refused_when_attached():
     class Old:
         interval = 0.1
 
@@ -174,10 +174,9 @@ def test_a_writer_without_add_exits_is_refused_before_the_run():
             pass
 
     sim = Simulation(_config())
-    sim.attach(Old())
-    with pytest.raises(InputError, match="writer Old: has no add_exits"):
-        sim.run(steps=10, progress=False)
-    assert sim.step == 0
+    with pytest.raises(InputError, match="writer Old: has no resume, add_exits of the Writer protocol"):
+        sim.attach(Old())
+    assert sim.writers == []
 
 
 def test_a_backend_that_cannot_remove_cells_is_refused(monkeypatch):

@@ -13,7 +13,8 @@ from cli_helpers import assert_one_line_error, run_cli
 from sessile.cli import main
 from sessile.analysis.synthetic import planted_domains
 from sessile.colony import Colony
-from sessile.commands.analyze import analyze_file, parse_ct, parse_mappings, resolve_config
+from sessile.analysis.network.mappings import parse_ct
+from sessile.commands.analyze import analyze_file, parse_mappings, resolve_config
 from sessile.config import AnalysisConfig, ConfigError
 from sessile.errors import InputError
 from sessile.reporting.report import read_domains_h5

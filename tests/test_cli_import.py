@@ -82,7 +82,7 @@ def test_cellprofiler_bad_input_gives_one_line_and_status_2(tmp_path, capsys, br
     out = tmp_path / "x.h5"
     cp = example_k12_path()
     code, _, err = run_cli(capsys, "import", "cellprofiler", cp, "--frame", "85", "--out", out)
-    assert_one_line_error(code, err, "frame 85 not found", "available frames: 88-89")
+    assert_one_line_error(code, err, "frame 85 not found", "available frames: 86-89")
     missing = broken_cp(lambda r: r.drop(columns=["AreaShape_Orientation"]))
     code, _, err = run_cli(capsys, "import", "cellprofiler", missing, "--out", out)
     assert_one_line_error(code, err, "missing column 'AreaShape_Orientation'")
@@ -91,7 +91,7 @@ def test_cellprofiler_bad_input_gives_one_line_and_status_2(tmp_path, capsys, br
         rows.loc[rows.index[-1], "AreaShape_Center_X"] = np.nan
         return rows
     code, _, err = run_cli(capsys, "import", "cellprofiler", broken_cp(nan_x), "--out", out)
-    assert_one_line_error(code, err, "'AreaShape_Center_X'", "NaN", "ObjectNumber 409", "line 766")
+    assert_one_line_error(code, err, "'AreaShape_Center_X'", "NaN", "ObjectNumber 409", "line 1384")
     code, _, err = run_cli(capsys, "import", "cellprofiler", cp, "--diameter-px", "-4", "--out", out)
     assert_one_line_error(code, err, "diameter_px", "-4")
     code, _, err = run_cli(capsys, "import", "cellprofiler", tmp_path / "absent.csv", "--out", out)

@@ -248,7 +248,7 @@ def test_cuda_unavailable_is_one_line():
 def test_auto_picks_cpu_without_gpu_and_says_so_once(monkeypatch, caplog):
     from sessile.engine import backend as backend_mod
 
-    if backend_mod._real_gpu():
+    if backend_mod.real_gpu():
         pytest.skip("a GPU is present")
     monkeypatch.setattr(backend_mod, "_auto_logged", False)
     with caplog.at_level(logging.INFO, logger="sessile.engine.backend"):

@@ -104,6 +104,24 @@ def test_silhouette_matches_all_pairs_reference(dim, method):
         assert res.index == pytest.approx(ref_c, abs=1e-9)
 
 
+@pytest.mark.parametrize("method", ["prefix", "direct"])
+def test_silhouette_with_tied_angles_and_many_neighbours_matches_reference(method):
+    """Axes on multiples of pi/8, so many cells sit exactly on the pi/2 edge of another's
+    half-circle range, and cells visited in angle order share ties; one domain touches all."""
+    rng = np.random.default_rng(11)
+    n = 240
+    theta = rng.integers(0, 8, n) * np.pi / 8
+    u = np.column_stack([np.cos(theta), np.sin(theta)])
+    labels = np.where(np.arange(n) < 120, 0, rng.integers(1, 40, n))
+    e = np.column_stack([rng.integers(0, 120, 200), rng.integers(120, n, 200)])
+    e = np.concatenate([e, rng.integers(0, n, (150, 2))])
+    e = e[e[:, 0] != e[:, 1]]
+    ref_c, ref_s = naive_silhouette(u, labels, e[:, 0], e[:, 1])
+    res = silhouette(u, labels, e[:, 0], e[:, 1], method=method)
+    np.testing.assert_allclose(res.cell, ref_s, rtol=0, atol=1e-9)
+    assert res.index == pytest.approx(ref_c, abs=1e-9)
+
+
 def test_silhouette_conventions_singletons_and_isolated_domains():
     u = np.array([[1.0, 0], [1, 0], [0, 1], [0, 1], [1, 1]])
     u /= np.linalg.norm(u, axis=1)[:, None]

@@ -199,9 +199,9 @@ def test_run_is_reproducible_from_the_seed():
 def test_auto_substeps_follow_the_stability_criterion():
     col = Colony(x=[[0, 0], [0.3, 0.6]], u=[[1, 0], [1, 0]], length=[3, 3])
     sim = _sim(col, run={"substeps": "auto"})
-    assert sim._substeps() >= 2  # an overlap of 0.4 d is too stiff for one step of 1e-3
+    assert sim.stepper.substeps() >= 2  # an overlap of 0.4 d is too stiff for one step of 1e-3
     sim.run(steps=200, progress=False)
-    assert sim._substeps() == 1  # separated: back to one step
+    assert sim.stepper.substeps() == 1  # separated: back to one step
 
 
 def test_free_rotation_keeps_the_axis_on_theta():

@@ -22,7 +22,7 @@ K12_FRAMES = {86: 290, 87: 328, 88: 356, 89: 409}
 
 @pytest.fixture(scope="module")
 def k12_table() -> pd.DataFrame:
-    if not SHARED_K12.exists():  # the shipped copy holds frames 88-89 only
+    if not SHARED_K12.exists():  # the shipped copy holds the same rows
         return pd.read_csv(example_k12_path())
     return pd.read_csv(SHARED_K12)
 
@@ -207,7 +207,7 @@ def test_frame_defaults_to_the_last_and_can_be_chosen(k12_path):
 
 
 def test_missing_frame_lists_the_available_ones():
-    with pytest.raises(InputError, match=r"frame 85 not found in column 'ImageNumber'; available frames: 88-89"):
+    with pytest.raises(InputError, match=r"frame 85 not found in column 'ImageNumber'; available frames: 86-89"):
         read_cellprofiler(example_k12_path(), frame=85)
 
 
@@ -266,7 +266,7 @@ def test_nan_coordinate_names_column_cell_and_line(tmp_path):
 def test_non_numeric_value_is_named(tmp_path):
     rows = pd.read_csv(example_k12_path()).astype({"AreaShape_Orientation": object})
     rows.loc[rows.index[-1], "AreaShape_Orientation"] = "sideways"
-    with pytest.raises(InputError, match=r"'AreaShape_Orientation' has a non-numeric value 'sideways' at line 766"):
+    with pytest.raises(InputError, match=r"'AreaShape_Orientation' has a non-numeric value 'sideways' at line 1384"):
         read_cellprofiler(_write_cp(tmp_path, rows))
 
 
@@ -284,16 +284,17 @@ def test_empty_and_headerless_files_are_input_errors(tmp_path):
 
 
 # ----------------------------------------------------------------- shipped example
-def test_shipped_example_is_frames_88_89_of_the_source_unchanged():
+def test_shipped_example_is_frames_86_89_of_the_source_unchanged():
     shipped = example_k12_path()
     assert shipped.name == EXAMPLE_K12_FILE and shipped.is_file()
-    assert shipped.stat().st_size < 500_000
+    assert shipped.stat().st_size < 800_000
     lines = shipped.read_text().splitlines()
-    assert len(lines) == 1 + 356 + 409
+    assert len(lines) == 1 + sum(K12_FRAMES.values())
+    assert [sum(1 for row in lines[1:] if row.split(",", 1)[0] == str(f)) for f in K12_FRAMES] == list(K12_FRAMES.values())
     if SHARED_K12.exists():
         source = SHARED_K12.read_text().splitlines()
         assert lines[0] == source[0]
-        assert lines[1:] == [row for row in source[1:] if row.split(",", 1)[0] in ("88", "89")]
+        assert lines[1:] == [row for row in source[1:] if row.split(",", 1)[0] in {str(f) for f in K12_FRAMES}]
 
 
 def test_shipped_example_keeps_its_bsd_license_notice():

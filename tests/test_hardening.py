@@ -1,4 +1,4 @@
-"""Issue 11, hardening: no silent data loss (A), no partial output that looks complete (B),
+"""Hardening: no silent data loss (A), no partial output that looks complete (B),
 no garbage frames (C). Small colonies only; the SIGKILL tests run real child processes."""
 from __future__ import annotations
 
@@ -363,7 +363,7 @@ def _extent_numpy(pos, vel, omega, length):
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.filterwarnings("ignore:invalid value")
 def test_state_extent_equals_numpy(dim):
-    from sessile.checks import state_extent
+    from sessile.engine.extent import state_extent
 
     rng = np.random.default_rng(dim)
     n = 500
@@ -405,7 +405,7 @@ def test_substep_cap_stops_a_run_that_stiffens(tmp_path):
     from sessile.simulation import Simulation
 
     sim = Simulation(load_config(overrides={"run": {"seed": 1}}))
-    sim._rate2 = float("inf")  # what an absurdly stiff contact gives
+    sim.stepper.rate2 = float("inf")  # what an absurdly stiff contact gives
     with pytest.raises(BlowUpError, match="sub-steps per step, above the cap of 1000"):
         sim.run(steps=1, progress=False)
 
@@ -415,7 +415,7 @@ def test_substep_cap_of_an_overdamped_run_names_its_own_remedies():
     from sessile.simulation import Simulation
 
     sim = Simulation(load_config(overrides={"run": {"seed": 1}, "physics": {"dynamics": "overdamped"}}))
-    sim._rate2 = 2.5e6  # lambda [sqrt(g/d)]: 2500 sub-steps of dt = 1e-3
+    sim.stepper.rate2 = 2.5e6  # lambda [sqrt(g/d)]: 2500 sub-steps of dt = 1e-3
     with pytest.raises(BlowUpError, match=r"need 2500 sub-steps per step, above the cap of 1000: "
                                           r"physics\.stiffness = 2e\+06 against the overdamped friction "
                                           r"\(zeta = 2\.19\).*raise physics\.friction_length") as info:

@@ -1,4 +1,4 @@
-"""Issue 11 D: one line instead of a traceback, for every hostile input (damaged trajectories,
+"""Hardening, D: one line instead of a traceback, for every hostile input (damaged trajectories,
 `info --check`, options out of range, Ctrl-C while importing, configs that are not text or
 not strictly numeric, absurd magnitudes, dangling CellProfiler parents, huge values in
 messages, the logging handler). In-process CLI calls; a subprocess only for Ctrl-C."""
@@ -460,5 +460,5 @@ def test_ctrl_c_guard_covers_import_sessile_only_for_the_command():
                              timeout=120, preexec_fn=_default_sigint)
         assert out.returncode == 0, out.stderr
         first, restored = out.stdout.split()
-        assert (first == "_interrupted_while_importing") == guarded, (argv, first)
+        assert (first == "interrupted_while_importing") == guarded, (argv, first)
         assert restored == "True", argv

@@ -1,4 +1,4 @@
-"""Issue 11 E: no hangs. Every command's work is bounded by its real input size: a stray cell
+"""Hardening, E: no hangs. Every command's work is bounded by its real input size: a stray cell
 far from a small colony, or a colony in the wrong units, no longer makes the packing
 fraction's tessellation (or a run's neighbour grid) scale with the spread; sweeps are capped;
 a trajectory whose last frame has n < 0 is refused."""
@@ -122,7 +122,7 @@ def test_a_compact_seed_file_still_runs(colony, tmp_path, capsys):
 
 @pytest.mark.parametrize("sweep", ["0.5:0.9:1e-12", "0:1:1e-300", "0:1:0.0009"])
 def test_ct_sweeps_are_capped(colony, tmp_path, capsys, sweep):
-    from sessile.commands.analyze import MAX_CT_VALUES
+    from sessile.analysis.network.mappings import MAX_CT_VALUES
 
     path = tmp_path / "c.h5"
     write_colony(path, colony)

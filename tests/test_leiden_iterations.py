@@ -1,6 +1,6 @@
 """Leiden with LEIDEN_ITERATIONS (2) against Leiden iterated to convergence (n_iterations=-1).
 
-The pipeline's default stops Leiden after a fixed number of iterations (issue 10: chosen
+The pipeline's default stops Leiden after a fixed number of iterations (chosen
 by measured quality). The stated tolerance, on the planted colonies and on K-12, for the
 signed mappings at several c_t, over 10 repeats each:
 

@@ -74,7 +74,7 @@ def test_the_list_does_not_depend_on_the_slot_order():
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_centroid_equals_numpy_mean(dim):
-    from sessile.engine.cpu.neighbours import centroid
+    from sessile.engine.extent import centroid
 
     pos = np.random.default_rng(dim).normal(50.0, 20.0, (300, dim))
     np.testing.assert_allclose(centroid(250, pos), pos[:250].mean(axis=0), rtol=1e-13)

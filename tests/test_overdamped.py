@@ -100,7 +100,7 @@ def test_the_sub_steps_keep_dt_lambda_below_one():
     zeta, length, k = 1.0, 3.0, cfg.physics.stiffness
     expected = 1.5 * k * math.sqrt(0.3) * 2 * (1 / (zeta * length) + (length / 2) ** 2 / (zeta * length ** 3 / 12))
     assert rate == pytest.approx(expected, rel=1e-12)
-    n = sim._substeps()
+    n = sim.stepper.substeps()
     assert n == math.ceil(cfg.run.dt * expected / 1.0)
     assert cfg.run.dt / n * expected <= 1.0 < cfg.run.dt / (n - 1) * expected
 
@@ -140,7 +140,7 @@ def test_every_overdamped_move_respects_the_bound():
     step = sim.backend.step
 
     def recording(state, h, growth):
-        products.append(h * sim._rate2)
+        products.append(h * sim.stepper.rate2)
         assert growth == 1.0 + cfg.growth.rate * h
         return step(state, h, growth)
 

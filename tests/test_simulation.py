@@ -33,7 +33,7 @@ def test_resume_equals_an_uninterrupted_run_bit_for_bit(tmp_path):
     full = _fresh(tmp_path / "full.h5", 2500)
     # stop off the frame schedule (the last frame is written at step 1333), then resume
     _fresh(tmp_path / "part.h5", 1333)
-    resumed = Simulation.resume(tmp_path / "part.h5")
+    resumed = Simulation.from_trajectory(tmp_path / "part.h5")
     resumed.attach(TrajectoryOutput(tmp_path / "part.h5", interval=0.05, resume=True))
     resumed.run(steps=2500 - 1333, progress=False)
     assert full.n > 30
@@ -89,7 +89,7 @@ def test_a_killed_run_leaves_every_finished_frame_readable_and_resumes(tmp_path)
             assert np.all(np.isfinite(c.x))
         last_step = traj.frames_info()[-1]["step"]
     # resuming the killed run reproduces an uninterrupted one
-    resumed = Simulation.resume(out)
+    resumed = Simulation.from_trajectory(out)
     resumed.run(steps=200, progress=False)
     ref = Simulation(load_config(preset="thesis",
                                  overrides={"run": {"seed": 3, "threads": THREADS, "frame_interval": 0.02}}))
@@ -225,7 +225,7 @@ def test_resume_is_exact_with_parallel_kernels_and_row_refreshes(tmp_path, monke
     full = run(tmp_path / "full.h5", 160)
     assert full.state.nlist.refreshes > 0
     run(tmp_path / "part.h5", 77)
-    resumed = Simulation.resume(tmp_path / "part.h5")
+    resumed = Simulation.from_trajectory(tmp_path / "part.h5")
     resumed.run(steps=160 - 77, progress=False)
     _assert_same_colony(full.colony(), resumed.colony())
 
@@ -281,11 +281,11 @@ def test_auto_substeps_survive_a_large_time_step():
     from sessile import load_config
     from sessile.simulation import Simulation
 
-    assert Simulation(load_config(overrides={"run": {"threads": 1}}))._substep_floor == 1
+    assert Simulation(load_config(overrides={"run": {"threads": 1}})).stepper.substep_floor == 1
     for over in ({}, {"run": {"dimensions": 3}, "walls": {"kind": "substrate"}}):
         run = {"dt": 1e-2, "threads": 1, **over.get("run", {})}
         sim = Simulation(load_config(overrides={**over, "run": run}))
-        assert sim._substep_floor == 9
+        assert sim.stepper.substep_floor == 9
         sim.run(until_cells=300, progress=False)  # raised BlowUpError at N ~ 17 before
         assert sim.n >= 300 and sim.mean_substeps >= 9
 
@@ -352,3 +352,148 @@ def test_the_smaller_daughter_is_set_by_fraction_max_too():
     col = Colony(x=[[0.0, 0.0]], u=[[1.0, 0.0]], length=[2.0], l_split=[3.0])
     with pytest.raises(InputError, match=r"colony\.l_split = 3 .*1 - growth\.fraction_max = 0\.3.*>= 3\.33"):
         Simulation(cfg, colony=col)
+
+
+# ---------------------------------------------------------------- writers, library checks, resume
+def test_writers_get_the_protocol_calls_in_order_and_a_non_writer_is_refused():
+    from sessile.errors import InputError
+    from sessile.writers import WriterBase
+
+    class Calls(WriterBase):
+        def __init__(self):
+            super().__init__(interval=0.05)
+            self.calls = []
+
+        def open(self, sim):
+            self.calls.append(("open", sim.step))
+
+        def add_lineage(self, ids, parents, birth_time):
+            self.calls.append(("lineage", len(ids)))
+
+        def write(self, sim):
+            self.calls.append(("write", sim.step))
+
+        def close(self, failed=False):
+            self.calls.append(("close", failed))
+
+    sim = Simulation(load_config(preset="thesis", overrides=CONFIG))
+    with pytest.raises(InputError, match=r"^writer dict: has no interval, resume, open, write, add_lineage, "
+                                         r"add_divisions, add_exits, close of the Writer protocol"):
+        sim.attach({"interval": 0.1})
+    w = Calls()
+    sim.attach(w)
+    sim.run(steps=120, progress=False)
+    assert w.calls[:3] == [("open", 0), ("lineage", 2), ("write", 0)]
+    writes = [c[1] for c in w.calls if c[0] == "write"]
+    assert writes == [0, 50, 100, 120] and w.calls[-1] == ("close", False)
+    # an error during the run closes the writers with failed=True
+    sim.stepper.rate2 = float("inf")
+    w.calls.clear()
+    with pytest.raises(Exception, match="sub-steps per step"):
+        sim.run(steps=5, progress=False)
+    assert w.calls[-1] == ("close", True)
+
+
+def test_the_library_refuses_bad_threads_and_mappings_in_one_line():
+    import numba
+
+    from sessile.errors import InputError
+
+    limit = int(numba.config.NUMBA_NUM_THREADS)
+    with pytest.raises(InputError, match=rf"^run\.threads: must be an integer from 1 to {limit} .*got {limit + 1}$"):
+        Simulation(load_config(overrides={"run": {"threads": limit + 1}}))
+    with pytest.raises(InputError, match=r"^analysis\.mappings: unknown mapping 'cosine'; valid names: "):
+        Simulation(load_config(overrides={"analysis": {"mappings": ["heaviside", "cosine"]}}))
+
+
+def test_resume_is_refused_for_another_out_file(tmp_path, capsys):
+    from cli_helpers import assert_one_line_error, run_cli
+
+    _fresh(tmp_path / "r.h5", 60)
+    with Trajectory(tmp_path / "r.h5") as traj:
+        before = len(traj)
+    code, _, err = run_cli(capsys, "simulate", "--resume", tmp_path / "r.h5", "--out", tmp_path / "other.h5",
+                           "--steps", "10", "-q")
+    assert_one_line_error(code, err, f"--out {tmp_path / 'other.h5'}", f"--resume {tmp_path / 'r.h5'}")
+    assert not (tmp_path / "other.h5").exists()
+    with Trajectory(tmp_path / "r.h5") as traj:
+        assert len(traj) == before
+    # --out naming the resumed file itself is what --resume does anyway
+    code, _, err = run_cli(capsys, "simulate", "--resume", tmp_path / "r.h5", "-o", tmp_path / "r.h5",
+                           "--steps", "10", "-q")
+    assert code == 0, err
+    with Trajectory(tmp_path / "r.h5") as traj:
+        assert len(traj) == before + 1 and traj.frames_info()[-1]["step"] == 70
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_resume_whose_stored_walls_were_edited_to_cut_the_cells_names_the_walls(tmp_path, capsys, dim):
+    import json
+
+    import h5py
+
+    from cli_helpers import assert_one_line_error, run_cli
+    from sessile.errors import InputError
+
+    over = {"walls": {"kind": "channel", "width": 6.0, "length": 14.0}, "run": {"seed": 3, "threads": 1,
+                                                                              "dimensions": dim}}
+    path = tmp_path / "ch.h5"
+    sim = Simulation(load_config(overrides=over))
+    sim.attach(TrajectoryOutput(path, interval=0.5))
+    sim.run(steps=2500, progress=False)
+    assert sim.n > 10
+    # unedited, the pressed-on walls do not stop the resume
+    Simulation.from_trajectory(path)
+    with h5py.File(path, "r+") as f:
+        cfg = json.loads(f.attrs["config_json"])
+        cfg["walls"]["width"] = 3.0
+        f.attrs["config_json"] = json.dumps(cfg)
+    with pytest.raises(InputError, match=rf"^{path}: stored config: walls\.width = 3: the channel's wall "
+                                         r"intersects the resumed cells \(overlap .*make the channel wider"):
+        Simulation.from_trajectory(path)
+    code, _, err = run_cli(capsys, "simulate", "--resume", path, "--steps", "10", "-q")
+    assert_one_line_error(code, err, "walls.width = 3", "resumed cells")
+    assert "run.dt" not in err
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_an_open_channel_that_empties_ends_cleanly(tmp_path, capsys, dim):
+    from cli_helpers import run_cli
+
+    # one seed along a channel barely longer than it: both daughters of its first division leave
+    toml = tmp_path / "short.toml"
+    toml.write_text(f'[seed]\nkind = "one"\n[walls]\nkind = "channel"\nwidth = 1.5\nlength = 3.2\n'
+                    f"[run]\nthreads = 1\ndimensions = {dim}\n")
+    out = tmp_path / "e.h5"
+    code, stdout, err = run_cli(capsys, "simulate", toml, "--out", out, "--steps", "3000", "-q")
+    assert code == 0, err
+    assert "every cell has left the channel through its open ends" in err and "Traceback" not in err
+    assert f"{out}: N = 0 cells" in stdout and "; 2 cells left the channel" in stdout
+    with Trajectory(out) as traj:
+        last = traj.frame(-1)
+        assert last.n == 0 and last.step < 3000
+        assert traj.extra(-1, "torque").shape == (0, 1 if dim == 2 else 3)
+        lineage = traj.lineage()
+    # the seed divided; its two daughters left, the last at the time of the empty frame
+    assert lineage["parent"].tolist() == [-1, 0, 0]
+    assert lineage["exit_time"].iloc[1:].notna().all() and lineage["exit_time"].max() == pytest.approx(last.t)
+    # the Python API ends the same way, and a resume of the empty file ends at once
+    sim = Simulation.from_trajectory(out)
+    sim.run(steps=100, progress=False)
+    assert sim.emptied and sim.n == 0 and sim.step == last.step
+
+
+def test_the_library_refuses_a_seed_file_spread_beyond_the_bound(tmp_path):
+    from sessile.colony import Colony
+    from sessile.errors import InputError
+    from sessile.io.trajectory import write_colony
+
+    seed = tmp_path / "seed.h5"
+    far = Colony(x=[[0.0, 0.0], [3e5, 0.0]], u=[[1.0, 0.0], [1.0, 0.0]], length=[3.0, 3.0], t=0.0, step=0)
+    write_colony(seed, far)
+    cfg = load_config(overrides={"seed": {"kind": "file", "file": str(seed)}, "run": {"threads": 1}})
+    with pytest.raises(InputError, match=rf"^seed\.file {seed}.*beyond the bound"):
+        Simulation(cfg)
+    near = Colony(x=[[0.0, 0.0], [0.0, 3.0]], u=[[1.0, 0.0], [1.0, 0.0]], length=[3.0, 3.0], t=0.0, step=0)
+    write_colony(seed, near)
+    assert Simulation(cfg).n == 2

@@ -12,7 +12,6 @@ imported on first use, so ``import sessile`` stays light.
 from __future__ import annotations
 
 import os as _os
-import signal as _signal
 import sys as _sys
 
 __version__ = "0.1.0"
@@ -24,24 +23,13 @@ def _is_sessile_command() -> bool:
     return len(argv) > 1 and (_os.path.basename(argv[1]) == "sessile" or argv[1:3] == ["-m", "sessile"])
 
 
-def _interrupted_while_importing(signum, frame):  # pragma: no cover - exercised in a subprocess
-    try:
-        _sys.stderr.write("sessile: interrupted\n")
-        _sys.stderr.flush()
-    finally:
-        _os._exit(130)
-
-
-#: SIGINT handler the ``sessile`` command had before its imports began (None elsewhere).
-#: Ctrl-C while numpy, pydantic and the rest import prints one line and exits with 130;
-#: sessile.cli restores this handler once the command modules are loaded, so a run's own
-#: Ctrl-C handling is unchanged, and importing the library in another program changes nothing.
-_STARTUP_SIGINT = None
+# Ctrl-C while numpy, pydantic and the rest import prints one line and exits with 130;
+# sessile.cli restores the previous handler once the command modules are loaded, so a run's
+# own Ctrl-C handling is unchanged, and importing the library in another program changes nothing.
 if _is_sessile_command():
-    try:
-        _STARTUP_SIGINT = _signal.signal(_signal.SIGINT, _interrupted_while_importing)
-    except ValueError:  # not the main thread
-        _STARTUP_SIGINT = None
+    from . import interrupts as _interrupts
+
+    _interrupts.guard_startup()
 
 from .colony import Colony  # noqa: E402
 from .config import Config, load_config  # noqa: E402

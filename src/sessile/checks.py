@@ -15,9 +15,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from .engine.cpu.neighbours import centroid
+from .engine.extent import state_extent
 from .errors import BlowUpError, InputError
 
 __all__ = ["load_config_checked", "MAX_COORDINATE", "check_magnitudes", "MAX_SPREAD", "check_spread", "check_start_spread",
@@ -363,54 +362,6 @@ def check_spread(x, length, where: str, split_max: float | None = None, diameter
 def check_start_spread(colony, config, where: str) -> None:
     """:func:`check_spread` of a starting colony (``seed.kind = "file"``) with the run's R_N."""
     check_spread(colony.x, colony.length, where, config.growth.split_max, config.physics.diameter)
-
-
-def state_extent(pos, vel, omega, length) -> tuple[float, float]:
-    """(fastest tip speed |v| + |omega| l / 2 [d/sqrt(d/g)], largest distance of a centre from
-    the centroid [d]) of centres ``pos`` and velocities ``vel`` (N, 2) or (N, 3), angular
-    velocities ``omega`` (N,) in 2D or (N, 3) in 3D, lengths (N,) [d]. Non-finite inputs give
-    NaN or inf exactly where numpy's norms and max would."""
-    if len(pos) == 0:
-        return 0.0, 0.0
-    n = len(pos)
-    pos = np.asarray(pos, dtype=np.float64)
-    spin = np.reshape(np.asarray(omega, dtype=np.float64), (n, -1))
-    return _extent(pos, np.asarray(vel, dtype=np.float64), spin, np.asarray(length, dtype=np.float64))
-
-
-@njit(cache=True)
-def _extent(pos, vel, spin, length):
-    """:func:`state_extent` in two passes over the rods. Hand-written because numpy's
-    reductions over the short last axis of (N, 2) arrays are slow: 3.2 ms at 2.5x10^4 cells
-    (0.4 ms here), every CHECK_EVERY steps, about 6 % of the step time of a dense
-    colony (docs/performance.md, "sixth pass")."""
-    n, dim = pos.shape
-    centre = centroid(n, pos)
-    tip_max = 0.0
-    dist_max = 0.0
-    tip_nan = False
-    dist_nan = False
-    for i in range(n):
-        v2 = 0.0
-        d2 = 0.0
-        for k in range(dim):
-            v2 += vel[i, k] * vel[i, k]
-            d = pos[i, k] - centre[k]
-            d2 += d * d
-        w2 = 0.0
-        for k in range(spin.shape[1]):
-            w2 += spin[i, k] * spin[i, k]
-        tip = math.sqrt(v2) + math.sqrt(w2) * 0.5 * length[i]
-        dist = math.sqrt(d2)
-        if tip != tip:
-            tip_nan = True
-        elif tip > tip_max:
-            tip_max = tip
-        if dist != dist:
-            dist_nan = True
-        elif dist > dist_max:
-            dist_max = dist
-    return (math.nan if tip_nan else tip_max), (math.nan if dist_nan else dist_max)
 
 
 def check_state(pos, vel, omega, length, config, *, reference=(0.0, 0.0), where: str = "",

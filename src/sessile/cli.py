@@ -10,7 +10,7 @@ import signal
 import sys
 
 
-from . import _interrupted_while_importing as _interrupted_while_starting
+from . import interrupts
 
 
 # Installed before the heavy imports below (typer, the command modules and what they pull in);
@@ -18,7 +18,7 @@ from . import _interrupted_while_importing as _interrupted_while_starting
 # handling (a run writes its last frame) is unchanged and importing this module in another
 # program leaves its SIGINT handling as it was.
 try:
-    _PREVIOUS_SIGINT = signal.signal(signal.SIGINT, _interrupted_while_starting)
+    _PREVIOUS_SIGINT = signal.signal(signal.SIGINT, interrupts.interrupted_while_importing)
 except ValueError:  # not the main thread
     _PREVIOUS_SIGINT = None
 
@@ -29,6 +29,7 @@ import typer  # noqa: E402
 
 from .config import ConfigError, format_validation_error  # noqa: E402
 from .errors import SessileError  # noqa: E402
+from .interrupts import clear_interrupt_report, was_interrupt_reported  # noqa: E402
 
 app = typer.Typer(
     name="sessile",
@@ -46,7 +47,7 @@ for _name in _COMMAND_MODULES:
 
 from pydantic import ValidationError  # noqa: E402
 
-_original = sys.modules["sessile"]._STARTUP_SIGINT  # set when sessile/__init__ guarded the first imports
+_original = interrupts.startup_sigint  # set when sessile/__init__ guarded the first imports
 if _original is not None:
     signal.signal(signal.SIGINT, _original)
 elif _PREVIOUS_SIGINT is not None:
@@ -55,17 +56,6 @@ elif _PREVIOUS_SIGINT is not None:
 
 #: Longest error line printed (characters); a message quoting a huge value is cut to it.
 MESSAGE_LIMIT = 1000
-
-#: Set by a command that has already told the user it was interrupted (``simulate``: "the
-#: file is intact ..."), so that :func:`main` does not add "sessile: interrupted".
-_interrupt_reported = False
-
-
-def interrupt_reported() -> None:
-    """A command has printed its own line about a Ctrl-C and exits with status 130."""
-    global _interrupt_reported
-    _interrupt_reported = True
-
 
 def _fail(message: str) -> None:
     text = " ".join(str(message).split())
@@ -112,8 +102,7 @@ def _is_usage_error(exc: BaseException) -> bool:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the console script; exit status 2 on user errors, each on one line."""
-    global _interrupt_reported
-    _interrupt_reported = False
+    clear_interrupt_report()
     _setup_logging()
     try:
         status = app(args=argv, standalone_mode=False)
@@ -138,6 +127,6 @@ def main(argv: list[str] | None = None) -> None:
         ctx = getattr(exc, "ctx", None)
         where = f"{ctx.command_path}: " if ctx is not None else ""
         _fail(where + " ".join(exc.format_message().split()))
-    if status == 130 and not _interrupt_reported:  # typer turns a KeyboardInterrupt into status 130
+    if status == 130 and not was_interrupt_reported():  # typer turns a KeyboardInterrupt into status 130
         print("sessile: interrupted", file=sys.stderr)
     sys.exit(status if isinstance(status, int) else 0)

@@ -28,7 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 __all__ = [
     "PhysicsConfig", "WallsConfig", "GrowthConfig", "SeedConfig", "RunConfig", "AnalysisConfig", "Config",
-    "ConfigError", "load_config", "dump_toml", "format_validation_error",
+    "ConfigError", "ConfigSection", "load_config", "dump_toml", "format_validation_error", "clip_value",
     "PRESETS", "THESIS_PHYSICS", "THESIS_GROWTH", "FITTED_PROVENANCE", "preset_config", "preset_overrides",
 ]
 
@@ -48,7 +48,7 @@ THESIS_GROWTH: dict = {
 #: Where the fitted default comes from (also in docs/model.md, "Calibration").
 FITTED_PROVENANCE = (
     "Fitted on 2026-12-15 with `sessile calibrate` to the bundled E. coli K-12 colony "
-    "(src/sessile/data/k12_cellprofiler_frames_88_89.csv, frames 88 and 89 imported with "
+    "(src/sessile/data/k12_cellprofiler_frames_86_89.csv, frames 88 and 89 imported with "
     "`sessile import cellprofiler`, N = 356 and 409, d from neighbour spacing), jointly; "
     "fitted: physics.drag, physics.friction_cell, physics.damping_normal, physics.damping_tangential, "
     "growth.split_mean, growth.split_std (split_min/max = max(mean - 3 std, 2.25), mean + 3 std); "
@@ -86,7 +86,11 @@ def _holds_bool(value) -> bool:
     return isinstance(value, bool) or (isinstance(value, (list, tuple)) and any(isinstance(v, bool) for v in value))
 
 
-class _Section(BaseModel):
+class ConfigSection(BaseModel):
+    """Base of every TOML table model (of sessile configs and of study files): unknown keys,
+    infinities and NaN are errors, assignments are validated, and a boolean is never
+    accepted for a numeric field."""
+
     model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False, allow_inf_nan=False)
 
     @field_validator("*", mode="before")
@@ -100,7 +104,7 @@ class _Section(BaseModel):
         return value
 
 
-class PhysicsConfig(_Section):
+class PhysicsConfig(ConfigSection):
     """Contact law, drag and body properties (thesis eqs 2.1-2.8), reduced units.
 
     Defaults: drag, friction_cell and the two dampings are **fitted** to the K-12 colony
@@ -134,7 +138,7 @@ class PhysicsConfig(_Section):
                                "(1 in reduced units; less for buoyancy, 0 for none); unused in 2D")
 
 
-class WallsConfig(_Section):
+class WallsConfig(ConfigSection):
     """Walls (docs/model.md, "Walls and channels", "3D dynamics"): none, a channel or a well
     (2D and 3D), or a substrate (3D, ``run.dimensions = 3``).
 
@@ -174,7 +178,7 @@ class WallsConfig(_Section):
         return self
 
 
-class GrowthConfig(_Section):
+class GrowthConfig(ConfigSection):
     """Exponential elongation and division (thesis eq 2.4, §2.1).
 
     Defaults: split_mean and split_std are **fitted** to the K-12 colony, with the
@@ -205,7 +209,7 @@ class GrowthConfig(_Section):
         return self
 
 
-class SeedConfig(_Section):
+class SeedConfig(ConfigSection):
     """Initial configuration (thesis §3.2)."""
 
     kind: Literal["two", "one", "file"] = Field("two", description="two random cells, one cell, or from a file")
@@ -224,7 +228,7 @@ class SeedConfig(_Section):
         return self
 
 
-class RunConfig(_Section):
+class RunConfig(ConfigSection):
     """Integration, neighbour list, stopping and output."""
 
     dt: float = Field(1e-3, gt=0, description="time step tau [(d/g)^(1/2)]")
@@ -251,7 +255,7 @@ class RunConfig(_Section):
         return self
 
 
-class AnalysisConfig(_Section):
+class AnalysisConfig(ConfigSection):
     """Microdomain analysis (thesis chapter 4, MODEL-NOTES "Analysis definitions")."""
 
     contact_distance: float = Field(1.2, gt=0, description="contact threshold delta_t on the axis distance [d]")
@@ -279,7 +283,7 @@ class AnalysisConfig(_Section):
         return self
 
 
-class Config(_Section):
+class Config(ConfigSection):
     """The whole configuration of a sessile run, as read from TOML."""
 
     physics: PhysicsConfig = PhysicsConfig()
@@ -323,7 +327,7 @@ def format_validation_error(err: ValidationError, source: str = "config") -> str
         elif e["type"] == "value_error" and msg.startswith("Value error, "):
             msg = msg[len("Value error, "):]
         got = e.get("input")
-        got_s = "" if isinstance(got, dict) else f" (got {_clip(repr(got))})"
+        got_s = "" if isinstance(got, dict) else f" (got {clip_value(repr(got))})"
         parts.append(f"{loc}: {msg}{got_s}")
     more = f" (and {len(errors) - 3} more)" if len(errors) > 3 else ""
     return f"{source}: invalid configuration: " + "; ".join(parts) + more
@@ -333,7 +337,7 @@ def format_validation_error(err: ValidationError, source: str = "config") -> str
 MESSAGE_VALUE_LIMIT = 80
 
 
-def _clip(value, limit: int = MESSAGE_VALUE_LIMIT) -> str:
+def clip_value(value, limit: int = MESSAGE_VALUE_LIMIT) -> str:
     """``value`` as one line of at most ``limit`` characters (a 10 MB string is never echoed)."""
     text = " ".join(str(value).split())
     return text if len(text) <= limit else text[: limit - 3] + "..."
@@ -342,7 +346,7 @@ def _clip(value, limit: int = MESSAGE_VALUE_LIMIT) -> str:
 def preset_overrides(name: str, source: str = "preset") -> dict:
     """A deep copy of the nested overrides of preset ``name``; :class:`ConfigError` if unknown."""
     if not isinstance(name, str) or name.strip().lower() not in PRESETS:
-        raise ConfigError(f"{source}: unknown preset {_clip(repr(name))}; valid presets: {', '.join(sorted(PRESETS))}")
+        raise ConfigError(f"{source}: unknown preset {clip_value(repr(name))}; valid presets: {', '.join(sorted(PRESETS))}")
     return {k: dict(v) for k, v in PRESETS[name.strip().lower()].items()}
 
 
@@ -383,7 +387,7 @@ def read_toml(path, what: str = "config", error=None) -> dict:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise error(f"{p}: not valid TOML: {_clip(exc)}") from None
+        raise error(f"{p}: not valid TOML: {clip_value(exc)}") from None
 
 
 def load_config(path: str | Path | None = None, overrides: dict | None = None,
@@ -403,7 +407,7 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None,
         file_data = read_toml(path, "config", ConfigError)
     file_preset = file_data.pop("preset", None)
     if file_preset is not None and not isinstance(file_preset, str):
-        raise ConfigError(f"{source}: preset: expected a preset name, got {_clip(repr(file_preset))}")
+        raise ConfigError(f"{source}: preset: expected a preset name, got {clip_value(repr(file_preset))}")
     name = preset if preset is not None else (file_preset if file_preset is not None else "default")
     data = preset_overrides(name, "preset" if preset is not None else f"{source}: preset")
     _merge(data, file_data, source)

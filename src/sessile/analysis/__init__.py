@@ -30,7 +30,7 @@ _HOMES = {
     **dict.fromkeys(["ALGORITHMS", "Partition", "connected_components", "detect_communities", "leiden", "normalised_quality", "signed_quality"], ".detection.communities"),
     **dict.fromkeys(["louvain"], ".detection.louvain"),
     **dict.fromkeys(["ResamplingResult", "permute_angles", "resampled_network_test"], ".detection.resampling"),
-    **dict.fromkeys(["consensus_matrix", "consensus_order", "mutual_information", "nmi"], ".detection.similarity"),
+    **dict.fromkeys(["CONSENSUS_CELLS", "consensus_matrix", "consensus_order", "consensus_window", "mutual_information", "nmi"], ".detection.similarity"),
     **dict.fromkeys(["Circle", "RadialProfile", "bulk_mask", "cell_area", "centre_of_mass", "checked_colony", "default_margin", "radial_profile", "smallest_enclosing_circle"], ".geometry"),
     **dict.fromkeys(["fitted_growth_rate", "generation", "growth_rate"], ".growth"),
     **dict.fromkeys(["PairCorrelation", "Pearson", "first_zero_crossing", "pearson_correlation", "polar_pair_correlation"], ".measures.correlation"),
@@ -40,16 +40,16 @@ _HOMES = {
     **dict.fromkeys(["DomainOrder", "domain_nematic_order", "nematic_order", "radial_nematic_order"], ".measures.order"),
     **dict.fromkeys(["ContactStatistics", "bulk_contact_statistics", "contact_angle_distribution"], ".measures.structure"),
     **dict.fromkeys(["DEFAULT_CONTACT_DISTANCE", "ContactNetwork", "contact_network", "contact_numbers"], ".network.contacts"),
-    **dict.fromkeys(["MAPPINGS", "Mapping", "check_ct", "get_mapping", "register_mapping"], ".network.mappings"),
+    **dict.fromkeys(["MAPPINGS", "Mapping", "check_ct", "get_mapping", "parse_ct", "register_mapping"], ".network.mappings"),
 }
 
 __all__ = [
     # network
     "ContactNetwork", "contact_network", "contact_numbers", "DEFAULT_CONTACT_DISTANCE",
-    "Mapping", "MAPPINGS", "get_mapping", "register_mapping", "check_ct",
+    "Mapping", "MAPPINGS", "get_mapping", "register_mapping", "check_ct", "parse_ct",
     # detection
     "Partition", "ALGORITHMS", "detect_communities", "leiden", "louvain", "connected_components",
-    "signed_quality", "normalised_quality", "nmi", "mutual_information", "consensus_matrix", "consensus_order",
+    "signed_quality", "normalised_quality", "nmi", "mutual_information", "consensus_matrix", "consensus_order", "consensus_window", "CONSENSUS_CELLS",
     "ResamplingResult", "permute_angles", "resampled_network_test",
     # geometry
     "checked_colony", "cell_area", "centre_of_mass", "Circle", "smallest_enclosing_circle", "default_margin",

@@ -1,13 +1,15 @@
 """Geometry shared by the analysis, and its input checks (one place for each).
 
 - input checks: :func:`checked_colony` (the one colony validator), :func:`checked_network`,
-  :func:`checked_edges`, :func:`_points_2d` (centres of a Colony or an (N, 2) array);
+  :func:`checked_edges`, :func:`points_2d` (centres of a Colony or an (N, 2) array),
+  :func:`checked_margin` (a bulk margin or its default);
 - cells: :func:`cell_area` (spherocylinder area [d^2]), :func:`centre_of_mass` [d];
-- circles: :func:`smallest_enclosing_circle` (Welzl), and the per-domain version used by
-  :func:`sessile.analysis.measures.domains.enclosing_radius`;
+- circles: :func:`smallest_enclosing_circle` (Welzl), and the per-domain version
+  :func:`grouped_min_discs` used by :func:`sessile.analysis.measures.domains.enclosing_radius`;
 - the bulk: :func:`default_margin`, :func:`bulk_mask` (centres more than a margin inside
   the smallest enclosing circle of all centres);
-- radial profiles: :class:`RadialProfile`, :func:`radial_profile` (shell means).
+- radial profiles: :class:`RadialProfile`, :func:`radial_profile` (shell means), and the shell
+  edges of a ``bins`` argument, :func:`shell_edges`.
 
 Lengths in cell diameters d; 3D colonies in their xy projection.
 """
@@ -27,6 +29,7 @@ from ..errors import InputError
 __all__ = [
     "checked_colony", "checked_network", "checked_edges", "cell_area", "centre_of_mass", "Circle",
     "smallest_enclosing_circle", "default_margin", "bulk_mask", "RadialProfile", "radial_profile",
+    "points_2d", "grouped_min_discs", "shell_edges", "checked_margin",
 ]
 
 
@@ -154,7 +157,10 @@ def _min_disc(xs, ys):
 
 
 @numba.njit(cache=True)
-def _grouped_min_discs(x, y, order, offsets):
+def grouped_min_discs(x, y, order, offsets):
+    """(K, 3) smallest enclosing circle (centre x, centre y, radius) [d] of each of K groups of
+    points: group g is the points ``order[offsets[g]:offsets[g + 1]]`` of the centres ``x``,
+    ``y`` (N,) [d]; ``offsets`` (K+1,) int64. Welzl's algorithm in the given order."""
     k = offsets.shape[0] - 1
     out = np.empty((k, 3))
     for g in range(k):
@@ -175,7 +181,10 @@ class Circle:
     radius: float
 
 
-def _points_2d(points, name="points") -> np.ndarray:
+def points_2d(points, name="points") -> np.ndarray:
+    """Contiguous (N, 2) float64 centres [d] of a Colony (3D: its xy projection) or of an
+    (N, >=2) array; :class:`InputError` naming ``name`` for another shape or a non-finite
+    coordinate."""
     if isinstance(points, Colony):
         points = points.x
     pts = np.asarray(points, dtype=np.float64)
@@ -201,7 +210,7 @@ def smallest_enclosing_circle(points, *, seed: int = 0) -> Circle:
 
     Robust to duplicate and collinear points. One point gives radius 0.
     """
-    pts = _points_2d(points)
+    pts = points_2d(points)
     if len(pts) == 0:
         raise InputError("points: the smallest enclosing circle needs at least one point")
     perm = np.random.default_rng(seed).permutation(len(pts))
@@ -244,7 +253,11 @@ class RadialProfile:
     count: np.ndarray
 
 
-def _shell_edges(bins, rmax: float, width: float, name: str) -> np.ndarray:
+def shell_edges(bins, rmax: float, width: float, name: str) -> np.ndarray:
+    """(B+1,) increasing shell edges [d] from a ``bins`` argument: None gives shells of
+    ``width`` [d] from 0 out to ``rmax`` [d] (at least one shell); an int B gives B equal
+    shells over [0, rmax]; an array is taken as the edges, checked (non-negative, increasing,
+    finite). Bad ``bins`` raise :class:`InputError` naming ``name``."""
     if bins is None:
         rmax = max(float(rmax), width)
         edges = np.arange(0.0, rmax + width, width)
@@ -268,7 +281,7 @@ def radial_profile(r, values, bins=None, *, default_width: float = 1.0, name: st
     an int, or edges."""
     r = np.asarray(r, dtype=np.float64)
     values = np.asarray(values, dtype=np.float64)
-    edges = _shell_edges(bins, r.max() if r.size else 0.0, default_width, name)
+    edges = shell_edges(bins, r.max() if r.size else 0.0, default_width, name)
     k = np.searchsorted(edges, r, side="left") - 1
     k[r == edges[0]] = 0
     ok = (k >= 0) & (k < len(edges) - 1) & np.isfinite(values)
@@ -290,7 +303,9 @@ def default_margin(colony: Colony) -> float:
     return 2.0 * mean
 
 
-def _margin(colony: Colony, margin) -> float:
+def checked_margin(colony: Colony, margin) -> float:
+    """The bulk margin [d]: :func:`default_margin` of ``colony`` when ``margin`` is None, else
+    ``margin`` as a float; :class:`InputError` unless it is finite and >= 0."""
     if margin is None:
         return default_margin(colony)
     m = float(margin)
@@ -303,7 +318,7 @@ def bulk_mask(colony: Colony, margin: float | None = None) -> np.ndarray:
     """(N,) bool: cells whose centre lies more than ``margin`` [d] inside the colony edge,
     the smallest circle enclosing all centres (default margin 2 <l_split>)."""
     colony = checked_colony(colony)
-    m = _margin(colony, margin)
+    m = checked_margin(colony, margin)
     circle = smallest_enclosing_circle(colony.x[:, :2])
     dist = np.hypot(colony.x[:, 0] - circle.x, colony.x[:, 1] - circle.y)
     return circle.radius - dist > m

@@ -19,7 +19,8 @@ __all__ = ["growth_rate", "generation", "insert_generation", "fitted_growth_rate
 def growth_rate(source) -> float | None:
     """The growth rate alpha of the simulation that wrote ``source`` (a
     :class:`~sessile.io.trajectory.Trajectory`, a path to one, or its config dict);
-    None for imported colonies (no simulated time) or when the config has no rate."""
+    for an imported file the rate fitted to its N(t) (its ``growth_rate`` attribute, in the
+    file's time unit), None when it has none; None when the config has no rate."""
     from ..io.trajectory import Trajectory
 
     if isinstance(source, dict):
@@ -30,7 +31,9 @@ def growth_rate(source) -> float | None:
         with Trajectory(source) as traj:
             return growth_rate(traj)
     if imported:
-        return None
+        # an imported time-lapse stores the rate fitted to its N(t) (sessile import masks)
+        rate = source.attrs.get("growth_rate")
+        return float(rate) if rate else None
     rate = (config.get("growth") or {}).get("rate")
     return float(rate) if rate else None
 

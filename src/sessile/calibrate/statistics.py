@@ -2,10 +2,14 @@
 "Calibration distance"; docs/model.md "Calibration").
 
 Statistics of one snapshot (all cells, not only the bulk: the real colonies have a few
-hundred cells and almost no bulk), in this order (:func:`statistic_names`):
+hundred cells and almost no bulk), in this order (:func:`statistic_names`). Every one
+is dimensionless: lengths are divided by the colony's cell diameter d
+(``Colony.diameter``) and the contact threshold delta_t is a multiple of d, so a
+colony imported from masks, from CellProfiler or grown by a simulation, in whatever
+length unit, is compared in the same way.
 
 - ``length_mean``, ``length_std``, ``length_q10``, ``length_q50``, ``length_q90``:
-  the end-to-end length l [d] (std with ddof = 0, quantiles by linear interpolation);
+  the end-to-end length l/d (std with ddof = 0, quantiles by linear interpolation);
 - ``contacts_mean``: mean contact number N_c of the contact network (axes within
   delta_t = 1.2 d), i.e. 2E/N;
 - ``angle_mean``, ``angle_frac90``, ``angle_q10``, ``angle_q50``: the contact angle
@@ -94,16 +98,20 @@ def colony_statistics(colony: Colony, cts=DEFAULT_CTS, *, linear_repeats: int = 
                       with_histograms: bool = False):
     """The summary statistics of ``colony`` as a dict name -> float (module docstring).
 
-    With ``with_histograms`` returns ``(statistics, histograms)``, the histograms as in
-    :func:`colony_histograms`. A colony with fewer than 2 cells or no contact raises
-    :class:`InputError`.
+    ``contact_distance`` is delta_t in units of the colony's diameter d (1.2: axes within
+    1.2 d touch). With ``with_histograms`` returns ``(statistics, histograms)``, the
+    histograms as in :func:`colony_histograms` (lengths in d). A colony with fewer than 2
+    cells or no contact raises :class:`InputError`.
     """
     if colony.n < 2:
         raise InputError(f"colony: needs at least 2 cells for the calibration statistics, got {colony.n}")
-    net = network if network is not None else contact_network(colony, contact_distance)
+    d = float(colony.diameter)
+    if not (math.isfinite(d) and d > 0):
+        raise InputError(f"colony: diameter {d!r} is not a positive length")
+    net = network if network is not None else contact_network(colony, contact_distance * d)
     if net.n_edges == 0:
         raise InputError("colony: has no contact, so no contact-angle statistics")
-    length = np.asarray(colony.length, dtype=np.float64)
+    length = np.asarray(colony.length, dtype=np.float64) / d
     angle = net.angle
     q = np.quantile(length, [0.1, 0.5, 0.9])
     qa = np.quantile(angle, [0.1, 0.5])

@@ -4,7 +4,8 @@
 ``start:stop:step`` (``0.5:0.99:0.05`` gives 0.5, 0.55, ..., 0.95; stop is included when it
 lands on the grid, e.g. ``0.5:1:0.25`` gives 0.5, 0.75, 1), or a comma list of both.
 Values are rounded to 10 decimals (so a sweep gives 0.55, not 0.5500000000000002) and
-repeated values are dropped. ``--mapping`` takes a comma-separated list.
+repeated values are dropped (:func:`sessile.analysis.network.mappings.parse_ct`).
+``--mapping`` takes a comma-separated list.
 
 Settings come from the command's defaults, then the ``[analysis]`` table of ``--config``
 (a sessile TOML file, e.g. the ``config.toml`` an earlier analysis wrote), then the flags
@@ -15,7 +16,6 @@ gets ``linear``).
 from __future__ import annotations
 
 import logging
-import math
 from pathlib import Path
 from typing import Optional
 
@@ -26,62 +26,12 @@ from ..config import AnalysisConfig, ConfigError, format_validation_error
 from ..checks import load_config_checked
 from ..errors import InputError
 
-__all__ = ["parse_ct", "parse_mappings", "resolve_config", "analyze_file", "register"]
+__all__ = ["parse_mappings", "parse_omegas", "resolve_config", "analyze_file", "analyze_temporal_file", "register"]
 
 log = logging.getLogger(__name__)
 
 #: ``sessile analyze`` without --mapping (and without mappings in --config).
 DEFAULT_MAPPINGS = ["linear"]
-
-#: Most c_t values one ``--ct`` may give (each costs a full set of community detections).
-MAX_CT_VALUES = 1000
-
-
-def _number(text: str, what: str) -> float:
-    from ..checks import finite_number
-
-    return finite_number(text, "--ct", what)
-
-
-def _in_unit_interval(value: float, item: str) -> float:
-    if not 0.0 <= value <= 1.0:
-        raise InputError(f"--ct: threshold contact angle {value:g} (from {item!r}) is outside [0, 1]")
-    return value
-
-
-def parse_ct(text: str) -> list[float]:
-    """c_t values from ``--ct`` text: ``0.96``, ``0.8,0.9``, ``0.5:0.99:0.05`` or a mix.
-
-    A sweep ``start:stop:step`` runs from start in steps of step up to stop, including stop
-    when it lies on the grid (within 1e-9 steps). Every value must lie in [0, 1].
-    """
-    values: list[float] = []
-    items = [s.strip() for s in str(text).split(",")]
-    if not any(items):
-        raise InputError(f"--ct: expected a value, a comma list or start:stop:step, got {text!r}")
-    for item in items:
-        if not item:
-            raise InputError(f"--ct: empty entry in {text!r}")
-        parts = item.split(":")
-        if len(parts) == 1:
-            values.append(_in_unit_interval(_number(item, "value"), item))
-            continue
-        if len(parts) != 3:
-            raise InputError(f"--ct: a sweep is start:stop:step, got {item!r}")
-        start, stop, step = (_number(p, w) for p, w in zip(parts, ("start", "stop", "step")))
-        if step <= 0:
-            raise InputError(f"--ct: sweep step must be positive, got {step:g} in {item!r}")
-        if stop < start:
-            raise InputError(f"--ct: sweep stop {stop:g} is below its start {start:g} in {item!r}")
-        _in_unit_interval(start, item)
-        _in_unit_interval(stop, item)
-        count = int(math.floor((stop - start) / step + 1e-9)) + 1
-        if count + len(values) > MAX_CT_VALUES:
-            raise InputError(f"--ct: the sweep {item!r} gives {count} values; at most {MAX_CT_VALUES} are allowed "
-                             "(use a larger step)")
-        values.extend(min(round(start + k * step, 10), stop) for k in range(count))
-    return list(dict.fromkeys(round(v, 10) for v in values))
-
 
 def parse_mappings(text: str) -> list[str]:
     """Mapping names from ``--mapping`` (comma-separated), checked against the registry."""
@@ -178,6 +128,70 @@ def _layer_text(colony) -> str:
             f"(fraction {s['fraction_out_of_first_layer']:.3g}; axis wholly above z = 1 d)")
 
 
+def parse_omegas(text: str | None) -> list[float]:
+    """omega values from ``--omega``: one number, or a comma list for a sweep (each finite, >= 0)."""
+    from ..analysis.temporal import DEFAULT_OMEGA, check_omega
+
+    if text is None:
+        return [DEFAULT_OMEGA]
+    items = [s.strip() for s in str(text).split(",")]
+    if not all(items):
+        raise InputError(f"--omega: empty entry in {text!r}")
+    values = []
+    for item in items:
+        try:
+            values.append(check_omega(float(item)))
+        except (ValueError, InputError):
+            raise InputError(f"--omega: expected a finite number >= 0, got {item!r}") from None
+    return list(dict.fromkeys(values))
+
+
+def analyze_temporal_file(path, out_dir, *, frames: str | None = None, omega: str | None = None,
+                          config: AnalysisConfig | None = None, quiet: bool = False, overwrite: bool = False,
+                          figures: bool = True):
+    """Temporal domains of the frames ``frames`` (``a:b[:s]``, default all) of the sessile
+    trajectory ``path``, written to ``out_dir`` (docs/temporal.md). ``omega``: one value, or a
+    comma list, which is swept (``omega_sweep.csv``) and the recommended value used. One
+    mapping and one c_t from ``config``. Returns the TemporalDomains result."""
+    import numpy as np
+
+    from ..analysis.temporal import frame_indices, omega_sweep, prepare_frames, recommend_omega, temporal_domains
+    from ..io.trajectory import Trajectory
+    from ..reporting.pipeline import build_mappings
+    from ..viz.temporal import write_temporal_outputs
+
+    cfg = config or AnalysisConfig(mappings=list(DEFAULT_MAPPINGS))
+    if len(cfg.mappings) != 1:
+        raise InputError(f"--mapping: --temporal takes one mapping, got {','.join(cfg.mappings)}")
+    if len(cfg.ct) != 1:
+        raise InputError(f"--ct: --temporal takes one c_t value, got {len(cfg.ct)}")
+    omegas = parse_omegas(omega)
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: input file not found")
+    with Trajectory(path) as traj:
+        idx = frame_indices(frames, len(traj))
+        colonies = [traj.frame(k) for k in idx]
+        lineage = traj.lineage()
+    mapping = next(iter(build_mappings(cfg).values()))
+    data = prepare_frames(colonies, frames=idx, lineage=lineage, mapping=mapping, ct=cfg.ct[0],
+                          contact_distance=cfg.contact_distance)
+    sweep = chosen = None
+    if len(omegas) > 1:
+        sweep = omega_sweep(data, omegas, seed=cfg.seed)
+        chosen = recommend_omega(sweep)
+    result = temporal_domains(data, omega=omegas[0] if chosen is None else chosen, seed=cfg.seed)
+    write_temporal_outputs(result, colonies, out_dir, sweep=sweep, recommended=chosen, figures=figures,
+                           overwrite=overwrite)
+    if not quiet:
+        events = result.events()["event"].value_counts()
+        typer.echo(f"{out_dir}: {len(idx)} frames ({idx[0]}..{idx[-1]}), omega = {result.omega:g}"
+                   + (" (recommended by the sweep)" if chosen is not None else "")
+                   + f"; {int(result.labels.max()) + 1} domains, persistence {float(np.nanmean(result.persistence)):.3f}; "
+                   + ", ".join(f"{n} {e}" for e, n in events.items()))
+    return result
+
+
 def _workers(text: str | None):
     if text is None:
         return "auto"
@@ -224,8 +238,18 @@ def register(app: typer.Typer) -> None:
             None, "--workers", help="processes for the (mapping, c_t) groups: a number, or auto (default: all "
                                     "CPUs for sweeps of 5e5 cells x groups x repeats or more, else 1); results "
                                     "do not depend on it"),
+        temporal: bool = typer.Option(False, "--temporal", help="follow the domains through the frames of a "
+                                                                "trajectory (docs/temporal.md); ignores --frame"),
+        omega: Optional[str] = typer.Option(
+            None, "--omega", help="--temporal: the coupling omega >= 0 between frames, or a comma list to sweep "
+                                  "(the recommended value is then used; default: 0.0075)"),
+        frames: Optional[str] = typer.Option(
+            None, "--frames", help="--temporal: the frames a:b[:s] (b excluded, negative counts from the end; "
+                                   "default: all)"),
     ) -> None:
         """Find the microdomains of one colony frame and write tables and figures to --out."""
+        from ..analysis.network.mappings import parse_ct
+
         if algorithm is not None and algorithm.strip().lower() not in ("leiden", "louvain"):
             raise InputError(f"--algorithm: expected leiden or louvain, got {algorithm!r}")
         cfg = resolve_config(
@@ -238,5 +262,11 @@ def register(app: typer.Typer) -> None:
             seed=seed,
             resamples=resamples,
         )
+        if temporal:
+            analyze_temporal_file(input, out, frames=frames, omega=omega, config=cfg, quiet=quiet,
+                                  overwrite=overwrite, figures=figures)
+            return
+        if omega is not None or frames is not None:
+            raise InputError("--omega/--frames: only with --temporal")
         analyze_file(input, out, frame=frame, config=cfg, quiet=quiet, overwrite=overwrite, csv=csv, pdf=pdf,
                      figures=figures, workers=_workers(workers))

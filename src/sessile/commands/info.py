@@ -126,7 +126,7 @@ def check_trajectory(path) -> dict:
 
 
 def _ranges(indices) -> str:
-    from ..io._tables import format_frames
+    from ..io.tables import format_frames
 
     return format_frames(indices) if indices else "none"
 

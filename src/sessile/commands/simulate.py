@@ -20,45 +20,11 @@ def _int_option(name: str, value: str) -> int:
         raise InputError(f"{name}: expected an integer or 'auto', got {value!r}") from None
 
 
-def _check_threads(threads, where: str) -> None:
-    """numba runs at most NUMBA_NUM_THREADS threads (the cores it found); more, or fewer than
-    one, is one line here instead of numba's traceback at the first step."""
-    if threads is None:
-        return
-    import numba
-
-    limit = int(numba.config.NUMBA_NUM_THREADS)
-    if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= limit:
-        raise InputError(f"{where}: must be an integer from 1 to {limit} (the cores numba can use), got {threads!r}")
-
-
-def _stored_config(path):
-    """The configuration a resume continues with; one line naming the file if it is not valid."""
-    from pydantic import ValidationError
-
-    from ..config import Config, format_validation_error
-    from ..io.trajectory import Trajectory
-
-    with Trajectory(path) as traj:
-        stored = traj.config
-    try:
-        return Config.model_validate(stored)
-    except ValidationError as exc:
-        what = format_validation_error(exc, "config_json").replace("config_json: invalid configuration: ",
-                                                                     "config_json: ", 1)
-        raise InputError(f"{path}: not a valid sessile trajectory ({what})") from None
-
-
-def _check_mappings(cfg) -> None:
-    """Unknown analysis mappings are reported before the run, not after it."""
-    from ..analysis.network.mappings import MAPPINGS
-
-    unknown = [m for m in cfg.analysis.mappings if str(m).strip().lower() not in MAPPINGS]
-    if unknown:
-        from ..config import _clip
-
-        raise InputError(f"analysis.mappings: unknown mapping {_clip(repr(unknown[0]))}; valid names: "
-                         f"{', '.join(sorted(MAPPINGS))}")
+def _given(ctx: typer.Context, name: str) -> bool:
+    """Whether the option ``name`` was given on the command line (not left at its default).
+    By the source's name: typer may vendor its own click, whose ParameterSource is another enum."""
+    source = ctx.get_parameter_source(name)
+    return source is not None and source.name == "COMMANDLINE"
 
 
 def _extrusion_text(first) -> str:
@@ -71,6 +37,7 @@ def _extrusion_text(first) -> str:
 def register(app: typer.Typer) -> None:
     @app.command("simulate")
     def simulate(
+        ctx: typer.Context,
         config: Optional[Path] = typer.Argument(None, help="TOML configuration; the preset's values if left out"),
         preset: Optional[str] = typer.Option(
             None, "--preset", help="parameter preset under the config file: 'default' (fitted to the K-12 "
@@ -99,23 +66,26 @@ def register(app: typer.Typer) -> None:
         run.dimensions = 3 with [walls] kind = "substrate")."""
         from ..reporting.report import check_analysis_folder
         from ..io.safe import WriterLock, check_output
-        from ..simulation import Simulation, TrajectoryOutput
+        from ..simulation import Simulation, TrajectoryOutput, check_mappings, check_threads, stored_config
 
         if resume is not None:
             if (config is not None or seed is not None or frame_interval is not None or substeps is not None
                     or preset is not None):
                 raise InputError("--resume continues with the run's stored config; "
                                  "do not pass a config file, --preset, --seed, --frame-interval or --substeps")
+            if _given(ctx, "out") and Path(out).resolve() != Path(resume).resolve():
+                raise InputError(f"--out {out}: --resume {resume} extends that file in place and writes no other; "
+                                 "leave out --out (or copy the file first and resume the copy)")
             if analyze is not None:
                 check_analysis_folder(analyze, overwrite=overwrite, inputs=[resume], what="--analyze")
             with WriterLock(resume):  # a file being written: say so before reading it
                 pass
-            stored = _stored_config(resume)
+            stored = stored_config(resume)
             if threads is not None:
-                _check_threads(threads, "--threads")
+                check_threads(threads, "--threads")
             else:
-                _check_threads(stored.run.threads, f"{resume}: run.threads (stored; give --threads to change it)")
-            sim = Simulation.resume(resume, threads=threads, backend=backend)
+                check_threads(stored.run.threads, f"{resume}: run.threads (stored; give --threads to change it)")
+            sim = Simulation.from_trajectory(resume, threads=threads, backend=backend)
             path = resume
             run = sim.config.run
             sim.attach(TrajectoryOutput(path, interval=run.frame_interval, resume=True))
@@ -134,12 +104,12 @@ def register(app: typer.Typer) -> None:
             if until_cells is not None or until_time is not None or steps is not None:
                 overrides["run"].update(until_cells=until_cells, until_time=until_time, max_steps=steps)
             cfg = load_config_checked(config, overrides, preset=preset)
-            _check_threads(cfg.run.threads, "--threads" if threads is not None else "run.threads")
+            check_threads(cfg.run.threads, "--threads" if threads is not None else "run.threads")
             seed_file = cfg.seed.file if cfg.seed.kind == "file" else None
             check_output(out, overwrite=overwrite, inputs=[config, seed_file])
             if analyze is not None:
                 check_analysis_folder(analyze, overwrite=overwrite, inputs=[out], what="--analyze")
-            _check_mappings(cfg)
+            check_mappings(cfg)
             if seed_file is not None and Path(seed_file).is_file():
                 from ..checks import check_start_spread
                 from ..io.trajectory import read_colony
@@ -162,7 +132,7 @@ def register(app: typer.Typer) -> None:
                    + (f"; {sim.exited} cells left the channel" if sim.exited else "")
                    + (_extrusion_text(sim.first_extrusion) if sim.dim == 3 else ""))
         if sim.interrupted:
-            from ..cli import interrupt_reported
+            from ..interrupts import interrupt_reported
 
             typer.echo(f"sessile: interrupted; the file is intact. Continue with: sessile simulate --resume {path}",
                        err=True)

@@ -27,6 +27,7 @@ def register(app: typer.Typer) -> None:
         """Grow an ensemble, analyse it over generations and c_t, compare with real colonies,
         and write tables, figures (Figs 5.1-5.16), claims.csv and report.html."""
         from ..study import Study
+        from ..study.executor import check_scheduler, probe_scheduler
         from ..study.spec import default_study_toml, load_study
 
         if print_default:
@@ -38,7 +39,8 @@ def register(app: typer.Typer) -> None:
                 raise InputError("--redraw: give the study folder (sessile study DIR --redraw)")
             if not (Path(folder) / "study.toml").is_file():
                 raise InputError(f"--redraw: {folder} is not a study folder (no study.toml)")
-            s = Study(load_study(Path(folder) / "study.toml"))
+            # the tables are redrawn, nothing is run: the run-time checks (real files, backend) are not needed
+            s = Study(load_study(Path(folder) / "study.toml", check=False))
             s.redraw(folder, pdf=not no_pdf)
             typer.echo(f"{folder}: figures and report redrawn from tables/")
             return
@@ -46,7 +48,12 @@ def register(app: typer.Typer) -> None:
             raise InputError("--out: give the study folder, e.g. --out study")
         if workers is not None and workers < 1:
             raise InputError(f"--workers: expected a positive number of worker processes, got {workers}")
+        if scheduler is not None:
+            check_scheduler(scheduler)
+        # the whole study is checked, and the scheduler reached, before --out is made
         s = Study(load_study(study_file, quick=quick))
+        if scheduler is not None:
+            probe_scheduler(scheduler)
         result = s.run(out, workers=workers, scheduler=scheduler, progress=False if quiet else None,
                        pdf=not no_pdf)
         claims = s.results.get("claims")

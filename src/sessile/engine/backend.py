@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import InputError
 from .state import EngineState
 
-__all__ = ["Backend", "StepReport", "get_backend"]
+__all__ = ["Backend", "StepReport", "get_backend", "cuda_unusable", "real_gpu"]
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +60,7 @@ class Backend(Protocol):
     def extent(self, state: EngineState) -> tuple[float, float]:
         """(fastest tip speed |v| + |omega| l/2 [d/sqrt(d/g)], largest distance of a centre from
         the centroid [d]) of the live rods, NaN where an input is NaN, as
-        :func:`sessile.checks.state_extent` computes them: what the driver's blow-up check
+        :func:`sessile.engine.extent.state_extent` computes them: what the driver's blow-up check
         needs, two numbers instead of four arrays (a device backend reduces on the device)."""
 
     def counters(self, state: EngineState) -> dict:
@@ -89,7 +89,7 @@ class Backend(Protocol):
         """Remove the rods in ``slots`` (ascending), the others keeping their order; returns their ids."""
 
 
-def _cuda_unusable() -> str | None:
+def cuda_unusable() -> str | None:
     """Why the CUDA backend cannot run here (None when it can: a GPU, or the simulator)."""
     try:
         from numba import cuda
@@ -104,14 +104,14 @@ def _cuda_unusable() -> str | None:
     return None
 
 
-def _real_gpu() -> bool:
+def real_gpu() -> bool:
     """A usable CUDA device that is not the simulator (numba.cuda is imported only when the
     simulator is off)."""
     import numba
 
     if numba.config.ENABLE_CUDASIM:
         return False
-    return _cuda_unusable() is None
+    return cuda_unusable() is None
 
 
 _auto_logged = False
@@ -141,7 +141,7 @@ def get_backend(name: str, *, physics, skin: float, threads: int | None = None, 
 
         return CPU3DBackend(physics, skin=skin, threads=threads)
     if name == "auto":
-        use_cuda = _real_gpu()
+        use_cuda = real_gpu()
         if not _auto_logged:
             log.info("backend 'auto': using the %s", "CUDA backend" if use_cuda else "CPU backend (no usable GPU)")
             _auto_logged = True
@@ -151,7 +151,7 @@ def get_backend(name: str, *, physics, skin: float, threads: int | None = None, 
 
         return CPUBackend(physics, skin=skin, threads=threads)
     if name == "cuda":
-        reason = _cuda_unusable()
+        reason = cuda_unusable()
         if reason is not None:
             raise InputError("run.backend = 'cuda' is not available: " + reason)
         from .cuda.backend import CUDABackend

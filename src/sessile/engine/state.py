@@ -37,10 +37,11 @@ from typing import ClassVar
 
 import numpy as np
 
-__all__ = ["EngineState", "Rods", "Lineage", "NeighbourList", "ListArrays", "VerletRows"]
+__all__ = ["EngineState", "Rods", "Lineage", "NeighbourList", "ListArrays", "VerletRows", "ROD_ARRAYS",
+           "LINEAGE_ARRAYS", "zero_arrays"]
 
 #: per-slot mechanics: name -> (trailing shape, dtype)
-_ROD_ARRAYS = {
+ROD_ARRAYS = {
     "pos": ((2,), np.float64),
     "theta": ((), np.float64),
     "axis": ((2,), np.float64),
@@ -53,16 +54,17 @@ _ROD_ARRAYS = {
     "mass": ((), np.float64),
     "inertia": ((), np.float64),
 }
-_LINEAGE_ARRAYS = {
+#: per-slot division length, identity and birth time: name -> (trailing shape, dtype), in 2D and 3D
+LINEAGE_ARRAYS = {
     "l_split": ((), np.float64),
     "ids": ((), np.int64),
     "parent": ((), np.int64),
     "birth_time": ((), np.float64),
 }
 
-Rods = namedtuple("Rods", list(_ROD_ARRAYS))
+Rods = namedtuple("Rods", list(ROD_ARRAYS))
 Rods.__doc__ = "Per-slot mechanics of the rods (see the module docstring for shapes and units)."
-Lineage = namedtuple("Lineage", list(_LINEAGE_ARRAYS))
+Lineage = namedtuple("Lineage", list(LINEAGE_ARRAYS))
 Lineage.__doc__ = "Per-slot division length, identity and birth time."
 #: The arrays of the Verlet list that the kernels read and write: ``nbr`` (cap, max_neighbours)
 #: int32 rows, ascending; ``count`` (cap,) int32 true row lengths (may exceed the row capacity
@@ -71,7 +73,9 @@ Lineage.__doc__ = "Per-slot division length, identity and birth time."
 ListArrays = namedtuple("ListArrays", ["nbr", "count", "ref_ends"])
 
 
-def _zeros(groups: dict, capacity: int) -> dict:
+def zero_arrays(groups: dict, capacity: int) -> dict:
+    """name -> zeroed array of shape (capacity,) + trailing shape, for a group of per-slot arrays
+    given as name -> (trailing shape, dtype) (:data:`ROD_ARRAYS`, :data:`LINEAGE_ARRAYS`)."""
     return {name: np.zeros((capacity,) + shape, dtype=dtype) for name, (shape, dtype) in groups.items()}
 
 
@@ -149,8 +153,8 @@ class EngineState:
 
     @classmethod
     def allocate(cls, capacity: int, max_neighbours: int = 32) -> "EngineState":
-        return cls(n=0, rods=Rods(**_zeros(_ROD_ARRAYS, capacity)),
-                   lineage=Lineage(**_zeros(_LINEAGE_ARRAYS, capacity)),
+        return cls(n=0, rods=Rods(**zero_arrays(ROD_ARRAYS, capacity)),
+                   lineage=Lineage(**zero_arrays(LINEAGE_ARRAYS, capacity)),
                    nlist=NeighbourList.allocate(capacity, max_neighbours))
 
     @property

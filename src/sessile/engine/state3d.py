@@ -34,7 +34,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .state import _LINEAGE_ARRAYS, EngineState, Lineage, VerletRows, _zeros
+from .state import LINEAGE_ARRAYS, EngineState, Lineage, VerletRows, zero_arrays
 
 __all__ = ["EngineState3", "Rods3", "NeighbourList3", "ListArrays3"]
 
@@ -104,7 +104,7 @@ class EngineState3(EngineState):
 
     @classmethod
     def allocate(cls, capacity: int, max_neighbours: int = 32) -> "EngineState3":
-        rods = Rods3(**_zeros(_ROD_ARRAYS_3D, capacity))
+        rods = Rods3(**zero_arrays(_ROD_ARRAYS_3D, capacity))
         rods.quat[:, 0] = 1.0  # identity in spare slots, so a stray read is a valid rotation
-        return cls(n=0, rods=rods, lineage=Lineage(**_zeros(_LINEAGE_ARRAYS, capacity)),
+        return cls(n=0, rods=rods, lineage=Lineage(**zero_arrays(LINEAGE_ARRAYS, capacity)),
                    nlist=NeighbourList3.allocate(capacity, max_neighbours))

@@ -50,11 +50,11 @@ from ..checks import check_magnitudes, check_spread
 from ..colony import Colony
 from ..errors import InputError
 from ..physics.geometry import segment_distance_2d
-from ._tables import integer_column, numeric_column, read_table, require_columns, select_frame
+from .tables import integer_column, numeric_column, read_table, require_columns, select_frame
 
 __all__ = [
     "ID_STRIDE", "CellProfilerFrame", "read_cellprofiler", "read_cellprofiler_frame",
-    "estimate_diameter_px", "nearest_axis_distances",
+    "estimate_diameter_px", "nearest_axis_distances", "read_cellprofiler_timelapse",
 ]
 
 logger = logging.getLogger(__name__)
@@ -363,3 +363,76 @@ def read_cellprofiler(path, frame: int | None = None, diameter_px: float | None 
     if diameter_px is not None:
         _check_diameter(diameter_px)
     return read_cellprofiler_frame(path, frame).to_colony(diameter_px)
+
+
+def read_cellprofiler_timelapse(path, diameter_px: float | None = None, frame_interval: float | None = None):
+    """Every frame of a CellProfiler per-object CSV as a tracked time-lapse, lineage from
+    its ``TrackObjects_Parent*`` columns.
+
+    Parameters
+    ----------
+    path : path-like
+        CellProfiler per-object table (see :func:`read_cellprofiler`).
+    diameter_px : float, optional
+        Cell diameter d [px]; default estimated on the last frame (the most cells, the most
+        tightly packed) from the spacing of neighbouring axes, and used for every frame.
+    frame_interval : float, optional
+        Minutes between consecutive ImageNumbers; default: t counts ImageNumbers from the first.
+
+    Returns
+    -------
+    (Timelapse, d, frames)
+        :class:`sessile.io.tracking.Timelapse` with ids, parents and divisions as a
+        simulation writes them: a record linked to the previous frame by a parent that has
+        only this child continues the parent's track (same id); a parent with two or more
+        children divided, and its children start new tracks. A new track's id is its first
+        record's global id (``ImageNumber * 1_000_000 + ObjectNumber``). The first frame's
+        cells have parent -1 (their mothers are not in the file), as do records whose link
+        points to a frame other than the previous one. ``d`` [px], ``frames`` the
+        :class:`CellProfilerFrame` of every ImageNumber.
+    """
+    from dataclasses import replace
+
+    from .tracking import LineageBuilder, Links, Timelapse
+
+    if diameter_px is not None:
+        diameter_px = _check_diameter(diameter_px)
+    if frame_interval is not None:
+        frame_interval = _check_interval(frame_interval)
+    first = read_cellprofiler_frame(path, None)
+    frames = [read_cellprofiler_frame(path, f) for f in first.available_frames[:-1]] + [first]
+    d = frames[-1].estimate_diameter_px() if diameter_px is None else diameter_px
+    step = 1.0 if frame_interval is None else frame_interval
+    builder = LineageBuilder()
+    colonies, lineage, divisions = [], [], []
+    for k, frame in enumerate(frames):
+        colony = frame.to_colony(d)
+        t = (frame.frame - frames[0].frame) * step
+        if k == 0:
+            builder.first(colony.n, ids=colony.id)
+        else:
+            prev = frames[k - 1]
+            pred = np.full(frame.n, -1, dtype=np.int64)
+            if prev.frame == frame.frame - 1:
+                order = np.argsort(prev.object_number)
+                pos = np.searchsorted(prev.object_number[order], frame.parent_object)
+                pos = np.minimum(pos, prev.n - 1)
+                found = ((frame.parent_image == prev.frame) & (frame.parent_object > 0)
+                         & (prev.object_number[order][pos] == frame.parent_object))
+                pred[found] = order[pos[found]]
+            builder.add(Links(pred), t, track_ids=colony.id)
+        colonies.append(replace(colony, id=builder.ids, parent=builder.parents, birth_time=builder.birth,
+                                t=t, step=k))
+        lineage.append(builder.lineage_rows)
+        divisions.append(builder.division_rows)
+    return Timelapse(colonies=colonies, lineage=lineage, divisions=divisions), float(d), frames
+
+
+def _check_interval(frame_interval) -> float:
+    try:
+        v = float(frame_interval)
+    except (TypeError, ValueError):
+        raise InputError(f"frame_interval: expected a number of minutes, got {frame_interval!r}") from None
+    if not (np.isfinite(v) and v > 0):
+        raise InputError(f"frame_interval: must be a positive number of minutes, got {frame_interval!r}")
+    return v

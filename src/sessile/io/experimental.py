@@ -25,7 +25,7 @@ import numpy as np
 from ..checks import check_magnitudes, check_spread
 from ..colony import Colony
 from ..errors import InputError
-from ._tables import integer_column, numeric_column, read_table, require_columns, select_frame
+from .tables import integer_column, numeric_column, read_table, require_columns, select_frame
 from .cellprofiler import (
     CellProfilerFrame, estimate_diameter_px, nearest_axis_distances, read_cellprofiler, read_cellprofiler_frame,
 )
@@ -38,12 +38,13 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 #: File name of the shipped K-12 example inside the package's ``data`` folder.
-EXAMPLE_K12_FILE = "k12_cellprofiler_frames_88_89.csv"
+EXAMPLE_K12_FILE = "k12_cellprofiler_frames_86_89.csv"
 
 
 def example_k12_path() -> Path:
-    """Path of the shipped CellProfiler example (frames 88 and 89 of the Trackrefiner
-    K-12 data set: 356 and 409 cells, all 42 columns, rows unchanged).
+    """Path of the shipped CellProfiler example (frames 86 to 89 of the Trackrefiner
+    K-12 data set: 290, 328, 356 and 409 cells, all 42 columns, rows unchanged, with the
+    TrackObjects parent columns that link each frame to the one before).
 
     Import it with ``read_cellprofiler(example_k12_path())``.
     """

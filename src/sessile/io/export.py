@@ -25,7 +25,8 @@ from ..errors import InputError
 from .safe import atomic_path, check_output
 
 __all__ = ["FORMATS", "UNITS", "orientation_quaternion", "orientation_angle", "colony_table", "write_csv",
-           "write_extxyz", "write_vtp", "write_vtp_series", "analysis_domains", "export_trajectory"]
+           "write_extxyz", "write_vtp", "write_vtp_series", "ct_key", "analysis_domains",
+           "export_trajectory"]
 
 log = logging.getLogger(__name__)
 
@@ -258,6 +259,13 @@ def vtp_series_names(path, indices) -> list[Path]:
             path.with_suffix(".pvd")]
 
 
+def ct_key(ct: float) -> str:
+    """The name of c_t in domains.h5: up to 10 significant digits (``0.96`` -> ``"0.96"``;
+    ``--ct`` values are rounded to 10 decimals, so two analysed c_t never share a name).
+    :func:`sessile.reporting.report.write_domains_h5` writes a partition as ``<mapping>/<ct_key>``."""
+    return f"{float(ct):.10g}"
+
+
 def analysis_domains(analysis_dir, mapping: str | None = None, ct: float | None = None, repeat: int = 0):
     """(frame, ids (N,), labels (N,)) of one partition of an analysis folder: ``mapping``
     (default: the first analysed), ``ct`` (default: the representative c_t of run.json)
@@ -276,8 +284,6 @@ def analysis_domains(analysis_dir, mapping: str | None = None, ct: float | None 
         names = [str(n) for n in f.attrs["datasets"]]
         mapping = mapping or names[0].rsplit("/", 1)[0]
         ct = info.get("representative_ct") if ct is None else ct
-        from ..reporting.report import ct_key
-
         key = f"{mapping}/{ct_key(ct)}"
         if key not in f:
             raise InputError(f"--domains: no partition {key!r} in {h5}; it has {', '.join(names)}")

@@ -45,9 +45,9 @@ from ..analysis.measures.density import (
 )
 from ..analysis.measures.correlation import PairCorrelation, polar_pair_correlation
 from ..analysis.detection.resampling import resampled_network_test
-from ..analysis.detection.similarity import consensus_matrix, consensus_order
+from ..analysis.detection.similarity import CONSENSUS_CELLS, consensus_matrix, consensus_order, consensus_window
 from ..analysis.measures.structure import ContactStatistics, bulk_contact_statistics
-from ..analysis.geometry import RadialProfile, checked_colony, default_margin
+from ..analysis.geometry import RadialProfile, centre_of_mass, checked_colony, default_margin
 from .summary import PARTITION_COLUMNS, mean_pairwise_nmi, measure_partitions, summarise_repeats
 
 __all__ = ["ColonyMeasures", "AnalysisResult", "TrajectoryAnalysis", "build_mappings", "representative_ct",
@@ -120,7 +120,13 @@ class AnalysisResult:
     :meth:`memberships` gives the same as one (repeats, N) array per (mapping, c_t);
     measures : :class:`ColonyMeasures`;
     representative_ct : the c_t of the per-mapping figures;
-    consensus : {mapping: ((N, N) sparse consensus matrix at representative_ct, (N,) RCM order)};
+    consensus : {mapping: ((K, K) sparse consensus matrix at representative_ct, (K,) RCM order)}
+    over the K cells ``consensus_cells``;
+    consensus_cells : (K,) ascending indices of the cells the consensus is built on: all N
+    cells when N <= :data:`~sessile.analysis.detection.similarity.CONSENSUS_CELLS` (3,000),
+    otherwise the 3,000 cells nearest the colony's centre of mass
+    (:func:`~sessile.analysis.detection.similarity.consensus_window`), so that the matrix
+    has at most 9x10^6 entries whatever N, the mapping or c_t;
     timings : seconds spent per stage; source : where the colony came from (file, frame).
     """
 
@@ -133,6 +139,7 @@ class AnalysisResult:
     measures: ColonyMeasures
     representative_ct: float
     consensus: dict
+    consensus_cells: np.ndarray | None = None
     timings: dict = field(default_factory=dict)
     source: dict = field(default_factory=dict)
     _domains: pd.DataFrame | None = field(default=None, repr=False)
@@ -387,12 +394,17 @@ def _analyze_colony(colony, config, progress, workers, growth_rate) -> AnalysisR
     for key, value in measures.row(colony, network).items():
         summary[key] = value
     insert_generation(summary, growth_rate)
+    timings["tables"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
     rep_ct = representative_ct(cts)
+    window = consensus_window(colony.x, CONSENSUS_CELLS, centre_of_mass(colony)) if colony.n > CONSENSUS_CELLS \
+        else np.arange(colony.n, dtype=np.int64)
     consensus = {}
     for name in mappings:
-        matrix = consensus_matrix(partitions[(name, rep_ct)])
+        matrix = consensus_matrix(partitions[(name, rep_ct)], cells=window if window.size < colony.n else None)
         consensus[name] = (matrix, consensus_order(matrix))
-    timings["tables"] = time.perf_counter() - t0
+    timings["consensus"] = time.perf_counter() - t0
 
     resolved = config.model_copy(update={"mappings": list(mappings), "ct": cts, "bulk_margin": measures.margin,
                                          "contact_distance": network.contact_distance})
@@ -400,7 +412,8 @@ def _analyze_colony(colony, config, progress, workers, growth_rate) -> AnalysisR
              colony.n, network.n_edges, len(mappings), len(cts), config.repeats, sum(timings.values()))
     return AnalysisResult(colony=colony, network=network, config=resolved, partitions=partitions,
                           repeats=repeats, summary=summary, measures=measures,
-                          representative_ct=rep_ct, consensus=consensus, timings=timings)
+                          representative_ct=rep_ct, consensus=consensus, consensus_cells=window,
+                          timings=timings)
 
 
 @dataclass(eq=False)

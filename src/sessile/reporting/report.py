@@ -48,7 +48,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .pipeline import AnalysisResult
 
 __all__ = ["MANIFEST", "MARKER", "DOMAINS_FORMAT", "PNG_DPI", "save_figure", "write_outputs", "write_domains_h5",
-           "read_domains_h5", "ct_key", "previous_analysis", "check_analysis_folder"]
+           "read_domains_h5", "previous_analysis", "check_analysis_folder"]
 
 #: ``format`` attribute of domains.h5, and its version.
 DOMAINS_FORMAT = "sessile-domains"
@@ -269,18 +269,12 @@ def _clear(out: Path) -> None:
         log.info("%s: removed %d file(s) of an earlier analysis", out, len(old))
 
 
-def ct_key(ct: float) -> str:
-    """The name of c_t in domains.h5: up to 10 significant digits (``0.96`` -> ``"0.96"``;
-    ``--ct`` values are rounded to 10 decimals, so two analysed c_t never share a name)."""
-    return f"{float(ct):.10g}"
-
-
 def write_domains_h5(result: "AnalysisResult", path) -> None:
     """Write the domain labels of every partition of ``result`` to the HDF5 file ``path``.
 
     Layout: ``/id`` (N,) int64 cell ids (the colony's ``id``, in its row order); for each
-    mapping and c_t a dataset ``/<mapping>/<c_t>`` (c_t as :func:`ct_key`, e.g.
-    ``linear/0.96``) of shape (repeats, N), int32, row r = repeat r, labels 0..K-1 in
+    mapping and c_t a dataset ``/<mapping>/<c_t>`` (c_t as :func:`~sessile.io.export.ct_key`,
+    e.g. ``linear/0.96``) of shape (repeats, N), int32, row r = repeat r, labels 0..K-1 in
     order of first appearance, with attributes ``ct``, ``seed`` (R,), ``quality`` (R,),
     ``algorithm``. Root attributes ``format = "sessile-domains"``, ``version``, ``n_cells``,
     ``datasets`` (the ``mapping/c_t`` names in analysis order).
@@ -288,6 +282,8 @@ def write_domains_h5(result: "AnalysisResult", path) -> None:
     ``h5py.File(path)["linear/0.96"][()]``.
     """
     import h5py
+
+    from ..io.export import ct_key  # on use: the exporters load pandas
 
     n = result.colony.n
     with h5py.File(path, "w") as f:

@@ -1,17 +1,15 @@
-"""Gather the task results of a study into its tidy tables (:mod:`sessile.study.tables`),
-and write and read them under ``DIR/tables``.
+"""Gather the task results of a study into its tidy tables (:mod:`sessile.study.tables`,
+which also writes and reads them under ``DIR/tables``).
 """
 from __future__ import annotations
 
-import io
 import logging
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .store import Store, atomic_path, atomic_write_text
-from .tables import EXTRA_TABLES, TABLES
+from .store import Store
+from .tables import EXTRA_TABLES, TABLES, read_tables, write_tables
 
 __all__ = ["collect_tables", "write_tables", "read_tables", "EXTRA_TABLES"]
 
@@ -67,47 +65,3 @@ def _sort_key(col: pd.Series) -> pd.Series:
     if col.dtype == object:
         return col.astype(str)
     return col
-
-
-def write_tables(out_dir, tables: dict[str, pd.DataFrame], consensus: dict[str, np.ndarray]) -> list[Path]:
-    """Write every table as ``tables/<name>.csv`` and the consensus matrices as
-    ``tables/consensus.npz``, each atomically."""
-    folder = Path(out_dir) / "tables"
-    folder.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, df in tables.items():
-        path = folder / f"{name}.csv"
-        atomic_write_text(path, df.to_csv(index=False, float_format="%.10g"))
-        written.append(path)
-    path = folder / "consensus.npz"
-    with atomic_path(path) as tmp:
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **consensus)
-        tmp.write_bytes(buf.getvalue())
-    written.append(path)
-    return written
-
-
-def read_tables(out_dir) -> tuple[dict[str, pd.DataFrame], dict[str, np.ndarray]]:
-    """The tables and consensus matrices written by :func:`write_tables`."""
-    from ..errors import InputError
-
-    folder = Path(out_dir) / "tables"
-    if not folder.is_dir():
-        raise InputError(f"{out_dir}: has no tables/ folder; run the study first")
-    tables = {}
-    for name in TABLES + EXTRA_TABLES:
-        path = folder / f"{name}.csv"
-        try:
-            # colony holds indices and real labels: read it as text, as claims and figures compare it
-            tables[name] = pd.read_csv(path, dtype={"colony": str, "real": str}, low_memory=False)
-        except FileNotFoundError:
-            raise InputError(f"{path}: missing; run the study again (without --redraw)") from None
-        except pd.errors.EmptyDataError:
-            tables[name] = pd.DataFrame()
-    consensus = {}
-    path = folder / "consensus.npz"
-    if path.is_file():
-        with np.load(path) as data:
-            consensus = {k: data[k] for k in data.files}
-    return tables, consensus

@@ -30,7 +30,8 @@ from scipy import stats
 
 from ..analysis.measures.correlation import pearson_correlation
 
-__all__ = ["CLAIM_COLUMNS", "THESIS_CT", "normalise_tables", "ISOTROPIC_S_R", "S_R_TOLERANCE", "PEARSON_THRESHOLD", "ALPHA", "evaluate_claims"]
+__all__ = ["CLAIM_COLUMNS", "THESIS_CT", "normalise_tables", "ISOTROPIC_S_R", "S_R_TOLERANCE", "PEARSON_THRESHOLD",
+           "ALPHA", "evaluate_claims", "MissingData", "required_table", "simulated_rows", "at_nearest_generation", "nearest_ct"]
 
 log = logging.getLogger(__name__)
 
@@ -85,25 +86,29 @@ def normalise_tables(tables: dict | None) -> dict:
     return out
 
 
-class _Missing(Exception):
-    """The data a claim needs are absent; the message says which."""
+class MissingData(Exception):
+    """The data a claim (or a figure of :mod:`sessile.study.figures`) needs are absent; the
+    message says which. Claims and figures catch it and report the claim or figure as skipped."""
 
 
-def _table(tables: dict, name: str, columns=()) -> pd.DataFrame:
+def required_table(tables: dict, name: str, columns=()) -> pd.DataFrame:
+    """The tidy table ``tables[name]``; :class:`MissingData` when it is absent or empty, or
+    lacks any of ``columns``."""
     table = tables.get(name) if tables else None
     if table is None or len(table) == 0:
-        raise _Missing(f"table {name!r} is missing or empty")
+        raise MissingData(f"table {name!r} is missing or empty")
     lacking = [c for c in columns if c not in table.columns]
     if lacking:
-        raise _Missing(f"table {name!r} lacks column(s) {', '.join(lacking)}")
+        raise MissingData(f"table {name!r} lacks column(s) {', '.join(lacking)}")
     return table
 
 
-def _sim(table: pd.DataFrame) -> pd.DataFrame:
+def simulated_rows(table: pd.DataFrame) -> pd.DataFrame:
+    """The rows of simulated colonies (``source == "sim"``); all rows when there is no ``source``."""
     return table[table["source"] == "sim"] if "source" in table.columns else table
 
 
-def _nearest_generation(table: pd.DataFrame, generation: float) -> pd.DataFrame:
+def at_nearest_generation(table: pd.DataFrame, generation: float) -> pd.DataFrame:
     """Per (source, colony), the rows of the analysed frame whose generation is nearest."""
     if table.empty:
         return table
@@ -113,10 +118,12 @@ def _nearest_generation(table: pd.DataFrame, generation: float) -> pd.DataFrame:
     return table[np.isclose(dist, best, rtol=0, atol=1e-9)]
 
 
-def _nearest_ct(table: pd.DataFrame, ct: float) -> float:
+def nearest_ct(table: pd.DataFrame, ct: float) -> float:
+    """The c_t value (dimensionless) of ``table["ct"]`` closest to ``ct``; :class:`MissingData`
+    when the table has none."""
     values = np.unique(table["ct"].astype(float))
     if values.size == 0:
-        raise _Missing("no c_t values")
+        raise MissingData("no c_t values")
     return float(values[np.argmin(np.abs(values - ct))])
 
 
@@ -163,9 +170,9 @@ def _row(claim: str, expected: str, value: float, holds: bool, detail: str) -> d
 
 # --------------------------------------------------------------------------- claims
 def _last_series_frames(tables) -> pd.DataFrame:
-    frames = _sim(_table(tables, "frames", ("source", "colony", "generation")))
+    frames = simulated_rows(required_table(tables, "frames", ("source", "colony", "generation")))
     if frames.empty:
-        raise _Missing("no simulated frames")
+        raise MissingData("no simulated frames")
     last = frames.groupby("colony")["generation"].transform("max")
     return frames[np.isclose(frames["generation"], last)]
 
@@ -179,7 +186,7 @@ def claim_bulk_s_r(tables, settings, meta) -> dict:
     rows = _last_series_frames(tables)
     mean, se, n = _mean_se(_colony_means(rows, "bulk_S_r"))
     if n == 0:
-        raise _Missing("bulk_S_r is NaN in every colony (no bulk cells)")
+        raise MissingData("bulk_S_r is NaN in every colony (no bulk cells)")
     tol = max(2 * se, S_R_TOLERANCE)
     detail = f"n = {n} colonies at {_generation_text(rows)}; SE = {_fmt(se)}; tolerance = {_fmt(tol)}"
     return _row(claim, expected, mean, abs(mean - ISOTROPIC_S_R) <= tol, detail)
@@ -195,7 +202,7 @@ def claim_edge_s_r(tables, settings, meta) -> dict:
     rows = _last_series_frames(tables)
     mean, se, n = _mean_se(_colony_means(rows, "edge_S_r"))
     if n == 0:
-        raise _Missing("edge_S_r is NaN in every colony")
+        raise MissingData("edge_S_r is NaN in every colony")
     bulk, _, _ = _mean_se(_colony_means(rows, "bulk_S_r"))
     below_bulk = not np.isfinite(bulk) or mean + 2 * se < bulk
     detail = f"n = {n} colonies at {_generation_text(rows)}; SE = {_fmt(se)}; bulk S_r = {_fmt(bulk)}"
@@ -209,22 +216,22 @@ def claim_parallel_contacts(tables, settings, meta) -> dict:
     claim = "contact angles skewed towards parallel (Fig 5.5)"
     expected = "> 0.5 (isotropic), fraction of bulk contacts with c > 1/sqrt(2), by more than 2 SE"
     meta.update(claim=claim, expected=expected)
-    frames = _sim(_table(tables, "frames", ("source", "colony", "parallel_fraction")))
+    frames = simulated_rows(required_table(tables, "frames", ("source", "colony", "parallel_fraction")))
     mean, se, n = _mean_se(_colony_means(frames, "parallel_fraction"))
     if n == 0:
-        raise _Missing("parallel_fraction is NaN in every frame")
+        raise MissingData("parallel_fraction is NaN in every frame")
     detail = f"n = {n} colonies, {len(frames)} frames; SE = {_fmt(se)}"
     return _row(claim, expected, mean, mean - 2 * se > 0.5, detail)
 
 
 def _sweep(tables, settings, generation=None) -> pd.DataFrame:
-    parts = _sim(_table(tables, "partitions", ("source", "colony", "generation", "analysis", "mapping", "ct")))
+    parts = simulated_rows(required_table(tables, "partitions", ("source", "colony", "generation", "analysis", "mapping", "ct")))
     sweep = parts[parts["analysis"] == "sweep"]
     if sweep.empty:
-        raise _Missing("no 'sweep' rows in partitions")
+        raise MissingData("no 'sweep' rows in partitions")
     if generation is None:
         return sweep
-    return _nearest_generation(sweep, generation)
+    return at_nearest_generation(sweep, generation)
 
 
 def claim_nmi_linear_low_ct(tables, settings, meta) -> dict:
@@ -238,10 +245,10 @@ def claim_nmi_linear_low_ct(tables, settings, meta) -> dict:
     rows = _sweep(tables, settings, g)
     rows = rows[(rows["mapping"] == "linear") & (rows["ct"].astype(float) <= 0.2 + 1e-9)]
     if "nmi_mean" not in rows.columns:
-        raise _Missing("partitions lacks nmi_mean")
+        raise MissingData("partitions lacks nmi_mean")
     values = rows["nmi_mean"].astype(float).dropna()
     if values.empty:
-        raise _Missing(f"no linear sweep rows with c_t <= 0.2 and an NMI at generation {g}")
+        raise MissingData(f"no linear sweep rows with c_t <= 0.2 and an NMI at generation {g}")
     cts = ", ".join(f"{c:g}" for c in sorted(rows["ct"].unique()))
     detail = f"{values.size} (colony, c_t) rows at {_generation_text(rows)}, c_t = {cts}; min = {_fmt(values.min(), 4)}"
     return _row(claim, expected, values.mean(), values.mean() >= NMI_ONE, detail)
@@ -257,10 +264,10 @@ def claim_heaviside_deterministic(tables, settings, meta) -> dict:
     rows = _sweep(tables, settings, g)
     rows = rows[rows["mapping"] == "heaviside"]
     if "nmi_mean" not in rows.columns:
-        raise _Missing("partitions lacks nmi_mean")
+        raise MissingData("partitions lacks nmi_mean")
     values = rows["nmi_mean"].astype(float).dropna()
     if values.empty:
-        raise _Missing(f"no heaviside sweep rows with an NMI at generation {g} (one repeat gives NaN)")
+        raise MissingData(f"no heaviside sweep rows with an NMI at generation {g} (one repeat gives NaN)")
     detail = f"{values.size} (colony, c_t) rows at {_generation_text(rows)}"
     return _row(claim, expected, values.min(), values.min() >= NMI_ONE, detail)
 
@@ -275,10 +282,10 @@ def _silhouette_claim(mapping: str) -> Callable:
         rows = _sweep(tables, settings, g)
         rows = rows[rows["mapping"] == mapping]
         if "silhouette_mean" not in rows.columns:
-            raise _Missing("partitions lacks silhouette_mean")
+            raise MissingData("partitions lacks silhouette_mean")
         curve = rows.groupby("ct")["silhouette_mean"].mean().dropna().sort_index()
         if curve.empty:
-            raise _Missing(f"no {mapping} sweep rows at generation {g}")
+            raise MissingData(f"no {mapping} sweep rows at generation {g}")
         grid = curve.index.to_numpy(dtype=float)
         best = float(grid[int(np.argmax(curve.to_numpy()))])
         near = int(np.argmin(np.abs(grid - target)))
@@ -296,10 +303,10 @@ def _silhouette_claim(mapping: str) -> Callable:
 
 
 def _c2_series(tables) -> pd.Series:
-    frames = _sim(_table(tables, "frames", ("source", "colony", "generation", "C2_zero_crossing")))
+    frames = simulated_rows(required_table(tables, "frames", ("source", "colony", "generation", "C2_zero_crossing")))
     series = ensemble_series(frames, "C2_zero_crossing")
     if series.size < 3:
-        raise _Missing(f"C2 zero crossing known at {series.size} generation(s), 3 needed")
+        raise MissingData(f"C2 zero crossing known at {series.size} generation(s), 3 needed")
     return series
 
 
@@ -325,16 +332,16 @@ def claim_pearson_r_sigma_c2(tables, settings, meta) -> dict:
     expected = f">= {PEARSON_THRESHOLD} (thesis: about 0.7)"
     meta.update(claim=claim, expected=expected)
     c2 = _c2_series(tables)
-    parts = _sim(_table(tables, "partitions", ("source", "analysis", "mapping", "ct", "generation", "r_sigma_mean")))
+    parts = simulated_rows(required_table(tables, "partitions", ("source", "analysis", "mapping", "ct", "generation", "r_sigma_mean")))
     rows = parts[(parts["analysis"] == "series") & (parts["mapping"] == "linear")]
     if rows.empty:
-        raise _Missing("no linear 'series' rows in partitions")
-    ct = _nearest_ct(rows, float(settings.get("representative_ct", 0.96)))
+        raise MissingData("no linear 'series' rows in partitions")
+    ct = nearest_ct(rows, float(settings.get("representative_ct", 0.96)))
     r_sigma = ensemble_series(_at_ct(rows, ct), "r_sigma_mean")
     both = pd.concat([c2.rename("c2"), r_sigma.rename("r_sigma")], axis=1, join="inner")
     res = pearson_correlation(both["c2"].to_numpy(), both["r_sigma"].to_numpy())
     if not np.isfinite(res.r):
-        raise _Missing(f"Pearson r undefined ({res.n} common generations, or a constant series)")
+        raise MissingData(f"Pearson r undefined ({res.n} common generations, or a constant series)")
     detail = f"c_t = {ct:g}, n = {res.n} generations, p = {_fmt(res.pvalue)}"
     return _row(claim, expected, res.r, res.r >= PEARSON_THRESHOLD, detail)
 
@@ -345,10 +352,10 @@ _RESAMPLE = ("resample_observed_size_mean", "resample_permuted_size_mean", "resa
 def _resampled(tables, settings) -> pd.DataFrame:
     rows = _sweep(tables, settings)
     if not all(c in rows.columns for c in _RESAMPLE):
-        raise _Missing("partitions has no resample columns (run with resamples > 0)")
+        raise MissingData("partitions has no resample columns (run with resamples > 0)")
     rows = rows.dropna(subset=list(_RESAMPLE))
     if rows.empty:
-        raise _Missing("no sweep rows with a resampled-network test")
+        raise MissingData("no sweep rows with a resampled-network test")
     return rows
 
 
@@ -368,8 +375,8 @@ def claim_resampling_representative(tables, settings, meta) -> dict:
     rows = _resampled(tables, settings)
     rows = rows[rows["mapping"] == "linear"]
     if rows.empty:
-        raise _Missing("no linear sweep rows with a resampled-network test")
-    ct = _nearest_ct(rows, target)
+        raise MissingData("no linear sweep rows with a resampled-network test")
+    ct = nearest_ct(rows, target)
     rows = _at_ct(rows, ct)
     ok = _significant(rows)
     detail = (f"c_t = {ct:g}; {int(ok.sum())}/{ok.size} frames significant at {_generation_text(rows)}; "
@@ -401,26 +408,26 @@ def matched_domain_sizes(tables, label: str, ct: float) -> tuple[np.ndarray, np.
     ("match" analyses, linear, c_t nearest ``ct``): the frames of table ``matches`` for this
     label, or without that table, for each simulated colony its "match" frame whose N is
     closest to the real N. Returns (sim sizes pooled, real sizes, sim rows, real rows)."""
-    ds = _table(tables, "domain_sizes", ("source", "colony", "frame", "N", "analysis", "mapping", "ct", "size"))
+    ds = required_table(tables, "domain_sizes", ("source", "colony", "frame", "N", "analysis", "mapping", "ct", "size"))
     match = ds[(ds["analysis"] == "match") & (ds["mapping"] == "linear")]
     if match.empty:
-        raise _Missing("no linear 'match' rows in domain_sizes")
-    ct = _nearest_ct(match, ct)
+        raise MissingData("no linear 'match' rows in domain_sizes")
+    ct = nearest_ct(match, ct)
     match = _at_ct(match, ct)
     real = match[(match["source"] == "real") & (match["colony"].astype(str) == str(label))]
     if real.empty:
-        raise _Missing(f"no domain sizes of real colony {label!r} at c_t = {ct:g}")
+        raise MissingData(f"no domain sizes of real colony {label!r} at c_t = {ct:g}")
     n_real = float(real["N"].iloc[0])
     sim = match[match["source"] == "sim"]
     if sim.empty:
-        raise _Missing("no simulated 'match' domain sizes")
+        raise MissingData("no simulated 'match' domain sizes")
     matches = tables.get("matches")
     if matches is not None and len(matches) and {"real", "colony", "frame"} <= set(matches.columns):
         mine = matches[matches["real"].astype(str) == str(label)]
         wanted = set(zip(mine["colony"].astype(str), mine["frame"].astype(int)))
         sim = sim[[(str(c), int(f)) in wanted for c, f in zip(sim["colony"], sim["frame"])]]
         if sim.empty:
-            raise _Missing(f"no domain sizes of the simulated frames matched to {label!r} (table matches)")
+            raise MissingData(f"no domain sizes of the simulated frames matched to {label!r} (table matches)")
     else:                                 # no matches table: each colony's match frame nearest in N
         dist = (sim["N"].astype(float) - n_real).abs()
         sim = sim[np.isclose(dist, dist.groupby(sim["colony"]).transform("min"))]
@@ -451,20 +458,20 @@ def domain_areas(tables, settings) -> tuple[np.ndarray, pd.DataFrame]:
     """Domain areas [d^2] for the exponential fit: simulated, linear, the c_t nearest the
     representative one, at each colony's last analysed generation (a "series" analysis, else
     a "match" one), pooled over colonies."""
-    ds = _sim(_table(tables, "domain_sizes", ("source", "colony", "generation", "analysis", "mapping", "ct", "area")))
+    ds = simulated_rows(required_table(tables, "domain_sizes", ("source", "colony", "generation", "analysis", "mapping", "ct", "area")))
     ds = ds[ds["mapping"] == "linear"]
     for analysis in ("series", "match"):
         rows = ds[ds["analysis"] == analysis]
         if rows.empty:
             continue
-        rows = _at_ct(rows, _nearest_ct(rows, float(settings.get("representative_ct", 0.96))))
+        rows = _at_ct(rows, nearest_ct(rows, float(settings.get("representative_ct", 0.96))))
         last = rows.groupby("colony")["generation"].transform("max")
         rows = rows[np.isclose(rows["generation"], last)]
         areas = rows["area"].to_numpy(float)
         areas = areas[np.isfinite(areas)]
         if areas.size >= 2:
             return areas, rows
-    raise _Missing("fewer than two linear simulated domain areas")
+    raise MissingData("fewer than two linear simulated domain areas")
 
 
 def claim_exponential_areas(tables, settings, meta) -> dict:
@@ -480,7 +487,7 @@ def claim_exponential_areas(tables, settings, meta) -> dict:
     loc = float(areas.min())
     scale = float(areas.mean() - loc)
     if not scale > 0:
-        raise _Missing("all domain areas are equal")
+        raise MissingData("all domain areas are equal")
     res = stats.kstest(areas, "expon", args=(loc, scale))
     detail = (f"{rows['analysis'].iloc[0]} analysis, c_t = {float(rows['ct'].iloc[0]):g}, {areas.size} domains of "
               f"{rows['colony'].nunique()} colonies at {_generation_text(rows)}; loc = {_fmt(loc)} d^2, "
@@ -538,7 +545,7 @@ def evaluate_claims(tables: dict[str, pd.DataFrame], settings: dict) -> pd.DataF
         meta = {"claim": name, "expected": ""}
         try:
             rows.append(fn(tables, settings, meta))
-        except _Missing as exc:
+        except MissingData as exc:
             rows.append(_row(meta["claim"], meta["expected"], math.nan, False, f"no data: {exc}"))
         except Exception as exc:  # a claim must never stop the report
             log.warning("claim %r failed: %s", name, exc, exc_info=True)

@@ -23,11 +23,14 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import re
 from concurrent.futures import Executor, ProcessPoolExecutor
 
+from ..config import clip_value
 from ..errors import InputError
 
-__all__ = ["default_workers", "local_executor", "dask_executor", "open_executor", "worker_init"]
+__all__ = ["default_workers", "local_executor", "dask_executor", "open_executor", "worker_init",
+           "check_scheduler", "probe_scheduler"]
 
 log = logging.getLogger(__name__)
 
@@ -126,23 +129,64 @@ class _DaskExecutor:
         return False
 
 
-def _probe(address: str, timeout: float) -> None:
+#: One DNS label of a host name (RFC 1123): letters, digits and inner hyphens, 1-63 characters.
+_HOST_LABEL = re.compile(r"^(?!-)[A-Za-z0-9-]{1,63}(?<!-)$")
+
+
+def check_scheduler(address) -> tuple[str, int] | None:
+    """The (host, port) of a ``--scheduler`` address ``tcp://host:port``, or None for ``"local"``;
+    anything else raises :class:`InputError` in one line naming the address: another scheme,
+    no host or port, a port outside 1-65535, a path or user part, a host that is neither an
+    IPv4 address, a bracketed IPv6 address (``tcp://[::1]:8786``) nor a host name. Nothing is
+    contacted (:func:`dask_executor` probes the address)."""
+    import ipaddress
+    from urllib.parse import urlsplit
+
+    text = str(address).strip()
+    if not text:
+        raise InputError("--scheduler: empty address; give tcp://host:port or 'local'")
+    if text == "local":
+        return None
+    shown = repr(clip_value(text))
+    if "://" not in text:
+        raise InputError(f"--scheduler: {shown} is not an address; give tcp://host:port or 'local'")
+    try:
+        parts = urlsplit(text)
+        port = parts.port
+    except ValueError as exc:  # a bad IPv6 bracket or a port beyond 65535
+        raise InputError(f"--scheduler: {shown} is not a valid tcp://host:port address ({exc})") from None
+    if parts.scheme != "tcp":
+        raise InputError(f"--scheduler: {shown} has the scheme {parts.scheme!r}; give tcp://host:port or 'local'")
+    if parts.username is not None or parts.path not in ("", "/") or parts.query or parts.fragment:
+        raise InputError(f"--scheduler: {shown} has more than a host and a port; give tcp://host:port")
+    host = parts.hostname
+    if not host or port is None:
+        raise InputError(f"--scheduler: {shown} needs a host and a port, e.g. tcp://host:8786")
+    if not 1 <= port <= 65535:
+        raise InputError(f"--scheduler: {shown} has port {port}; give a port from 1 to 65535")
+    bracketed = parts.netloc.rsplit(":", 1)[0].startswith("[")
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        ip = None
+    if bracketed and (ip is None or ip.version != 6):
+        raise InputError(f"--scheduler: {shown}: {host!r} in brackets is not an IPv6 address")
+    if ip is None and (len(host) > 253 or host.replace(".", "").isdigit()
+                       or not all(_HOST_LABEL.match(label) for label in host.rstrip(".").split("."))):
+        raise InputError(f"--scheduler: {shown}: {host!r} is neither an IP address nor a host name")
+    return host, port
+
+
+def probe_scheduler(address: str, timeout: float = 10.0) -> None:
     """Fail fast, in one line, when nothing listens at a tcp:// address (dask's own client
     would retry until its timeout)."""
     import socket
-    from urllib.parse import urlsplit
 
-    parts = urlsplit(address)
-    if parts.scheme != "tcp":
-        return  # tls://, ucx:// ...: leave it to dask
+    where = check_scheduler(address)
+    if where is None:
+        return
     try:
-        port = parts.port
-    except ValueError:
-        raise InputError(f"--scheduler: {address!r} has a bad port") from None
-    if not parts.hostname or port is None:
-        raise InputError(f"--scheduler: {address!r} needs a host and a port, e.g. tcp://host:8786")
-    try:
-        socket.create_connection((parts.hostname, port), timeout=timeout).close()
+        socket.create_connection(where, timeout=timeout).close()
     except OSError as exc:
         raise InputError(f"--scheduler: no dask scheduler answers at {address} "
                          f"({exc.strerror or type(exc).__name__})") from None
@@ -161,17 +205,14 @@ def dask_executor(address: str, workers: int | None = None, *, timeout: float = 
     except ImportError:  # pragma: no cover - distributed is a dependency
         raise InputError("--scheduler: dask.distributed is not installed (pip install 'dask[distributed]')") from None
     address = str(address).strip()
-    if not address:
-        raise InputError("--scheduler: empty address; give tcp://host:port or 'local'")
+    check_scheduler(address)
     if address == "local":
         n = _check_workers(workers)
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
         client = Client(cluster)
         client.run(worker_init)
         return _DaskExecutor(client, cluster)
-    if "://" not in address:
-        raise InputError(f"--scheduler: {address!r} is not an address; give tcp://host:port or 'local'")
-    _probe(address, timeout)
+    probe_scheduler(address, timeout)
     try:
         client = Client(address, timeout=timeout)
     except (OSError, TimeoutError) as exc:

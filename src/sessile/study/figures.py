@@ -31,8 +31,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from .claims import (
-    ISOTROPIC_S_R, _Missing, _nearest_ct, _table, _nearest_generation, _sim, ensemble_series, matched_domain_sizes,
-    normalise_tables,
+    ISOTROPIC_S_R, MissingData, at_nearest_generation, ensemble_series, matched_domain_sizes, nearest_ct,
+    normalise_tables, required_table, simulated_rows,
 )
 
 __all__ = ["FIGURES", "CAPTIONS", "PNG_DPI", "draw_figures", "figure_paths"]
@@ -105,7 +105,7 @@ class _Context:
     consensus: dict = field(default_factory=dict)
 
     def table(self, name: str, columns=()) -> pd.DataFrame:
-        return _table(self.tables, name, columns)
+        return required_table(self.tables, name, columns)
 
     @property
     def mappings(self) -> list[str]:
@@ -183,10 +183,10 @@ def _band(ax, x, mean, std, **kw):
 
 
 def _profiles(ctx: _Context, quantity: str) -> pd.DataFrame:
-    prof = _sim(ctx.table("profiles", ("source", "colony", "generation", "N", "quantity", "r", "value")))
+    prof = simulated_rows(ctx.table("profiles", ("source", "colony", "generation", "N", "quantity", "r", "value")))
     prof = prof[prof["quantity"] == quantity]
     if prof.empty:
-        raise _Missing(f"no {quantity!r} profiles")
+        raise MissingData(f"no {quantity!r} profiles")
     return prof
 
 
@@ -218,7 +218,7 @@ def _profile_figure(ctx: _Context, quantity: str, ylabel: str, hline: float | No
     fig = _figure(5.4, 3.8)
     ax = fig.add_subplot()
     for g, colour in zip(gens, _gcolours(len(gens))):
-        rows = _nearest_generation(prof, g)
+        rows = at_nearest_generation(prof, g)
         ens = _ensemble(_well_sampled(rows), "r", "value")
         _band(ax, ens.index, ens["mean"], ens["std"], color=colour, marker=".", ms=3,
               label=f"g = {g:g} ({_n_text(rows)})")
@@ -259,7 +259,7 @@ def _frame_near(path, generation: float) -> tuple[int, float, int]:
     with Trajectory(path) as traj:
         rate, frames = growth_rate(traj), traj.frames_info()
     if rate is None or not frames:
-        raise _Missing(f"{path}: no frames with a simulated time")
+        raise MissingData(f"{path}: no frames with a simulated time")
     gens = np.array([generation_of(f["t"], rate) for f in frames])
     k = int(np.argmin(np.abs(gens - generation)))
     return frames[k]["index"], float(gens[k]), frames[k]["n"]
@@ -272,10 +272,10 @@ def fig_colonies(ctx: _Context) -> Figure:
 
     path = _lookup(ctx.trajectories, 0)
     if path is None:
-        raise _Missing("no trajectory of colony 0 given")
+        raise MissingData("no trajectory of colony 0 given")
     gens = list(ctx.settings.get("sweep_generations") or [])
     if not gens:
-        raise _Missing("no sweep generations in the settings")
+        raise MissingData("no sweep generations in the settings")
     fig = _figure(3.3 * len(gens) + 0.8, 3.6)
     axes = fig.subplots(1, len(gens), squeeze=False)[0]
     coll = None
@@ -310,7 +310,7 @@ def growth_deviation(growth: pd.DataFrame) -> pd.DataFrame:
         cont = np.exp(log_a) * 2.0 ** g
         out.append(pd.DataFrame({"colony": colony, "generation": g, "N": n, "rel": (n - cont) / cont}))
     if not out:
-        raise _Missing("no growth rows with N > 0")
+        raise MissingData("no growth rows with N > 0")
     return pd.concat(out, ignore_index=True)
 
 
@@ -383,7 +383,7 @@ def histogram_box_stats(lo, hi, count, *, discrete: bool) -> dict | None:
 
 def fig_contacts(ctx: _Context) -> Figure:
     """Fig 5.5: box plots of contact number and contact angle per generation."""
-    dist = _sim(ctx.table("distributions", ("source", "colony", "generation", "N", "quantity", "lo", "hi", "count")))
+    dist = simulated_rows(ctx.table("distributions", ("source", "colony", "generation", "N", "quantity", "lo", "hi", "count")))
     fig = _figure(8.4, 3.6)
     axes = fig.subplots(1, 2)
     for ax, quantity, label, discrete in ((axes[0], "contact_number", "contact number $N_c$", True),
@@ -396,7 +396,7 @@ def fig_contacts(ctx: _Context) -> Figure:
         gens = _pick_generations(rows["generation"], 10)
         stats, positions = [], []
         for g in gens:
-            sel = _nearest_generation(rows, g)
+            sel = at_nearest_generation(rows, g)
             pooled = sel.groupby(["lo", "hi"], as_index=False)["count"].sum()
             st = histogram_box_stats(pooled["lo"], pooled["hi"], pooled["count"], discrete=discrete)
             if st is not None:
@@ -423,17 +423,20 @@ def fig_radial_distribution(ctx: _Context) -> Figure:
     prof = _profiles(ctx, "g")
     prof = prof.assign(r=prof["r"].astype(float).round(6), generation=prof["generation"].astype(float).round(6))
     mean = prof.groupby(["generation", "r"])["value"].mean().unstack("r").sort_index()
+    values = mean.to_numpy(float)
+    if not np.isfinite(values).any():
+        raise MissingData("g(r) is undefined at every frame (no bulk cells)")
     fig = _figure(9.0, 3.6)
     axes = fig.subplots(1, 2)
     r = mean.columns.to_numpy(float)
     g = mean.index.to_numpy(float)
-    mesh = axes[0].pcolormesh(r, g, mean.to_numpy(float), shading="nearest", cmap="magma",
-                              vmin=0, vmax=max(2.0, float(np.nanmax(mean.to_numpy(float)))))
+    mesh = axes[0].pcolormesh(r, g, values, shading="nearest", cmap="magma",
+                              vmin=0, vmax=max(2.0, float(np.nanmax(values))))
     fig.colorbar(mesh, ax=axes[0], label="g(r)")
     axes[0].set_xlabel("r [d]")
     axes[0].set_ylabel("generation g")
     axes[0].set_title("(a) ensemble mean", fontsize=10)
-    rows = _nearest_generation(prof, ctx.nmi_generation)
+    rows = at_nearest_generation(prof, ctx.nmi_generation)
     ens = _ensemble(rows, "r", "value")
     _band(axes[1], ens.index, ens["mean"], ens["std"], color="C0")
     axes[1].axhline(1.0, color="0.5", lw=0.8, ls="--")
@@ -452,10 +455,10 @@ def fig_domains(ctx: _Context) -> Figure:
     mem = ctx.table("memberships", ("colony", "frame", "generation", "mapping", "ct", "id", "domain"))
     mem = mem[(mem["colony"].astype(str) == "0") & (mem["mapping"] == "linear")]
     if mem.empty:
-        raise _Missing("no linear memberships of colony 0")
+        raise MissingData("no linear memberships of colony 0")
     path = _lookup(ctx.trajectories, 0)
     if path is None:
-        raise _Missing("no trajectory of colony 0 given")
+        raise MissingData("no trajectory of colony 0 given")
     have = np.array(sorted(mem["generation"].astype(float).unique()))
     wanted = list(ctx.settings.get("snapshot_generations") or [])
     if wanted:                      # the study's snapshot generations, as present in the table
@@ -464,7 +467,7 @@ def fig_domains(ctx: _Context) -> Figure:
         gens = [float(have[0]), float(have[-1])] if have.size > 1 else [float(have[0])]
     cts = []
     for ct in DOMAIN_DRAWING_CT:
-        near = _nearest_ct(mem, ct)
+        near = nearest_ct(mem, ct)
         if near not in cts:
             cts.append(near)
     fig = _figure(3.0 * len(cts), 3.1 * len(gens))
@@ -495,8 +498,8 @@ def fig_domains(ctx: _Context) -> Figure:
 
 def fig_nmi(ctx: _Context) -> Figure:
     """Fig 5.8: NMI box plots per pair of mappings against c_t, at the NMI generation."""
-    nmi = _sim(ctx.table("nmi", ("source", "colony", "generation", "ct", "mapping_a", "mapping_b", "value")))
-    nmi = _nearest_generation(nmi, ctx.nmi_generation)
+    nmi = simulated_rows(ctx.table("nmi", ("source", "colony", "generation", "ct", "mapping_a", "mapping_b", "value")))
+    nmi = at_nearest_generation(nmi, ctx.nmi_generation)
     order = {m: k for k, m in enumerate(ctx.mappings)}
     for m in sorted(set(nmi["mapping_a"]) | set(nmi["mapping_b"])):
         order.setdefault(m, len(order))
@@ -543,14 +546,14 @@ _CONSENSUS_KEY = re.compile(r"^(?P<mapping>.+)_g(?P<g>[-+0-9.eE]+)_ct(?P<ct>[-+0
 def fig_consensus(ctx: _Context) -> Figure:
     """Fig 5.9: consensus matrices, mappings x generations, at the consensus c_t."""
     if not ctx.consensus:
-        raise _Missing("no consensus matrices")
+        raise MissingData("no consensus matrices")
     parsed = []
     for key, matrix in ctx.consensus.items():
         m = _CONSENSUS_KEY.match(str(key))
         if m:
             parsed.append((m["mapping"], float(m["g"]), float(m["ct"]), matrix))
     if not parsed:
-        raise _Missing("no consensus key of the form <mapping>_g<generation>_ct<ct>")
+        raise MissingData("no consensus key of the form <mapping>_g<generation>_ct<ct>")
     target = float(ctx.settings.get("consensus_ct", 0.81))
     mappings = [m for m in ctx.mappings if any(p[0] == m for p in parsed)] + \
         sorted({p[0] for p in parsed} - set(ctx.mappings))
@@ -577,11 +580,11 @@ def fig_consensus(ctx: _Context) -> Figure:
 
 
 def _sweep_rows(ctx: _Context, column: str) -> pd.DataFrame:
-    parts = _sim(ctx.table("partitions", ("source", "colony", "generation", "analysis", "mapping", "ct", column)))
+    parts = simulated_rows(ctx.table("partitions", ("source", "colony", "generation", "analysis", "mapping", "ct", column)))
     sweep = parts[parts["analysis"] == "sweep"]
     if sweep.empty:
-        raise _Missing("no 'sweep' rows in partitions")
-    return _nearest_generation(sweep, ctx.nmi_generation)
+        raise MissingData("no 'sweep' rows in partitions")
+    return at_nearest_generation(sweep, ctx.nmi_generation)
 
 
 def _sweep_figure(ctx: _Context, column: str, ylabel: str, mark: float | None = None) -> Figure:
@@ -618,13 +621,13 @@ def fig_c2(ctx: _Context) -> Figure:
     from scipy import stats
 
     prof = _profiles(ctx, "C2")
-    frames = _sim(ctx.table("frames", ("source", "colony", "generation", "C2_zero_crossing")))
+    frames = simulated_rows(ctx.table("frames", ("source", "colony", "generation", "C2_zero_crossing")))
     fig = _figure(9.4, 3.8)
     axes = fig.subplots(1, 2)
     gens = _pick_generations(prof["generation"])
     zero = _ensemble(frames, "generation", "C2_zero_crossing").dropna(subset=["mean"])
     for g, colour in zip(gens, _gcolours(len(gens))):
-        rows = _nearest_generation(prof, g)
+        rows = at_nearest_generation(prof, g)
         ens = _ensemble(rows, "r", "value")
         axes[0].plot(ens.index, ens["mean"], color=colour, lw=1, label=f"g = {g:g} ({_n_text(rows)})")
         if len(zero):
@@ -656,10 +659,10 @@ def fig_c2(ctx: _Context) -> Figure:
 
 
 def _series_rows(ctx: _Context, columns=()) -> pd.DataFrame:
-    parts = _sim(ctx.table("partitions", ("source", "colony", "generation", "analysis", "mapping", "ct", *columns)))
+    parts = simulated_rows(ctx.table("partitions", ("source", "colony", "generation", "analysis", "mapping", "ct", *columns)))
     rows = parts[parts["analysis"] == "series"]
     if rows.empty:
-        raise _Missing("no 'series' rows in partitions")
+        raise MissingData("no 'series' rows in partitions")
     return rows
 
 
@@ -701,9 +704,9 @@ def correlation_matrix(ctx: _Context) -> tuple[pd.DataFrame, float]:
     representative one. Returns (matrix, c_t)."""
     from ..analysis.measures.correlation import pearson_correlation
 
-    frames = _sim(ctx.table("frames", ("source", "colony", "generation", "C2_zero_crossing")))
+    frames = simulated_rows(ctx.table("frames", ("source", "colony", "generation", "C2_zero_crossing")))
     rows = _series_rows(ctx, ("domain_size_mean", "r_sigma_mean"))
-    ct = _nearest_ct(rows, ctx.representative_ct)
+    ct = nearest_ct(rows, ctx.representative_ct)
     rows = rows[np.isclose(rows["ct"].astype(float), ct)]
     series = {"C2 zero crossing": ensemble_series(frames, "C2_zero_crossing")}
     mappings = [m for m in ctx.mappings if m in set(rows["mapping"])]
@@ -784,10 +787,10 @@ def fig_size_distribution(ctx: _Context) -> Figure:
         try:
             sim, real, sim_rows, real_rows = matched_domain_sizes(ctx.tables, label, ctx.representative_ct)
             curves.append((label, sim, real, sim_rows, real_rows))
-        except _Missing as exc:
+        except MissingData as exc:
             log.info("fig 5.15: %s", exc)
     if not curves and not drawn:
-        raise _Missing("no real colony file and no 'match' domain sizes")
+        raise MissingData("no real colony file and no 'match' domain sizes")
     if not curves:
         _no_data(ax, "no 'match' domain sizes of real and simulated colonies")
         if not drawn:
@@ -813,14 +816,14 @@ def fig_size_distributions_ct(ctx: _Context) -> Figure:
     """Fig 5.16: domain-size distributions, sim vs real, several c_t, one panel per real colony."""
     labels = _real_labels(ctx)
     if not labels:
-        raise _Missing("no real colonies")
+        raise MissingData("no real colonies")
     ds = ctx.table("domain_sizes", ("analysis", "mapping", "ct"))
     match = ds[(ds["analysis"] == "match") & (ds["mapping"] == "linear")]
     if match.empty:
-        raise _Missing("no linear 'match' rows in domain_sizes")
+        raise MissingData("no linear 'match' rows in domain_sizes")
     cts = sorted(match["ct"].astype(float).unique())
     if len(cts) > 4:
-        rep = _nearest_ct(match, ctx.representative_ct)
+        rep = nearest_ct(match, ctx.representative_ct)
         picks = [cts[int(round(x))] for x in np.linspace(0, len(cts) - 1, 4)]
         picks = sorted(set(picks[:3]) | {rep, cts[-1]})[-4:] if rep not in picks else picks
         cts = sorted(set(picks))
@@ -832,7 +835,7 @@ def fig_size_distributions_ct(ctx: _Context) -> Figure:
         for ct in cts:
             try:
                 got.append((ct, *matched_domain_sizes(ctx.tables, label, ct)))
-            except _Missing:
+            except MissingData:
                 continue
         if not got:
             _no_data(ax, f"no match domain sizes of {label}")
@@ -880,7 +883,7 @@ def build_figure(stem: str, draw: Callable[[_Context], Figure], ctx: _Context) -
     """The Figure of ``stem`` (not yet rendered) and, when it is a "no data" figure, why."""
     try:
         return draw(ctx), None
-    except _Missing as exc:
+    except MissingData as exc:
         log.info("%s: no data (%s)", stem, exc)
         return _no_data_figure(stem, str(exc)), str(exc)
     except Exception as exc:  # noqa: BLE001 - one broken figure must not stop the others

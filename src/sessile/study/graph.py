@@ -12,10 +12,16 @@ The driver (:func:`run_graph`) keeps every node whose inputs are ready submitted
 executor, writes nothing itself (the tasks write their results), and collects failures:
 a failed task is reported with its key and its one-line error, the nodes that need it
 are skipped, the rest go on.
+
+A worker has no terminal of its own: the warnings a task logs (``sessile.*`` loggers) and
+the Python warnings it raises are collected by :func:`run_task` and returned with its
+record; the driver logs each distinct note once per run (the first of its kind), so
+that a note common to every frame is one ``sessile: WARNING: ...`` line.
 """
 from __future__ import annotations
 
 import logging
+import warnings
 from collections import Counter
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
@@ -25,7 +31,7 @@ from .spec import BUNDLED_K12, StudySpec
 from .store import Store, task_key
 from .tasks import C2_RMAX, file_digest, run_analyse, run_grow, run_real
 
-__all__ = ["Node", "build_graph", "run_graph", "GraphOutcome"]
+__all__ = ["Node", "build_graph", "run_graph", "run_task", "GraphOutcome"]
 
 log = logging.getLogger(__name__)
 
@@ -151,6 +157,45 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}"
 
 
+class _Notes(logging.Handler):
+    """The log records emitted while a task runs (from any thread of the worker: the
+    kernels' "compiling ..." notice comes from a watcher thread)."""
+
+    def __init__(self):
+        super().__init__()
+        self.notes: list[tuple[str, int, str, str]] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.notes.append((record.name, record.levelno, str(record.msg), record.getMessage()))
+
+
+def run_task(fn: Callable, root: str, key: str, params: dict) -> tuple[dict, list]:
+    """``fn(root, key, params)`` in a worker: (its record, its notes). A note is (logger
+    name, level, message template, message) of each ``sessile.*`` log record the task
+    emitted and of each Python warning it raised (as ``Category: text (file:line)``)."""
+    logger = logging.getLogger("sessile")
+    handler = _Notes()
+    logger.addHandler(handler)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            record = fn(root, key, params)
+    finally:
+        logger.removeHandler(handler)
+    for w in caught:
+        where = f"{w.filename.rsplit('/', 1)[-1]}:{w.lineno}"
+        handler.notes.append(("sessile.study", logging.WARNING, f"{w.category.__name__} {where}",
+                              f"{w.category.__name__}: {w.message} ({where})"))
+    return record, handler.notes
+
+
+def _log_notes(notes: list, seen: set) -> None:
+    """Log each note whose (logger, level, template) is new in this run, once."""
+    for name, level, template, message in notes:
+        if (name, level, template) not in seen:
+            seen.add((name, level, template))
+            logging.getLogger(name).log(level, "%s", message)
+
+
 def run_graph(nodes: dict[str, Node], store: Store, executor, *, progress: bool | None = None) -> GraphOutcome:
     """Run every node not already stored; see the module docstring."""
     from tqdm.auto import tqdm
@@ -159,6 +204,7 @@ def run_graph(nodes: dict[str, Node], store: Store, executor, *, progress: bool 
     waiting = list(nodes)
     inflight: dict = {}   # future -> (kind, key, [names])
     by_key: dict = {}     # key -> future (two nodes with one key share a run)
+    seen_notes: set = set()
     bar = tqdm(total=len(nodes), unit="task", desc="study", disable=None if progress is None else not progress,
                dynamic_ncols=True)
 
@@ -195,7 +241,7 @@ def run_graph(nodes: dict[str, Node], store: Store, executor, *, progress: bool 
                 elif key in by_key:
                     inflight[by_key[key]][2].append(name)
                 else:
-                    fut = executor.submit(node.fn, str(store.root), key, params)
+                    fut = executor.submit(run_task, node.fn, str(store.root), key, params)
                     by_key[key] = fut
                     inflight[fut] = (node.kind, key, [name])
             waiting = still
@@ -209,13 +255,14 @@ def run_graph(nodes: dict[str, Node], store: Store, executor, *, progress: bool 
                 kind, key, names = inflight.pop(fut)
                 by_key.pop(key, None)
                 try:
-                    record = fut.result()
+                    record, notes = fut.result()
                 except Exception as exc:
                     msg = _one_line(exc)
                     for name in names:
                         out.failed[name] = msg
                         log.error("task %s (%s %s) failed: %s", name, kind, key, msg)
                 else:
+                    _log_notes(notes, seen_notes)
                     for name in names:
                         out.records[name] = record
                         out.computed.append(name)

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
-from .claims import _nearest_generation, normalise_tables
+from .claims import at_nearest_generation, normalise_tables
 from .figures import CAPTIONS
 
 __all__ = ["write_report", "key_tables"]
@@ -126,7 +126,7 @@ def key_tables(tables: dict, settings: dict) -> list[tuple[str, pd.DataFrame]]:
     if parts is not None and len(parts) and {"analysis", "mapping", "ct", "generation"} <= set(parts.columns):
         sweep = parts[(parts["analysis"] == "sweep") & (parts.get("source", "sim") == "sim")]
         if len(sweep):
-            at = _nearest_generation(sweep, g9)
+            at = at_nearest_generation(sweep, g9)
             for col, title in (("silhouette_mean", "Silhouette index C"),
                                ("S_sigma_mean", "Domain nematic order S_σ"),
                                ("domain_size_mean", "Mean domain size N_σ [cells]")):

@@ -21,7 +21,14 @@ A study names
   analyses.
 
 Generations are g = t alpha / ln 2 (MODEL-NOTES); trajectory frames are written every
-half generation, so every generation in the file must be a multiple of 0.5.
+half generation, so every generation in the file must be a multiple of 0.5, from 0 to
+:data:`MAX_GENERATION`.
+
+:func:`load_study` checks the whole study before anything runs, each problem one
+:class:`~sessile.errors.InputError` line naming the field: the study's own fields, then
+(:meth:`StudySpec.check`) every colony's model Config as its grow task builds it, with the
+checks a run makes before its first step (:func:`sessile.preflight.check_startable`), the
+analysis settings of every task, and every ``[[real]]`` file read with its importer.
 ``sessile study --print-default`` prints the default study; ``--quick`` replaces it by
 :data:`QUICK` (3 colonies to generation 9, a coarse c_t sweep).
 """
@@ -34,12 +41,14 @@ from typing import Literal
 import tomli_w
 from pydantic import Field, PrivateAttr, ValidationError, field_validator, model_validator
 
-from ..config import Config, ConfigError, _Section, format_validation_error, load_config, read_toml
+from ..checks import MAX_COORDINATE
+from ..config import (MAX_SEED, AnalysisConfig, Config, ConfigError, ConfigSection, clip_value,
+                      format_validation_error, load_config, read_toml)
 from ..errors import InputError
 
 __all__ = ["StudySpec", "ModelSpec", "EnsembleSpec", "FramesSpec", "SweepSpec", "SeriesSpec", "RealSpec",
            "StudyAnalysisSpec", "QUICK", "load_study", "default_study_toml", "FRAME_STEP", "BUNDLED_K12",
-           "MAX_CT_VALUES"]
+           "MAX_CT_VALUES", "MAX_GENERATION", "STUDY_RUN_FIELDS", "auto_importer"]
 
 #: Generations between trajectory frames (Figs 5.2 and 5.3 need every half generation).
 FRAME_STEP = 0.5
@@ -50,12 +59,29 @@ BUNDLED_K12 = "bundled:k12"
 #: Most c_t values in one sweep (a sweep of 1e-12 steps is refused before it starts).
 MAX_CT_VALUES = 200
 
+#: Latest generation a study may grow or analyse: 2^21 cells from two seeds.
+MAX_GENERATION = 20.0
+
+#: ``[model.run]`` fields the study sets itself for every colony (run.seed = ensemble.seed + s,
+#: a frame every half generation, the stop at ensemble.until_generation): refused in
+#: ``[model.run]``, where they would be ignored.
+STUDY_RUN_FIELDS = {"seed": "ensemble.seed", "until_cells": "ensemble.until_generation",
+                    "until_time": "ensemble.until_generation", "max_steps": "ensemble.until_generation",
+                    "frame_interval": "frames (a frame every half generation)"}
+
+#: File name endings that the ``auto`` importer reads as label masks (:mod:`sessile.io.masks`).
+MASK_SUFFIXES = (".png", ".tif", ".tiff", ".npy")
+
 _SWEEP_CT = [round(0.05 * k, 2) for k in range(1, 20)] + [0.96, 0.98]
 
 
-def _half_generation(value: float, name: str) -> float:
+def _half_generation(value: float) -> float:
+    """``value`` [generations] on the half-generation grid, within [0, MAX_GENERATION]
+    (ValueError otherwise; pydantic names the field)."""
+    if not math.isfinite(value) or not 0.0 <= value <= MAX_GENERATION:
+        raise ValueError(f"generation {value:g} is outside [0, {MAX_GENERATION:g}]")
     if abs(value / FRAME_STEP - round(value / FRAME_STEP)) > 1e-9:
-        raise ValueError(f"{name}: generation {value:g} is not a multiple of {FRAME_STEP} "
+        raise ValueError(f"generation {value:g} is not a multiple of {FRAME_STEP} "
                          "(frames are written every half generation)")
     return round(value / FRAME_STEP) * FRAME_STEP
 
@@ -63,7 +89,7 @@ def _half_generation(value: float, name: str) -> float:
 def _parse_ct(value):
     """c_t list from a list or a ``"start:stop:step"`` string (stop included on the grid)."""
     if isinstance(value, str):
-        from ..commands.analyze import parse_ct
+        from ..analysis.network.mappings import parse_ct
 
         try:
             return parse_ct(value)
@@ -99,7 +125,7 @@ def _check_mappings(values: list[str]) -> list[str]:
     return list(dict.fromkeys(out))
 
 
-class ModelSpec(_Section):
+class ModelSpec(ConfigSection):
     """The model: a preset, an optional config file, and overrides on top."""
 
     preset: Literal["default", "thesis"] = Field("default", description="'default' (fitted to K-12) or 'thesis' (§2.3)")
@@ -111,17 +137,44 @@ class ModelSpec(_Section):
     walls: dict = Field(default_factory=dict, description="[walls] overrides (a channel or well; in 3D, "
                                                           "with run.dimensions = 3, the substrate)")
 
+    @field_validator("run")
+    @classmethod
+    def _not_study_fields(cls, v):
+        for key in v:
+            if key in STUDY_RUN_FIELDS:
+                raise ValueError(f"run.{key}: set by the study itself ({STUDY_RUN_FIELDS[key]}), "
+                                 f"got {clip_value(repr(v[key]))}; remove it from [model.run]")
+        return v
 
-class EnsembleSpec(_Section):
+
+class EnsembleSpec(ConfigSection):
     """The ensemble of simulated colonies."""
 
     colonies: int = Field(8, ge=1, le=10_000, description="number of colonies")
-    seed: int = Field(0, ge=0, description="base seed; colony s uses run.seed = seed + s")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="base seed; colony s uses run.seed = seed + s")
     until_generation: float | None = Field(
-        None, gt=0, le=20, description="grow every colony to this generation; default the largest analysed one")
+        None, gt=0, le=MAX_GENERATION,
+        description="grow every colony to this generation; default the largest analysed one")
+
+    @field_validator("until_generation")
+    @classmethod
+    def _until(cls, v):
+        if v is None:
+            return v
+        g = _half_generation(float(v))
+        if g <= 0:
+            raise ValueError(f"{v:g} rounds to generation 0; give at least {FRAME_STEP}")
+        return g
+
+    @model_validator(mode="after")
+    def _seeds(self):
+        if self.seed + self.colonies - 1 > MAX_SEED:
+            raise ValueError(f"seed = {self.seed} with colonies = {self.colonies}: colony {self.colonies - 1} "
+                             f"would use run.seed = {self.seed + self.colonies - 1}, beyond {MAX_SEED} (64-bit seeds)")
+        return self
 
 
-class FramesSpec(_Section):
+class FramesSpec(ConfigSection):
     """Which frames are analysed, in generations g = t alpha / ln 2."""
 
     generations: list[float] = Field([7.0, 9.0, 11.0], description="generations of the c_t sweep (Figs 5.8-5.11)")
@@ -135,12 +188,16 @@ class FramesSpec(_Section):
     def _gens(cls, v):
         if not v:
             raise ValueError("give at least one generation")
-        return sorted(dict.fromkeys(_half_generation(float(g), "generations") for g in v))
+        return sorted(dict.fromkeys(_half_generation(float(g)) for g in v))
 
     @field_validator("nmi_generation", "series_from", "series_step")
     @classmethod
     def _gen(cls, v, info):
-        return _half_generation(float(v), info.field_name)
+        g = _half_generation(float(v))
+        if info.field_name == "series_step" and g <= 0:
+            raise ValueError(f"{v:g} rounds to 0 generations; give a multiple of {FRAME_STEP} "
+                             f"of at least {FRAME_STEP}")
+        return g
 
     @model_validator(mode="after")
     def _nmi_in(self):
@@ -149,7 +206,7 @@ class FramesSpec(_Section):
         return self
 
 
-class _Detection(_Section):
+class _Detection(ConfigSection):
     """Mappings x c_t x repeats of one kind of analysis (validators shared by sweep and series)."""
 
     mappings: list[str] = Field(["heaviside", "signum", "linear"], description="contact-angle mappings")
@@ -192,14 +249,18 @@ class SeriesSpec(_Detection):
     repeats: int = Field(3, ge=1, le=1000, description="community-detection repeats")
 
 
-class RealSpec(_Section):
-    """One real colony: a CellProfiler table (with its ImageNumber) or a sessile file."""
+class RealSpec(ConfigSection):
+    """One real colony: a CellProfiler table (with its ImageNumber), a sessile file, or label masks."""
 
-    file: str = Field(BUNDLED_K12, description=f"a CellProfiler CSV, a sessile .h5 file, or '{BUNDLED_K12}'")
-    frame: int | None = Field(None, description="CellProfiler ImageNumber (or sessile frame index)")
-    importer: Literal["auto", "cellprofiler", "sessile"] = Field(
-        "auto", description="'cellprofiler' for CSV, 'sessile' for an .h5 colony; 'auto' from the suffix")
-    diameter_px: float | None = Field(None, gt=0, description="cell diameter in pixels; default estimated")
+    file: str = Field(BUNDLED_K12, description=f"a CellProfiler CSV, a sessile .h5 file, label masks (an image, "
+                                               f"a TIFF stack, a _seg.npy or a folder), or '{BUNDLED_K12}'")
+    frame: int | None = Field(None, description="CellProfiler ImageNumber (or sessile / mask frame index); "
+                                                "default the last")
+    importer: Literal["auto", "cellprofiler", "sessile", "masks"] = Field(
+        "auto", description="'cellprofiler' for CSV, 'sessile' for an .h5 colony, 'masks' for label masks; "
+                            "'auto' from the suffix (a folder: masks)")
+    diameter_px: float | None = Field(None, gt=0, description="cell diameter in pixels (CellProfiler, masks); "
+                                                              "default estimated")
     label: str | None = Field(None, description="name in tables and figures; default from file and frame")
 
     def resolved_label(self) -> str:
@@ -209,17 +270,28 @@ class RealSpec(_Section):
         return f"{stem}_f{self.frame}" if self.frame is not None else stem
 
 
-class StudyAnalysisSpec(_Section):
+class StudyAnalysisSpec(ConfigSection):
     """Settings shared by every analysis of the study."""
 
     contact_distance: float = Field(1.2, gt=0, description="contact threshold delta_t [d]")
     algorithm: Literal["leiden", "louvain"] = Field("leiden", description="optimiser for signed mappings")
     bulk_margin: float | None = Field(None, ge=0, description="bulk margin [d]; default 2 <l_split>")
     edge_width: float = Field(2.0, gt=0, description="cells within this distance of the edge form the edge [d]")
-    seed: int = Field(0, ge=0, description="base seed of community detection")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="base seed of community detection")
+
+    @field_validator("bulk_margin")
+    @classmethod
+    def _margin(cls, v):
+        # g(r), C2(r) and the radial profiles are binned out to the margin in shells of a
+        # fraction of d, and no colony reaches beyond MAX_COORDINATE: a larger margin only
+        # asks for arrays that cannot be allocated
+        if v is not None and v > MAX_COORDINATE:
+            raise ValueError(f"{v:g} d is beyond any colony (at most {MAX_COORDINATE:g} d, "
+                             "sessile.checks.MAX_COORDINATE)")
+        return v
 
 
-class StudySpec(_Section):
+class StudySpec(ConfigSection):
     """A whole chapter-5 study."""
 
     model: ModelSpec = ModelSpec()
@@ -247,13 +319,28 @@ class StudySpec(_Section):
             if s not in self.frames.generations and s not in self.series_generations:
                 raise ValueError(f"frames.snapshots: generation {s:g} is neither a sweep generation nor "
                                  "in the time series")
+        labels: dict = {}
+        for i, r in enumerate(self.real):
+            label = r.resolved_label()
+            if label in labels:
+                raise ValueError(f"real[{i}]: label {label!r} is also the label of real[{labels[label]}]; "
+                                 "give each [[real]] its own label")
+            labels[label] = i
+        # community detection uses seeds seed .. seed + repeats - 1, the resampled-network
+        # test also seed + k for permutation k < resamples
+        offsets = {"sweep.repeats": self.sweep.repeats, "series.repeats": self.series.repeats,
+                   "sweep.resamples": self.sweep.resamples}
+        name, most = max(offsets.items(), key=lambda kv: kv[1])
+        if self.analysis.seed + most - 1 > MAX_SEED:
+            raise ValueError(f"analysis.seed = {self.analysis.seed} with {name} = {most} needs seeds up to "
+                             f"{self.analysis.seed + most - 1}, beyond {MAX_SEED} (64-bit seeds)")
         return self
 
     # -------------------------------------------------------------- derived
     @property
     def until_generation(self) -> float:
         if self.ensemble.until_generation is not None:
-            return _half_generation(self.ensemble.until_generation, "ensemble.until_generation")
+            return self.ensemble.until_generation
         return max(self.frames.generations + self.frames.snapshots)
 
     @property
@@ -277,9 +364,128 @@ class StudySpec(_Section):
         except ConfigError as exc:
             raise InputError(f"model: {exc}") from None
         interval = FRAME_STEP * math.log(2) / cfg.growth.rate
+        # run.seed: the base seed, so that config.toml records what colony 0 uses
         run = cfg.run.model_copy(update={"frame_interval": interval, "until_cells": None, "max_steps": None,
-                                         "until_time": self.until_generation * math.log(2) / cfg.growth.rate})
+                                         "until_time": self.until_generation * math.log(2) / cfg.growth.rate,
+                                         "seed": self.ensemble.seed})
         return cfg.model_copy(update={"run": run})
+
+    # -------------------------------------------------------------- checks
+    def check(self, base_dir: Path | None = None) -> None:
+        """Everything the tasks will be given, checked before any runs (InputError, one line).
+
+        - the model Config of colony s (run.seed = ensemble.seed + s), made and read back as
+          the grow task reads it, with :func:`sessile.preflight.check_startable`: the physics,
+          walls and dimensions, run.threads, the backend, and the starting colony (the seed
+          file, or the random seeds inside the walls, drawn for every colony);
+        - the AnalysisConfig of every kind of analysis task;
+        - every ``[[real]]`` file read by the importer it names, at its frame, with its
+          diameter_px (:func:`sessile.study.tasks.run_real`'s import).
+        """
+        from .. import preflight
+
+        cfg = self.model_config_for(base_dir)
+        seed_draws = cfg.walls.kind != "none" and cfg.seed.kind != "file"
+        last = self.ensemble.colonies - 1
+        start = None
+        for s in range(self.ensemble.colonies):
+            if s not in (0, last) and not seed_draws:
+                continue  # colonies differ only in run.seed, which matters to the seeds' placement
+            colony = self.colony_config(cfg, s)
+            try:
+                if s == 0:
+                    preflight.check_startable(colony)
+                start = preflight.check_seed_fits(colony)
+            except InputError as exc:
+                where = "model" if s == 0 else f"model (colony {s}, run.seed = {colony.run.seed})"
+                raise InputError(f"{where}: {str(exc).removeprefix('config: ')}") from None
+        self._check_margin(cfg, start.n)
+        from .tasks import analysis_config
+
+        common = self.common()
+        sw, se = self.sweep, self.series
+        every_ct = sorted(set(sw.ct) | {sw.consensus_ct} | set(sw.resample_ct))
+        for kind, opts in (("series", {"mappings": se.mappings, "ct": se.ct, "repeats": se.repeats}),
+                           ("sweep", {"mappings": sw.mappings, "ct": every_ct, "repeats": sw.repeats})):
+            try:
+                analysis_config(common, opts)
+            except ValueError as exc:  # pydantic's ValidationError is one
+                raise InputError(f"{kind} analysis: {' '.join(str(exc).split())}") from None
+        for i, r in enumerate(self.real):
+            self._check_real(i, r, base_dir)
+
+    def _check_margin(self, cfg: Config, n_start: int) -> None:
+        """A bulk margin no colony of the study can hold: beyond the blow-up spread bound
+        (:func:`sessile.checks.frame_bounds`) of the largest grown colony, N = n_start
+        2^until_generation, and beyond :data:`sessile.checks.MAX_SPREAD`, the spread bound of
+        imported colonies. The shells of g(r) and C2(r) reach out to the margin, so such a
+        margin costs memory in proportion (about 4 kB per d) for bulk sets that are empty."""
+        from .. import checks
+
+        m = self.analysis.bulk_margin
+        if m is None:
+            return
+        n = int(min(n_start * 2.0 ** self.until_generation, 2.0**62))
+        bound = max(checks.MAX_SPREAD, checks.frame_bounds(n, cfg)[1])
+        if m > bound:
+            raise InputError(f"analysis.bulk_margin = {m:g} d: no colony of this study reaches so far (colonies "
+                             f"of up to N = {n} cells lie within {bound:.3g} d of their centre); every bulk would "
+                             "be empty")
+
+    def colony_config(self, cfg: Config, s: int) -> Config:
+        """The Config colony ``s`` is grown with (``cfg``: :meth:`model_config_for`), as its grow
+        task reads it back from JSON."""
+        run = cfg.run.model_copy(update={"seed": self.ensemble.seed + s})
+        try:
+            return Config.from_json(cfg.model_copy(update={"run": run}).to_json())
+        except ValidationError as exc:
+            raise InputError(format_validation_error(exc, f"model (colony {s})")) from None
+
+    def common(self) -> dict:
+        """The analysis settings every analysis task gets (``params["common"]``)."""
+        a = self.analysis
+        return {"contact_distance": a.contact_distance, "algorithm": a.algorithm, "bulk_margin": a.bulk_margin,
+                "seed": a.seed, "edge_width": a.edge_width}
+
+    def real_file(self, r: RealSpec, base_dir: Path | None = None) -> Path:
+        """The path of a ``[[real]]`` file (relative ones from ``base_dir``, the study file's folder)."""
+        if r.file == BUNDLED_K12:
+            from .tasks import bundled_k12
+
+            return bundled_k12()
+        f = Path(r.file)
+        return f if f.is_absolute() or base_dir is None else base_dir / f
+
+    def _check_real(self, i: int, r: RealSpec, base_dir: Path | None) -> None:
+        from .tasks import import_real
+
+        where = f"real[{i}] ({r.resolved_label()})"
+        f = self.real_file(r, base_dir)
+        if not f.exists():
+            raise InputError(f"{where}: real.file: {r.file} not found")
+        importer = auto_importer(f) if r.importer == "auto" else r.importer
+        if importer == "sessile" and r.diameter_px is not None:
+            raise InputError(f"{where}: diameter_px = {r.diameter_px:g} is for CellProfiler tables and masks; "
+                             "a sessile file is in cell diameters already")
+        if f.is_dir() and importer != "masks":
+            raise InputError(f"{where}: real.file: {r.file} is a folder; a folder is read as label masks "
+                             f"(importer = 'masks' or 'auto'), not with importer = {r.importer!r}")
+        params = {"file": str(f), "frame": r.frame, "importer": importer, "diameter_px": r.diameter_px}
+        try:
+            colony = import_real(params)
+        except InputError as exc:
+            # the importers' messages name the command-line option; here it is the field
+            text = str(exc).replace("--diameter-px", "diameter_px")
+            if r.file not in text and f.name not in text:
+                text = f"{r.file}: {text}"
+            raise InputError(f"{where}: {text}") from None
+        except Exception as exc:  # noqa: BLE001 - any importer failure on this file is a refusal of it
+            text = clip_value(" ".join(str(exc).split()) or type(exc).__name__, 200)
+            raise InputError(f"{where}: {r.file} is not readable with importer {importer!r} "
+                             f"({type(exc).__name__}: {text})") from None
+        if colony.n < 2:
+            raise InputError(f"{where}: {r.file} frame {r.frame if r.frame is not None else 'last'} holds "
+                             f"{colony.n} cell(s); a colony to analyse needs at least 2")
 
     def settings(self) -> dict:
         """The plain settings the figures, claims and report read."""
@@ -327,9 +533,14 @@ def _merge(base: dict, top: dict) -> dict:
     return out
 
 
-def load_study(path: str | Path | None = None, *, quick: bool = False) -> StudySpec:
+def load_study(path: str | Path | None = None, *, quick: bool = False, check: bool = True) -> StudySpec:
     """The study of a TOML file (None: the embedded default); ``quick`` starts from :data:`QUICK`
-    (the file's own settings still win). Raises :class:`InputError` with one line naming the field."""
+    (the file's own settings still win). Raises :class:`InputError` with one line naming the field.
+
+    ``check``: also :meth:`StudySpec.check` everything the tasks will be given (every colony's
+    Config, the analysis settings, the ``[[real]]`` files). False checks the file's fields and the
+    model's TOML only, for a study that will not run (``--redraw``, ``--print-default``).
+    """
     data: dict = {}
     source = "study"
     if path is not None:
@@ -341,22 +552,33 @@ def load_study(path: str | Path | None = None, *, quick: bool = False) -> StudyS
         spec = StudySpec.model_validate(data)
     except ValidationError as exc:
         raise InputError(format_validation_error(exc, source).replace("invalid configuration", "invalid study")
-                         .replace("Value error, ", "")) from None
+                         .replace("Value error, ", "").replace("(top level): ", "")) from None
     base = Path(path).parent if path is not None else None
-    for r in spec.real:
-        if r.file != BUNDLED_K12:
-            f = Path(r.file)
-            if base is not None and not f.is_absolute():
-                f = base / f
-            if not f.is_file():
-                raise InputError(f"{source}: real.file: {r.file} not found")
-    spec.model_config_for(base)  # fails early, naming the field, on a bad model
+    if check:
+        try:
+            spec.check(base)
+        except InputError as exc:
+            raise InputError(f"{source}: {exc}") from None
+    else:
+        spec.model_config_for(base)
     spec._base_dir = base
     return spec
+
+
+def auto_importer(file: Path) -> str:
+    """The importer ``importer = "auto"`` picks for ``file``: ``"sessile"`` for .h5/.hdf5,
+    ``"masks"`` for a folder or a label image (:data:`MASK_SUFFIXES`), else ``"cellprofiler"``."""
+    file = Path(file)
+    suffix = file.suffix.lower()
+    if suffix in (".h5", ".hdf5"):
+        return "sessile"
+    if file.is_dir() or suffix in MASK_SUFFIXES:
+        return "masks"
+    return "cellprofiler"
 
 
 def default_study_toml(quick: bool = False) -> str:
     """The embedded default study (or the quick one) as TOML, to edit."""
     head = ("# sessile study: the default chapter-5 study. Edit and run with\n"
             "#   sessile study THIS.toml --out DIR\n")
-    return head + load_study(quick=quick).to_toml()
+    return head + load_study(quick=quick, check=False).to_toml()

@@ -76,10 +76,26 @@ memberships
 Non-tabular data: ``DIR/tables/consensus.npz`` holds the RCM-ordered consensus matrices
 (Fig 5.9) as dense arrays averaged down to at most 400 x 400, under keys
 ``"<mapping>_g<generation>_ct<ct>"``.
+
+Files
+-----
+:func:`write_tables` writes each table atomically with every float in full (the shortest
+text that reads back to the same double; :func:`read_tables` reads it back exactly), so
+the tables hold what the tasks computed, and claims and figures drawn from them are the
+same whether drawn by the run or by ``--redraw``. A table without rows is written as an
+empty line (never as a bare header). :func:`read_tables` trusts
+nothing it reads: a table that is missing, empty, cut short (no final newline), not
+UTF-8, not CSV, a bare header, or without one of its :data:`COLUMNS`, and a consensus
+archive that does not load or holds anything but square matrices, each raise
+:class:`~sessile.errors.InputError` naming the file.
 """
 from __future__ import annotations
 
-__all__ = ["TABLES", "EXTRA_TABLES", "FRAME_COLUMNS", "PARTITION_KEYS", "FRAME_KEYS"]
+import io
+from pathlib import Path
+
+__all__ = ["TABLES", "EXTRA_TABLES", "FRAME_COLUMNS", "PARTITION_KEYS", "FRAME_KEYS", "COLUMNS", "write_tables",
+           "read_tables", "read_table", "read_consensus", "table_files"]
 
 #: Columns that identify an analysed frame.
 FRAME_KEYS = ("source", "colony", "frame", "t", "generation", "N")
@@ -100,3 +116,140 @@ TABLES = ("colonies", "growth", "frames", "partitions", "repeats", "profiles", "
 
 #: Tables of the colonies themselves: the real colonies and the frames matched to them.
 EXTRA_TABLES = ("reals", "matches")
+
+#: The columns each table must hold when it has rows (it may hold more).
+COLUMNS = {
+    "colonies": ("colony", "seed", "key", "frames", "N_final", "t_final"),
+    "growth": ("colony", "t", "generation", "N"),
+    "frames": FRAME_COLUMNS,
+    "partitions": PARTITION_KEYS + ("repeats", "n_domains_mean", "domain_size_mean", "r_sigma_mean",
+                                    "S_sigma_mean", "silhouette_mean", "nmi_mean"),
+    "repeats": PARTITION_KEYS + ("repeat", "seed", "quality", "n_domains", "domain_size", "r_sigma", "S_sigma",
+                                 "silhouette"),
+    "profiles": FRAME_KEYS + ("quantity", "r", "value", "count"),
+    "distributions": FRAME_KEYS + ("quantity", "lo", "hi", "count"),
+    "domain_sizes": PARTITION_KEYS + ("domain", "size", "area", "radius"),
+    "nmi": ("source", "colony", "frame", "generation", "N", "ct", "mapping_a", "mapping_b", "value"),
+    "memberships": ("colony", "frame", "generation", "mapping", "ct", "id", "domain"),
+    "reals": ("real", "N", "key"),
+    "matches": ("real", "colony", "frame", "N_real", "N_sim"),
+}
+
+#: Where the consensus matrices are kept, relative to the study folder.
+CONSENSUS_FILE = "tables/consensus.npz"
+
+_AGAIN = "run the study again (without --redraw) to rebuild it"
+
+
+def table_files() -> list[str]:
+    """The files of :func:`write_tables`, relative to the study folder."""
+    return [f"tables/{name}.csv" for name in TABLES + EXTRA_TABLES] + [CONSENSUS_FILE]
+
+
+def write_tables(out_dir, tables: dict, consensus: dict) -> list[Path]:
+    """Write every table as ``tables/<name>.csv`` (floats in full; a table without rows as
+    an empty line) and the consensus matrices as ``tables/consensus.npz``, each atomically.
+    Returns the paths written."""
+    import numpy as np
+
+    from .store import atomic_write_bytes, atomic_write_text
+
+    folder = Path(out_dir) / "tables"
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, df in tables.items():
+        path = folder / f"{name}.csv"
+        # a bare header is what a truncated file looks like, so an empty table has none
+        atomic_write_text(path, df.to_csv(index=False) if len(df) else "\n")
+        written.append(path)
+    path = Path(out_dir) / CONSENSUS_FILE
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **consensus)
+    atomic_write_bytes(path, buf.getvalue())
+    written.append(path)
+    return written
+
+
+def _exact_floats(pd) -> dict:
+    """read_csv options that read every float back exactly: pandas 3 does by default (and
+    deprecates the option), pandas 2 needs ``float_precision="round_trip"``."""
+    return {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+
+
+def read_table(path, name: str):
+    """The table ``name`` from the CSV file ``path`` (a DataFrame; without rows or columns
+    when it was written empty). Raises :class:`~sessile.errors.InputError` naming the file
+    when it is missing or damaged (see the module docstring)."""
+    import pandas as pd
+
+    from ..errors import InputError
+
+    path = Path(path)
+    where = str(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{where}: missing; {_AGAIN}") from None
+    except OSError as exc:
+        raise InputError(f"{where}: cannot be read ({exc.strerror}); {_AGAIN}") from None
+    if not data:
+        raise InputError(f"{where}: empty (truncated); {_AGAIN}")
+    if not data.endswith(b"\n"):
+        raise InputError(f"{where}: truncated (its last line is incomplete); {_AGAIN}")
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{where}: not UTF-8 text (byte {exc.start}); {_AGAIN}") from None
+    if not data.strip():
+        return pd.DataFrame()
+    try:
+        # colony holds indices and real labels: read it as text, as claims and figures compare it
+        df = pd.read_csv(io.BytesIO(data), dtype={"colony": str, "real": str}, low_memory=False,
+                         **_exact_floats(pd))
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as exc:
+        raise InputError(f"{where}: not a CSV table ({' '.join(str(exc).split())[:120]}); {_AGAIN}") from None
+    if len(df) == 0:
+        raise InputError(f"{where}: a header without rows (truncated); {_AGAIN}")
+    missing = [c for c in COLUMNS.get(name, ()) if c not in df.columns]
+    if missing:
+        raise InputError(f"{where}: lacks the column(s) {', '.join(missing)} of table {name!r}; {_AGAIN}")
+    return df
+
+
+def read_consensus(path) -> dict:
+    """{key: 2D array} from ``tables/consensus.npz``; :class:`~sessile.errors.InputError`
+    naming the file when it is missing, does not load, or holds anything but square
+    numeric matrices."""
+    import numpy as np
+
+    from ..errors import InputError
+
+    path = Path(path)
+    where = str(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{where}: missing; {_AGAIN}") from None
+    except OSError as exc:
+        raise InputError(f"{where}: cannot be read ({exc.strerror}); {_AGAIN}") from None
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            out = {k: npz[k] for k in npz.files}
+    except Exception as exc:  # BadZipFile, zlib.error, EOFError, ValueError ...: any damage means unusable
+        raise InputError(f"{where}: not a readable .npz archive ({type(exc).__name__}); {_AGAIN}") from None
+    for key, mat in out.items():
+        if mat.ndim != 2 or mat.shape[0] != mat.shape[1] or mat.dtype.kind not in "fiu":
+            raise InputError(f"{where}: {key!r} is not a square numeric matrix (shape {mat.shape}); {_AGAIN}")
+    return out
+
+
+def read_tables(out_dir) -> tuple[dict, dict]:
+    """({name: DataFrame}, {key: consensus matrix}) of the study folder ``out_dir``, every
+    file checked by :func:`read_table` and :func:`read_consensus`."""
+    from ..errors import InputError
+
+    folder = Path(out_dir) / "tables"
+    if not folder.is_dir():
+        raise InputError(f"{folder}: missing; run the study first")
+    tables = {name: read_table(folder / f"{name}.csv", name) for name in TABLES + EXTRA_TABLES}
+    return tables, read_consensus(Path(out_dir) / CONSENSUS_FILE)

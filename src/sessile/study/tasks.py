@@ -102,7 +102,7 @@ def run_grow(root: str, key: str, params: dict) -> dict:
 
 
 # ----------------------------------------------------------------------------- analyse
-def _analysis_config(common: dict, opts: dict) -> AnalysisConfig:
+def analysis_config(common: dict, opts: dict) -> AnalysisConfig:
     return AnalysisConfig(mappings=list(opts["mappings"]), ct=list(opts["ct"]), repeats=int(opts["repeats"]),
                           algorithm=common["algorithm"], contact_distance=common["contact_distance"],
                           bulk_margin=common["bulk_margin"], seed=common["seed"], resamples=0)
@@ -138,7 +138,10 @@ def analyse_snapshot(colony: Colony, meta: dict, common: dict, opts: dict) -> di
     optional products: colony_level (frames, profiles, distributions; C2 out to
     ``c2_rmax`` [d] when given), domain_size_ct
     (and domain_size_mappings, default all),
-    resample_n and resample_ct, nmi, consensus_ct, memberships_ct.
+    resample_n and resample_ct, nmi, consensus_ct, memberships_ct. The consensus at
+    consensus_ct is built on the cells of ``AnalysisResult.consensus_cells`` (all cells up
+    to :data:`~sessile.analysis.detection.similarity.CONSENSUS_CELLS`, else the central
+    window), then averaged down to :data:`CONSENSUS_SIZE`.
     """
     from ..analysis.geometry import smallest_enclosing_circle
     from ..analysis.measures.domains import enclosing_radius
@@ -148,7 +151,7 @@ def analyse_snapshot(colony: Colony, meta: dict, common: dict, opts: dict) -> di
     from ..analysis.geometry import cell_area, centre_of_mass
     from ..analysis.measures.correlation import polar_pair_correlation
 
-    cfg = _analysis_config(common, opts)
+    cfg = analysis_config(common, opts)
     result = analyze_colony(colony, cfg)
     gen = _generation(colony, meta)
     keys = {"source": meta["source"], "colony": meta["colony"], "frame": meta["frame"], "t": float(colony.t),
@@ -280,7 +283,9 @@ def analyse_snapshot(colony: Colony, meta: dict, common: dict, opts: dict) -> di
     if cct is not None:
         for name in dict.fromkeys(m for m, _ in result.partitions):
             if (name, cct) in result.partitions:
-                mat = consensus_matrix(result.partitions[(name, cct)])
+                # the analysis' bounded window: all cells up to CONSENSUS_CELLS, else the central ones
+                cells = result.consensus_cells if result.consensus_cells.size < result.colony.n else None
+                mat = consensus_matrix(result.partitions[(name, cct)], cells=cells)
                 consensus[f"{name}_g{gen:g}_ct{cct:g}"] = downsample_consensus(mat, consensus_order(mat))
     return {"tables": out, "consensus": consensus, "timings": dict(result.timings)}
 
@@ -319,11 +324,23 @@ def run_analyse(root: str, key: str, params: dict) -> dict:
     return record
 
 
-def _import_real(params: dict) -> Colony:
+def import_real(params: dict) -> Colony:
     file = bundled_k12() if params["file"] == "bundled:k12" else Path(params["file"])
     importer = params["importer"]
     if importer == "auto":
-        importer = "sessile" if file.suffix.lower() in (".h5", ".hdf5") else "cellprofiler"
+        from .spec import auto_importer
+
+        importer = auto_importer(file)
+    if importer == "masks":
+        from ..io.masks import import_masks
+
+        colonies = import_masks(file, diameter_px=params["diameter_px"]).timelapse.colonies
+        k = -1 if params["frame"] is None else params["frame"]
+        if not -len(colonies) <= k < len(colonies):
+            from ..errors import InputError
+
+            raise InputError(f"{file}: frame {k} is not in the mask time-lapse (frames 0 to {len(colonies) - 1})")
+        return colonies[k]
     if importer == "sessile":
         from ..io.trajectory import read_colony
 
@@ -344,7 +361,7 @@ def run_real(root: str, key: str, params: dict) -> dict:
 
     store = Store(root)
     start = time.perf_counter()
-    colony = _import_real(params)
+    colony = import_real(params)
     final = store.payload_path("real", key, ".h5")
     with atomic_path(final, create=False) as tmp:
         write_colony(tmp, colony, source=json.dumps({"study_real": params["label"], "file": params["file"],

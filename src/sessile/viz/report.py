@@ -93,11 +93,14 @@ def _ct_tag(ct: float) -> str:
 
 def _consensus_figure(result: "AnalysisResult", name: str, ct: float) -> Figure:
     matrix, order = result.consensus[name]
-    n = result.colony.n
+    k, n = matrix.shape[0], result.colony.n
     fig = consensus_matrix_figure(consensus_image(matrix, order))
     ax = fig.axes[0]
-    ax.images[0].set_extent((0, n, n, 0))
-    ax.set_title(f"consensus, {name}, $c_t$ = {ct:g}, {len(result.partitions[(name, ct)])} repeats")
+    ax.images[0].set_extent((0, k, k, 0))
+    title = f"consensus, {name}, $c_t$ = {ct:g}, {len(result.partitions[(name, ct)])} repeats"
+    if k < n:  # large colonies: the window of cells nearest the centre (AnalysisResult.consensus_cells)
+        title += f"\ncentral window of {k} of {n} cells"
+    ax.set_title(title)
     return fig
 
 

@@ -11,9 +11,9 @@ import numpy as np
 from ... import jit as _jit  # noqa: F401  (before any @njit: stamps numba's cache, sessile.jit)
 from ...colony import Colony
 from ...errors import InputError
-from ..geometry import _shell_edges
+from ..geometry import shell_edges
 
-__all__: list[str] = []
+__all__ = ["shell_pairs", "pair_edges"]
 
 
 @numba.njit(cache=True)
@@ -77,7 +77,11 @@ def _shell_pairs_kernel(x, u, centres, edges, dim, with_c2):
 _MAX_GRID_SIDE = 2 ** 30
 
 
-def _shell_pairs(colony: Colony, centres: np.ndarray, edges: np.ndarray, with_c2: bool):
+def shell_pairs(colony: Colony, centres: np.ndarray, edges: np.ndarray, with_c2: bool):
+    """Pairs (centre i, any other cell j) of ``colony`` by shell (e_k, e_k+1] of their centre
+    distance [d], for the row indices ``centres`` (M,) and shell ``edges`` (B+1,) [d]: (B,)
+    int64 counts and (B,) float64 sums of (dim (u_i.u_j)^2 - 1)/(dim - 1) (zeros unless
+    ``with_c2``). :class:`InputError` when the colony spans more grid cells than int64 keys hold."""
     x = np.ascontiguousarray(colony.x[:, :2], dtype=np.float64)
     if x.shape[0] and edges[-1] > 0:
         span = float(np.max(np.ptp(x, axis=0)))
@@ -89,6 +93,9 @@ def _shell_pairs(colony: Colony, centres: np.ndarray, edges: np.ndarray, with_c2
                                np.ascontiguousarray(edges, dtype=np.float64), colony.dim, with_c2)
 
 
-def _pair_edges(bins, margin: float, width: float) -> np.ndarray:
+def pair_edges(bins, margin: float, width: float) -> np.ndarray:
+    """(B+1,) shell edges [d] of g(r) and C2(r): :func:`~sessile.analysis.geometry.shell_edges`
+    out to the bulk ``margin`` [d] (8 d when the margin is 0), shells of ``width`` [d] when
+    ``bins`` is None."""
     rmax = margin if margin > 0 else 8.0
-    return _shell_edges(bins, rmax, width, "bins")
+    return shell_edges(bins, rmax, width, "bins")

@@ -15,8 +15,8 @@ from scipy.stats import pearsonr
 
 from ...colony import Colony
 from ...errors import InputError
-from ..geometry import _margin, bulk_mask, checked_colony
-from ._pairs import _pair_edges, _shell_pairs
+from ..geometry import checked_margin, bulk_mask, checked_colony
+from ._pairs import pair_edges, shell_pairs
 
 __all__ = ["PairCorrelation", "polar_pair_correlation", "first_zero_crossing", "Pearson", "pearson_correlation"]
 
@@ -51,15 +51,15 @@ def polar_pair_correlation(colony: Colony, bins=None, margin: float | None = Non
     interpolated between shell mid-points (:func:`first_zero_crossing`).
     """
     colony = checked_colony(colony)
-    m = _margin(colony, margin)
-    edges = _pair_edges(bins, m, 0.25)
+    m = checked_margin(colony, margin)
+    edges = pair_edges(bins, m, 0.25)
     nbins = len(edges) - 1
     bulk = bulk_mask(colony, m)
     bulk_idx = np.flatnonzero(bulk)
     total = np.zeros(nbins)
     count = np.zeros(nbins, dtype=np.int64)
     if bulk_idx.size:
-        count, total = _shell_pairs(colony, bulk_idx, edges, True)
+        count, total = shell_pairs(colony, bulk_idx, edges, True)
     else:
         log.warning("C2(r): no cell lies more than %.3g d inside the colony edge", m)
     with np.errstate(invalid="ignore", divide="ignore"):

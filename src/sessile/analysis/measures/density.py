@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...colony import Colony
-from ..geometry import _margin, checked_colony, smallest_enclosing_circle
-from ._pairs import _pair_edges, _shell_pairs
+from ..geometry import checked_margin, checked_colony, smallest_enclosing_circle
+from ._pairs import pair_edges, shell_pairs
 # eta belongs to this family; packing.py holds its kernels
 from .packing import PackingFraction, axis_points, packing_fraction, radial_packing_fraction
 
@@ -54,8 +54,8 @@ def radial_distribution(colony: Colony, bins=None, margin: float | None = None) 
     With no bulk cell, g is NaN (and a warning is logged).
     """
     colony = checked_colony(colony)
-    m = _margin(colony, margin)
-    edges = _pair_edges(bins, m, 0.05)
+    m = checked_margin(colony, margin)
+    edges = pair_edges(bins, m, 0.05)
     x = colony.x[:, :2]
     circle = smallest_enclosing_circle(x)
     density = colony.n / (np.pi * circle.radius ** 2) if circle.radius > 0 else np.inf
@@ -65,7 +65,7 @@ def radial_distribution(colony: Colony, bins=None, margin: float | None = None) 
         log.warning("g(r): no cell lies more than %.3g d inside the colony edge (R = %.3g d)", m, circle.radius)
         g = np.full(len(edges) - 1, np.nan)
     else:
-        counts, _ = _shell_pairs(colony, np.flatnonzero(bulk), edges, False)
+        counts, _ = shell_pairs(colony, np.flatnonzero(bulk), edges, False)
         shell_area = np.pi * np.diff(edges ** 2)
         g = counts.astype(np.float64) / (nb * density * shell_area)
     return RadialDistribution(edges, 0.5 * (edges[1:] + edges[:-1]), g, nb, float(density), m)

@@ -24,16 +24,18 @@ import numpy as np
 from ... import jit as _jit  # noqa: F401  (before any @njit: stamps numba's cache, sessile.jit)
 from ...colony import Colony
 from ...errors import InputError
-from ..geometry import _grouped_min_discs, _points_2d, checked_edges as _checked_edges
+from ..geometry import grouped_min_discs, points_2d, checked_edges as _checked_edges
 
 __all__ = [
     "DomainRadii", "enclosing_radius",
-    "DomainSizes", "domain_sizes", "Silhouette", "silhouette", "domain_adjacency",
+    "DomainSizes", "domain_sizes", "Silhouette", "silhouette", "domain_adjacency", "domain_labels",
 ]
 
 # --------------------------------------------------------------------------- labels and sizes
-def _domain_labels(labels, n: int, name: str = "labels") -> tuple[np.ndarray, np.ndarray]:
-    """(unique labels, compressed labels 0..K-1) with a check of shape and dtype."""
+def domain_labels(labels, n: int, name: str = "labels") -> tuple[np.ndarray, np.ndarray]:
+    """(K,) unique labels and (N,) int64 compressed labels 0..K-1 of the per-cell domain
+    ``labels`` (N,), with a check of shape and dtype (:class:`InputError` naming ``name``;
+    integer-valued floats are accepted)."""
     lab = np.asarray(labels)
     if lab.shape != (n,):
         raise InputError(f"{name}: expected shape ({n},) (one label per cell), got {lab.shape}")
@@ -80,7 +82,7 @@ class DomainSizes:
 def domain_sizes(labels) -> DomainSizes:
     """Number of cells in each domain, N_sigma, and its averages."""
     lab = np.asarray(labels)
-    uniq, inv = _domain_labels(lab, lab.shape[0] if lab.ndim else -1)
+    uniq, inv = domain_labels(lab, lab.shape[0] if lab.ndim else -1)
     if len(uniq) == 0:
         raise InputError("labels: empty partition")
     sizes = np.bincount(inv, minlength=len(uniq))
@@ -108,12 +110,12 @@ def enclosing_radius(colony, labels, *, seed: int = 0) -> DomainRadii:
     ``colony`` is a Colony or an (N, 2) array of centres [d] (3D: xy projection).
     A one-cell domain has R = 0.
     """
-    pts = _points_2d(colony, "colony" if isinstance(colony, Colony) else "points")
-    uniq, inv = _domain_labels(labels, len(pts))
+    pts = points_2d(colony, "colony" if isinstance(colony, Colony) else "points")
+    uniq, inv = domain_labels(labels, len(pts))
     if len(uniq) == 0:
         raise InputError("labels: empty partition")
     order, offsets = _grouping(inv, len(uniq), seed=seed)
-    out = _grouped_min_discs(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), order, offsets)
+    out = grouped_min_discs(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), order, offsets)
     sizes = np.diff(offsets)
     weighted = float((sizes * out[:, 2]).sum() / sizes.sum())
     return DomainRadii(uniq, sizes, out[:, :2].copy(), out[:, 2].copy(), weighted)
@@ -133,8 +135,13 @@ def domain_adjacency(labels_compressed: np.ndarray, i: np.ndarray, j: np.ndarray
     return indptr, dst.astype(np.int64)
 
 
-def _abs_dot_sums_2d(u, inv, k, qcell, qgroup):
-    """sum_{j in group} |u_i . u_j| for each query (cell i, group), exact, O(log n) per query.
+def _alpha_prefix_sums(u, inv, k):
+    """Cells sorted by (domain, alpha) and the prefix sums that give sum_{j in group} |u_i . u_j|.
+
+    u : (N, 2) unit axes; inv : (N,) compressed domain labels 0..K-1.
+    Returns skey (N,) sorted keys domain * 4 + alpha, cs and sn (N + 1,) prefix sums of
+    cos(alpha) and sin(alpha) in that order, starts and ends (K,) each domain's range in
+    skey, alpha (N,), the axis angle mod pi [rad], and order (N,), the cells in skey order.
 
     With alpha = theta mod pi, |cos(alpha_j - alpha_i)| = cos(alpha_j - alpha_i) for
     |alpha_j - alpha_i| <= pi/2 and minus it otherwise. Within a group sorted by alpha
@@ -150,47 +157,124 @@ def _abs_dot_sums_2d(u, inv, k, qcell, qgroup):
     sn = np.concatenate([[0.0], np.cumsum(np.sin(alpha[order]))])
     starts = np.searchsorted(skey, np.arange(k) * 4.0, side="left")
     ends = np.searchsorted(skey, np.arange(k) * 4.0 + 3.999, side="right")
-    return _prefix_queries(skey, cs, sn, starts, ends, alpha, qcell, qgroup)
+    return skey, cs, sn, starts, ends, alpha, order.astype(np.int64)
 
 
 @numba.njit(cache=True)
-def _prefix_queries(skey, cs, sn, starts, ends, alpha, qcell, qgroup):
-    """The queries of :func:`_abs_dot_sums_2d`: a binary search inside each query's group."""
-    out = np.empty(qcell.shape[0])
+def _prefix_sum(skey, cs, sn, starts, ends, aq, ca, sa, g):
+    """sum_{j in group g} |cos(alpha_j - aq)| from the prefix sums of :func:`_alpha_prefix_sums`,
+    by a binary search inside the group; O(log N_g). ca, sa: cos(aq), sin(aq)."""
     half = np.pi / 2
-    for q in range(qcell.shape[0]):
-        g = qgroup[q]
-        aq = alpha[qcell[q]]
-        base = g * 4.0
-        g0 = starts[g]
-        g1 = ends[g]
-        lo = np.searchsorted(skey[g0:g1], base + max(aq - half, 0.0), side="left") + g0
-        hi = np.searchsorted(skey[g0:g1], base + min(aq + half, np.pi), side="right") + g0
-        c_in = cs[hi] - cs[lo]
-        s_in = sn[hi] - sn[lo]
-        c_all = cs[g1] - cs[g0]
-        s_all = sn[g1] - sn[g0]
-        out[q] = np.cos(aq) * (2 * c_in - c_all) + np.sin(aq) * (2 * s_in - s_all)
+    base = g * 4.0
+    g0 = starts[g]
+    g1 = ends[g]
+    lo = np.searchsorted(skey[g0:g1], base + max(aq - half, 0.0), side="left") + g0
+    hi = np.searchsorted(skey[g0:g1], base + min(aq + half, np.pi), side="right") + g0
+    c_in = cs[hi] - cs[lo]
+    s_in = sn[hi] - sn[lo]
+    c_all = cs[g1] - cs[g0]
+    s_all = sn[g1] - sn[g0]
+    return ca * (2 * c_in - c_all) + sa * (2 * s_in - s_all)
+
+
+@numba.njit(cache=True)
+def _prefix_own(skey, cs, sn, starts, ends, alpha, inv):
+    """(N,) sum over the cells j of i's own domain (i included) of |u_i . u_j|, 2D prefix sums."""
+    out = np.empty(inv.shape[0])
+    for c in range(inv.shape[0]):
+        aq = alpha[c]
+        out[c] = _prefix_sum(skey, cs, sn, starts, ends, aq, np.cos(aq), np.sin(aq), inv[c])
     return out
 
 
 @numba.njit(cache=True)
-def _abs_dot_sums_loop(u, order, offsets, qcell, qgroup):
-    """Direct sum_{j in group} |u_i . u_j| for each query; any dimension."""
-    out = np.empty(qcell.shape[0])
+def _prefix_nearest(skey, cs, sn, starts, ends, alpha, order, inv, indptr, nbr, sizes):
+    """(N,) b(i): the smallest mean distance 1 - |u_i . u_j| from cell i to the cells of a domain
+    adjacent to i's (CSR ``indptr``, ``nbr``), 2D prefix sums; inf where i's domain has no
+    neighbour. The (cell, adjacent domain) pairs are streamed, never stored: O(N + E) memory.
+
+    The cells of a domain are visited in increasing alpha, so the ends of each adjacent
+    domain's half-circle range only move forward: one pointer pair per (domain, adjacent
+    domain) replaces a binary search per pair, and finds the same indices.
+    """
+    n = inv.shape[0]
+    half = np.pi / 2
+    b = np.full(n, np.inf)
+    lo = np.empty(nbr.shape[0], dtype=np.int64)
+    hi = np.empty(nbr.shape[0], dtype=np.int64)
+    for m in range(nbr.shape[0]):
+        lo[m] = starts[nbr[m]]
+        hi[m] = starts[nbr[m]]
+    for t in range(n):
+        c = order[t]
+        d = inv[c]
+        aq = alpha[c]
+        ca = np.cos(aq)
+        sa = np.sin(aq)
+        t_lo = max(aq - half, 0.0)
+        t_hi = min(aq + half, np.pi)
+        for m in range(indptr[d], indptr[d + 1]):
+            g = nbr[m]
+            base = g * 4.0
+            g0 = starts[g]
+            g1 = ends[g]
+            # first index with skey >= target (searchsorted left), then > target (right)
+            x_lo = base + t_lo
+            p = lo[m]
+            while p < g1 and skey[p] < x_lo:
+                p += 1
+            lo[m] = p
+            x_hi = base + t_hi
+            q = max(hi[m], p)
+            while q < g1 and skey[q] <= x_hi:
+                q += 1
+            hi[m] = q
+            c_in = cs[q] - cs[p]
+            s_in = sn[q] - sn[p]
+            c_all = cs[g1] - cs[g0]
+            s_all = sn[g1] - sn[g0]
+            mean_d = 1.0 - (ca * (2 * c_in - c_all) + sa * (2 * s_in - s_all)) / sizes[g]
+            if m == indptr[d] or mean_d < b[c] or mean_d != mean_d:  # NaN wins, as np.minimum
+                b[c] = mean_d
+    return b
+
+
+@numba.njit(cache=True)
+def _direct_sum(u, order, offsets, c, g):
+    """Direct sum_{j in group g} |u_c . u_j|; any dimension, O(N_g)."""
     dim = u.shape[1]
-    for q in range(qcell.shape[0]):
-        i = qcell[q]
-        g = qgroup[q]
-        total = 0.0
-        for m in range(offsets[g], offsets[g + 1]):
-            j = order[m]
-            dot = 0.0
-            for a in range(dim):
-                dot += u[i, a] * u[j, a]
-            total += abs(dot)
-        out[q] = total
+    total = 0.0
+    for m in range(offsets[g], offsets[g + 1]):
+        j = order[m]
+        dot = 0.0
+        for a in range(dim):
+            dot += u[c, a] * u[j, a]
+        total += abs(dot)
+    return total
+
+
+@numba.njit(cache=True)
+def _direct_own(u, order, offsets, inv):
+    """(N,) sum over the cells j of i's own domain (i included) of |u_i . u_j|, direct sums."""
+    out = np.empty(inv.shape[0])
+    for c in range(inv.shape[0]):
+        out[c] = _direct_sum(u, order, offsets, c, inv[c])
     return out
+
+
+@numba.njit(cache=True)
+def _direct_nearest(u, order, offsets, inv, indptr, nbr, sizes):
+    """b(i) as in :func:`_prefix_nearest`, by direct sums over the adjacent domains' cells."""
+    n = inv.shape[0]
+    b = np.full(n, np.inf)
+    for c in range(n):
+        d = inv[c]
+        for m in range(indptr[d], indptr[d + 1]):
+            g = nbr[m]
+            mean_d = 1.0 - _direct_sum(u, order, offsets, c, g) / sizes[g]
+            if m == indptr[d] or mean_d < b[c] or mean_d != mean_d:  # NaN wins, as np.minimum
+                b[c] = mean_d
+    return b
 
 
 @dataclass(frozen=True)
@@ -225,9 +309,9 @@ def silhouette(u, labels, i, j, *, method: str = "auto") -> Silhouette:
     Conventions: a cell alone in its domain gets s = -1; a cell of a domain that
     has no adjacent domain gets s = 0; s = 0 when a = b = 0.
 
-    Cost: O(Q log N) in 2D for Q = N + sum over cells of the number of domains
-    adjacent to the cell's domain; the direct method costs the sum of the sizes
-    of those domains.
+    Cost: O(N log N + Q) time in 2D for Q = sum over cells of the number of domains
+    adjacent to the cell's domain (the direct method: the sum of the sizes of those
+    domains), and O(N + E) memory whatever Q: the (cell, domain) pairs are not stored.
     """
     if isinstance(u, Colony):
         u = u.u
@@ -235,7 +319,7 @@ def silhouette(u, labels, i, j, *, method: str = "auto") -> Silhouette:
     if u.ndim != 2 or u.shape[1] not in (2, 3):
         raise InputError(f"u: expected an (N, 2) or (N, 3) array of axes, got shape {u.shape}")
     n = len(u)
-    uniq, inv = _domain_labels(labels, n)
+    uniq, inv = domain_labels(labels, n)
     k = len(uniq)
     if k == 0:
         raise InputError("labels: empty partition")
@@ -248,30 +332,22 @@ def silhouette(u, labels, i, j, *, method: str = "auto") -> Silhouette:
 
     sizes = np.bincount(inv, minlength=k)
     indptr, nbr = domain_adjacency(inv, ei, ej, k)
-    deg = np.diff(indptr)
-    cell_deg = deg[inv]
-    # queries: (cell, own domain) for every cell, then (cell, adjacent domain)
-    q_total = int(cell_deg.sum())
-    q_cell_adj = np.repeat(np.arange(n, dtype=np.int64), cell_deg)
-    first = np.repeat(np.cumsum(cell_deg) - cell_deg, cell_deg)
-    q_group_adj = nbr[np.repeat(indptr[inv], cell_deg) + (np.arange(q_total) - first)]
-    qcell = np.concatenate([np.arange(n, dtype=np.int64), q_cell_adj])
-    qgroup = np.concatenate([inv, q_group_adj])
+    cell_deg = np.diff(indptr)[inv]
+    # b(i) takes the minimum over the (cell, adjacent domain) pairs inside the kernel, so their
+    # number (millions near percolation, where one domain touches thousands) costs no memory
     if use_prefix:
-        sums = _abs_dot_sums_2d(u, inv, k, qcell, qgroup)
+        skey, cs, sn, starts, ends, alpha, order = _alpha_prefix_sums(u, inv, k)
+        own_sums = _prefix_own(skey, cs, sn, starts, ends, alpha, inv)
+        b = _prefix_nearest(skey, cs, sn, starts, ends, alpha, order, inv, indptr, nbr, sizes)
     else:
         order, offsets = _grouping(inv, k)
-        sums = _abs_dot_sums_loop(u, order, offsets, qcell, qgroup)
+        own_sums = _direct_own(u, order, offsets, inv)
+        b = _direct_nearest(u, order, offsets, inv, indptr, nbr, sizes)
 
-    own = sums[:n] - np.einsum("ij,ij->i", u, u)            # remove the self term |u_i.u_i| = 1
+    own = own_sums - np.einsum("ij,ij->i", u, u)            # remove the self term |u_i.u_i| = 1
     n_own = sizes[inv]
     with np.errstate(invalid="ignore", divide="ignore"):
         a = 1.0 - own / (n_own - 1)
-    mean_d = 1.0 - sums[n:] / sizes[q_group_adj]
-    b = np.full(n, np.inf)
-    if q_total:
-        starts = np.flatnonzero(cell_deg > 0)
-        b[starts] = np.minimum.reduceat(mean_d, (np.cumsum(cell_deg) - cell_deg)[starts])
     s = np.zeros(n)
     ok = (n_own > 1) & (cell_deg > 0)
     a_ok = np.clip(a[ok], 0.0, 1.0)

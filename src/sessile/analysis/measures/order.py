@@ -12,7 +12,7 @@ import numpy as np
 
 from ...colony import Colony
 from ...errors import InputError
-from .domains import _domain_labels
+from .domains import domain_labels
 from ..geometry import RadialProfile, centre_of_mass, checked_colony, radial_profile
 
 __all__ = ["nematic_order", "DomainOrder", "domain_nematic_order", "radial_nematic_order", "ISOTROPIC_RADIAL_ORDER"]
@@ -83,7 +83,7 @@ def domain_nematic_order(u, labels) -> DomainOrder:
     domain has S = 1. Cost O(N): second moments summed per domain with bincount.
     """
     arr = _axes(u)
-    uniq, inv = _domain_labels(labels, len(arr))
+    uniq, inv = domain_labels(labels, len(arr))
     k = len(uniq)
     if k == 0:
         raise InputError("labels: empty partition")

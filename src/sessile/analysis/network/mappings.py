@@ -16,6 +16,10 @@ linear     c^n - c_t^n  (polynomial, n = 1 default)    eq 4.5
 sigmoid    1 / (1 + exp(-a (c - c_t))) - 1/2           eq A.2
 =========  ==========================================  ==========
 
+The threshold c_t itself: :func:`check_ct` checks one value, :func:`parse_ct` reads the
+``--ct`` text of the command line and of study files (a value, a comma list, sweeps
+``start:stop:step``).
+
 A user adds a fifth by subclassing :class:`Mapping` and calling :func:`register_mapping`::
 
     @register_mapping
@@ -36,8 +40,11 @@ from ...errors import InputError
 
 __all__ = [
     "Mapping", "HeavisideMapping", "SignumMapping", "LinearMapping", "SigmoidMapping",
-    "MAPPINGS", "register_mapping", "get_mapping", "check_ct",
+    "MAPPINGS", "register_mapping", "get_mapping", "check_ct", "parse_ct", "MAX_CT_VALUES",
 ]
+
+#: Most c_t values one ``--ct`` text may give (each costs a full set of community detections).
+MAX_CT_VALUES = 1000
 
 
 def check_ct(ct) -> float:
@@ -49,6 +56,56 @@ def check_ct(ct) -> float:
     if not 0.0 <= value <= 1.0:  # also rejects NaN
         raise InputError(f"ct: threshold contact angle must lie in [0, 1], got {ct!r}")
     return value
+
+
+def _ct_number(text: str, what: str) -> float:
+    # Imported on use, so that importing the mappings loads only numpy and sessile.errors.
+    from ...checks import finite_number
+
+    return finite_number(text, "--ct", what)
+
+
+def _in_unit_interval(value: float, item: str) -> float:
+    if not 0.0 <= value <= 1.0:
+        raise InputError(f"--ct: threshold contact angle {value:g} (from {item!r}) is outside [0, 1]")
+    return value
+
+
+def parse_ct(text: str) -> list[float]:
+    """c_t values (dimensionless, in [0, 1]) from ``--ct`` text: ``0.96``, ``0.8,0.9``,
+    ``0.5:0.99:0.05`` or a mix.
+
+    A sweep ``start:stop:step`` runs from start in steps of step up to stop, including stop
+    when it lies on the grid (within 1e-9 steps). Every value must lie in [0, 1]; values are
+    rounded to 10 decimals and repeats dropped, at most :data:`MAX_CT_VALUES` in all. Bad
+    text raises :class:`InputError` starting ``--ct:`` and naming the entry.
+    """
+    values: list[float] = []
+    items = [s.strip() for s in str(text).split(",")]
+    if not any(items):
+        raise InputError(f"--ct: expected a value, a comma list or start:stop:step, got {text!r}")
+    for item in items:
+        if not item:
+            raise InputError(f"--ct: empty entry in {text!r}")
+        parts = item.split(":")
+        if len(parts) == 1:
+            values.append(_in_unit_interval(_ct_number(item, "value"), item))
+            continue
+        if len(parts) != 3:
+            raise InputError(f"--ct: a sweep is start:stop:step, got {item!r}")
+        start, stop, step = (_ct_number(p, w) for p, w in zip(parts, ("start", "stop", "step")))
+        if step <= 0:
+            raise InputError(f"--ct: sweep step must be positive, got {step:g} in {item!r}")
+        if stop < start:
+            raise InputError(f"--ct: sweep stop {stop:g} is below its start {start:g} in {item!r}")
+        _in_unit_interval(start, item)
+        _in_unit_interval(stop, item)
+        count = int(math.floor((stop - start) / step + 1e-9)) + 1
+        if count + len(values) > MAX_CT_VALUES:
+            raise InputError(f"--ct: the sweep {item!r} gives {count} values; at most {MAX_CT_VALUES} are allowed "
+                             "(use a larger step)")
+        values.extend(min(round(start + k * step, 10), stop) for k in range(count))
+    return list(dict.fromkeys(round(v, 10) for v in values))
 
 
 def _check_angle(angle) -> np.ndarray:

@@ -4,18 +4,16 @@ from __future__ import annotations
 import logging
 import math
 import threading
-import time
 
 import numba
 import numpy as np
 
 from ...errors import InputError
-from ...physics import overdamped, walls as wall_physics
-from ..backend import StepReport
+from ...physics import bodies, overdamped, walls as wall_physics
+from ..host import HostBackend
 from ..state import EngineState
 from ..warmup import NOTICE_AFTER, compile_with_notice
 from . import division, kernels, neighbours
-from .threads import ThreadGovernor
 
 __all__ = ["CPUBackend", "PARALLEL_MIN_CELLS", "warm_up"]
 
@@ -24,7 +22,7 @@ log = logging.getLogger(__name__)
 #: Below this many cells the serial twins of the kernels run (same results, no
 #: thread-pool overhead, which dominates a step of a few hundred cells). Growing 2 -> 2048
 #: cells took 0.62 s with 2048 here and 0.53 s with 1024 (512: 0.53 s, 256: 0.52 s; 2
-#: threads, docs/performance.md, issue 8 fifth pass).
+#: threads, docs/performance.md): below 1024 the threshold no longer matters.
 PARALLEL_MIN_CELLS = 1024
 
 #: When at most this many rods have left their skin, only their list rows are
@@ -35,7 +33,7 @@ MAX_REFRESH = 64
 #: ~7 us per rod, most of it the scans over all rods and the aged references) buys about
 #: one step, while a full build lasts ~16 steps: list upkeep growing a default colony to
 #: 3x10^4 cells took 1.24-1.37 s with 2048 here, 1.13 s with 4096, 0.98-1.01 s with 8192
-#: and 1.17 s with 16384 (docs/performance.md, "sixth pass").
+#: and 1.17 s with 16384 (docs/performance.md), so 8192 is where refreshes start to pay.
 REFRESH_MIN_CELLS = 8192
 
 #: The "compiling kernels" line is logged when loading the kernels takes longer than this [s].
@@ -144,7 +142,7 @@ def _load_kernels(plain: bool, modes) -> None:
                        np.array([10, 11], dtype=np.int64), 0.0)
 
 
-class CPUBackend:
+class CPUBackend(HostBackend):
     """Runs the 2D engine with the numba kernels of :mod:`sessile.engine.cpu.kernels`.
 
     ``threads`` sets the chunk count of the kernels (default: numba's thread count, i.e.
@@ -154,7 +152,9 @@ class CPUBackend:
     free (:class:`~sessile.engine.cpu.threads.ThreadGovernor`), which changes the speed
     but not the results; an explicit count always runs that many threads. The backend
     holds only configuration; everything that changes lives in the
-    :class:`~sessile.engine.state.EngineState`.
+    :class:`~sessile.engine.state.EngineState`. What the 2D and 3D backends share is in
+    :class:`~sessile.engine.host.HostBackend`; this class adds the 2D state, the kernel
+    families (plain, walls, overdamped) and the list's row refreshes.
 
     ``physics`` carries the physics parameters (:class:`~sessile.config.PhysicsConfig`'s
     fields, ``dynamics`` included: "inertial" or "overdamped") and, optionally, ``walls``
@@ -165,21 +165,20 @@ class CPUBackend:
     """
 
     name = "cpu"
+    dimensions = 2
+    state_type = EngineState
+    SNAPSHOT = _SNAPSHOT
+    parallel_min_cells = PARALLEL_MIN_CELLS
+    force_columns = 3  # fx, fy, torque
+    locality_order = staticmethod(neighbours.locality_order)
+    divide_rods = staticmethod(division.divide)
 
     def __init__(self, physics, *, skin: float, threads: int | None = None, _warm: bool = True):
         walls = getattr(physics, "walls", None)
         wall_table = np.ascontiguousarray(wall_physics.wall_table(walls), dtype=np.float64)
         if _warm:  # first: it must not leave its own thread count behind
             warm_up(_modes_for(getattr(physics, "dynamics", "inertial"), wall_table))
-        # the chunk count fixes the results; a thread count left behind by an earlier
-        # governor in this process must not change it
-        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if threads is None else threads)
-        self.nchunks = numba.get_num_threads()
-        self.governor = ThreadGovernor(self.nchunks, adaptive=threads is None and _warm)
-        self.skin = float(skin)
-        self.body = (float(physics.diameter), float(physics.density))
-        self.law = (float(physics.diameter), float(physics.stiffness), float(physics.damping_normal),
-                    float(physics.damping_tangential), float(physics.friction_cell))
+        self._configure(physics, skin, threads, adaptive=threads is None and _warm)
         self.drag = float(physics.drag)
         self.dynamics = getattr(physics, "dynamics", "inertial")
         if self.dynamics not in ("inertial", "overdamped"):
@@ -205,10 +204,6 @@ class CPUBackend:
             self.mode = "walls" if self.wall_table.shape[0] else "plain"
 
     # ------------------------------------------------------------------ state
-    def allocate(self, capacity: int = 64) -> EngineState:
-        """An empty state with room for ``capacity`` rods."""
-        return EngineState.allocate(capacity)
-
     def load(self, state: EngineState, colony, *, theta=None, force=None, torque=None) -> None:
         """Fill ``state`` with ``colony`` (its l_split and birth_time must be finite).
 
@@ -218,91 +213,30 @@ class CPUBackend:
         evaluation's (resume); otherwise zero. The neighbour list is not built.
         """
         diameter, density = self.body
-        from ...physics import bodies
-
-        n = colony.n
-        state.reserve(max(n, 1))
-        state.n = n
-        r, g = state.rods, state.lineage
+        r, n = self._load_common(state, colony, force)
         if theta is None:
             r.theta[:n] = np.arctan2(colony.u[:, 1], colony.u[:, 0])
             r.axis[:n] = np.column_stack([np.cos(r.theta[:n]), np.sin(r.theta[:n])])
         else:
             r.theta[:n] = theta
             r.axis[:n] = colony.u
-        r.pos[:n] = colony.x
-        r.length[:n] = colony.length
-        r.half[:n] = 0.5 * (colony.length - diameter)
-        r.vel[:n] = colony.v
         r.omega[:n] = colony.omega[:, 0]
-        r.mass[:n] = bodies.mass(colony.length, diameter, density)
         r.inertia[:n] = bodies.inertia_perp(colony.length, diameter, density)
-        r.force[:n] = 0.0 if force is None else force
         r.torque[:n] = 0.0 if torque is None else np.reshape(torque, n)
-        g.l_split[:n] = colony.l_split
-        g.ids[:n] = colony.id
-        g.parent[:n] = colony.parent
-        g.birth_time[:n] = colony.birth_time
-
-    def snapshot(self, state: EngineState, names=None, *, copy: bool = True) -> dict:
-        """Host arrays of the live slots: ``names`` from x, u, theta, length, v, omega (n,),
-        force, torque, l_split, id, parent, birth_time (default: all). With ``copy=False``
-        they may be views into the state, valid until the next call that changes it."""
-        n = state.n
-        out = {}
-        for name in (names or _SNAPSHOT):
-            group, field = _SNAPSHOT[name]
-            arr = getattr(getattr(state, group), field)[:n]
-            out[name] = arr.copy() if copy else arr
-        return out
-
-    def extent(self, state: EngineState) -> tuple[float, float]:
-        """(fastest tip speed, largest distance from the centroid) of the live rods: see
-        :meth:`sessile.engine.backend.Backend.extent` (:func:`sessile.checks.state_extent` on views)."""
-        from ...checks import state_extent
-
-        k = self.snapshot(state, ("x", "v", "omega", "length"), copy=False)
-        return state_extent(k["x"], k["v"], k["omega"], k["length"])
-
-    def counters(self, state: EngineState) -> dict:
-        """Full list builds and row refreshes so far, the active thread count and how often it
-        changed, and the mean row length."""
-        nl = state.nlist
-        return {"rebuilds": nl.rebuilds, "refreshes": nl.refreshes, "threads": self.governor.threads,
-                "thread_changes": self.governor.changes,
-                "mean_neighbours": float(nl.count[: state.n].mean()) if state.n else 0.0}
 
     # ------------------------------------------------------------------ list
-    def rebuild(self, state: EngineState, *, sort: bool = True) -> None:
-        """Rebuild the Verlet list in full (optionally re-sorting the slots by bin first)."""
-        n = state.n
-        if n == 0:
-            return
-        r, nl = state.rods, state.nlist
-        timings = state.extra.get("timings")
-        t0 = time.perf_counter()
-        if sort and n > 1:
-            width = 2.0 * float(r.half[:n].max()) + self.body[0] + self.skin
-            order = neighbours.locality_order(n, r.pos, width)
-            state.permute(order)
-        build = _kernels(n)[2]
-        while True:
-            largest = build(n, r, self.body[0], self.skin, nl.arrays)
-            if largest <= nl.nbr.shape[1]:
-                break
-            nl.grow_rows(int(largest * 1.25) + 1)
-        centre = neighbours.centroid(n, r.pos)
-        nl.centre = (float(centre[0]), float(centre[1]))
+    def _build_kernel(self, n: int):
+        return _kernels(n)[2]
+
+    def _after_build(self, state: EngineState) -> None:
+        """Reset the dilation floor, and record the cell list of the reference midpoints (the
+        centres now) and the stale flags, for row refreshes."""
+        n, r, nl = state.n, state.rods, state.nlist
         nl.lam_floor = 1.0
-        # cell list of the reference midpoints (the centres now), for row refreshes
         width = 0.5 * (2.0 * float(r.half[:n].max()) + self.body[0] + self.skin)
-        _, start, order, nx, ny, xmin, ymin = neighbours._grid(n, r.pos, width)
-        nl.grid = ((float(xmin), float(ymin), float(width), float(nx), float(ny)), start, order)
+        nl.grid = neighbours.reference_grid(n, r.pos, width)
         nl.n_build = n
         nl.stale[:] = False
-        nl.rebuilds += 1
-        if timings is not None and sort:  # the scheduled re-sort with its full build
-            timings["sort"] += time.perf_counter() - t0
 
     def _refresh(self, s: EngineState, lam: float, flagged=None) -> bool:
         """Refresh only the rows of the rods that left their skin, when they are few."""
@@ -321,13 +255,6 @@ class CPUBackend:
         return ok
 
     # ------------------------------------------------------------------ step
-    def _scratch(self, state: EngineState) -> np.ndarray:
-        buf = state.extra.get("force_buffer")
-        if buf is None or buf.shape[0] != self.nchunks or buf.shape[1] < state.capacity:
-            buf = np.zeros((self.nchunks, state.capacity, 3))
-            state.extra["force_buffer"] = buf
-        return buf
-
     def _friction_scratch(self, state: EngineState) -> np.ndarray:
         buf = state.extra.get("friction_buffer")
         if buf is None or buf.shape[1] < state.capacity:
@@ -335,7 +262,21 @@ class CPUBackend:
             state.extra["friction_buffer"] = buf
         return buf
 
+    def _drift(self, state: EngineState, dt: float, growth: float) -> tuple:
+        """Velocity Verlet's kick and drift (inertial), or forward Euler of the positions with
+        v = F/zeta_t, omega = T/zeta_r (overdamped); the dilation's reference is the list's
+        centre and floor."""
+        s, n, nl = state, state.n, state.nlist
+        drift = _kernels(n, self.mode)[0]
+        reference = (nl.centre[0], nl.centre[1], nl.lam_floor)
+        if self.mode == "overdamped":
+            return drift(n, self.nchunks, dt, growth, s.rods, self.body + (self.zeta,), nl.arrays, nl.moves,
+                         reference)
+        return drift(n, self.nchunks, dt, growth, s.rods, self.body, nl.ref_ends, nl.moves, reference)
+
     def _forces(self, state: EngineState, dt: float) -> tuple[float, float]:
+        """Forces and torques of the mode's kernel; in overdamped dynamics ``max_rate2`` holds
+        the bound on the relaxation *rate* (:func:`sessile.engine.cpu.kernels.forces_overdamped`)."""
         s = state
         forces = _kernels(s.n, self.mode)[1]
         if self.mode == "plain":
@@ -347,98 +288,9 @@ class CPUBackend:
         return forces(s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, walls, self.zeta, self._scratch(s),
                       self._friction_scratch(s))
 
-    def step(self, state: EngineState, dt: float, growth: float) -> StepReport:
-        """One step of length dt [sqrt(d/g)], lengths l -> growth * l: velocity Verlet
-        (inertial), or forward Euler of the positions with v = F/zeta_t, omega = T/zeta_r
-        (overdamped; ``max_rate2`` then holds the bound on the relaxation *rate*, see
-        :func:`sessile.engine.cpu.kernels.forces_overdamped`)."""
-        s = state
-        n = s.n
-        nl = s.nlist
-        drift = _kernels(n, self.mode)[0]
-        if n >= PARALLEL_MIN_CELLS:
-            self.governor.tick()
-        timings = s.extra.get("timings")  # {"drift", "list", "forces", "division"} [s], when profiling
-        if timings is not None:
-            t0 = time.perf_counter()
-        reference = (nl.centre[0], nl.centre[1], nl.lam_floor)
-        if self.mode == "overdamped":
-            max_move, lam, finite = drift(n, self.nchunks, dt, growth, s.rods, self.body + (self.zeta,), nl.arrays,
-                                          nl.moves, reference)
-        else:
-            max_move, lam, finite = drift(n, self.nchunks, dt, growth, s.rods, self.body, nl.ref_ends, nl.moves,
-                                          reference)
-        if timings is not None:
-            t1 = time.perf_counter()
-            timings["drift"] += t1 - t0
-        rebuilt = False
-        if finite and max_move > 0.5 * self.skin:
-            if not self._refresh(s, lam):
-                self.rebuild(s, sort=False)
-                rebuilt = True
-        if timings is not None:
-            t2 = time.perf_counter()
-            timings["list"] += t2 - t1
-        max_overlap, max_rate2 = self._forces(s, dt)
-        if timings is not None:
-            timings["forces"] += time.perf_counter() - t2
-        return StepReport(max_overlap=max_overlap, max_rate2=max_rate2, finite=finite, rebuilt=rebuilt)
-
-    def compute_forces(self, state: EngineState) -> tuple[float, float]:
-        """Evaluate forces and torques for the current state (no integration); returns
-        (max_overlap [d], max_rate2 [g/d]; overdamped: the rate bound [sqrt(g/d)])."""
-        return self._forces(state, 0.0)
-
     # ------------------------------------------------------------------ exits
-    def leaving(self, state: EngineState) -> np.ndarray:
-        """Slots (ascending, int64) of the rods whose centre has left the channel through an
-        open end, |x| > length/2 (none without a channel length)."""
-        return division.leaving(state.n, state.rods.pos, self.exit_bound)
-
-    def remove(self, state: EngineState, slots: np.ndarray) -> np.ndarray:
-        """Remove the rods in ``slots`` (ascending), keeping the order of the others (slots
-        are compacted), and rebuild the Verlet list without re-sorting; returns their ids."""
-        s = state
-        slots = np.asarray(slots, dtype=np.int64)
-        ids = s.lineage.ids[slots].copy()
-        if slots.size == 0:
-            return ids
-        s.n = division.remove(s.n, slots, s.rods, s.lineage)
-        self.rebuild(s, sort=False)
-        return ids
-
-    # ------------------------------------------------------------------ division
-    def dividing(self, state: EngineState) -> np.ndarray:
-        """Slots (ascending, int64) of the rods due to divide (l >= l_split)."""
-        return division.dividing(state.n, state.rods.length, state.lineage.l_split)
-
-    def divide(self, state, mothers, fraction, new_split, new_ids, t) -> np.ndarray:
-        """Divide the rods in ``mothers`` (see :func:`sessile.engine.cpu.division.divide`);
-        returns the mothers' ids."""
-        s = state
-        k = len(mothers)
-        mother_ids = s.lineage.ids[mothers].copy()
-        if k == 0:
-            return mother_ids
-        timings = s.extra.get("timings")
-        t0 = time.perf_counter()
-        s.reserve(s.n + k)
-        n_new, list_ok = division.divide(s.n, mothers, (fraction, new_split, new_ids), float(t), self.body,
-                                         s.rods, s.lineage, s.nlist.arrays)
-        s.n = n_new
-        if timings is not None:
-            t1 = time.perf_counter()
-            timings["division"] += t1 - t0
-        if not list_ok:
-            self.rebuild(s, sort=False)
-            if timings is not None:
-                timings["list"] += time.perf_counter() - t1
-        return mother_ids
-
-    def profile(self, state: EngineState) -> dict:
-        """Start accumulating the wall time [s] of drift, list upkeep (rebuilds and row
-        refreshes), forces, division and the scheduled re-sorts (with their full build) in
-        ``state``; returns the dict that fills up."""
-        timings = {"drift": 0.0, "list": 0.0, "forces": 0.0, "division": 0.0, "sort": 0.0}
-        state.extra["timings"] = timings
-        return timings
+    def _compact(self, state: EngineState, slots: np.ndarray) -> None:
+        """Compact the slots (:func:`sessile.engine.cpu.division.remove`) and rebuild the Verlet
+        list without re-sorting (its cell list for row refreshes must be rebuilt too)."""
+        state.n = division.remove(state.n, slots, state.rods, state.lineage)
+        self.rebuild(state, sort=False)

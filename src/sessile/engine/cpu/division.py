@@ -12,9 +12,9 @@ import numpy as np
 from numba import njit
 
 from .device import inertia_perp, mass
-from .neighbours import _sort_row
+from .neighbours import sort_row
 
-__all__ = ["dividing", "divide", "leaving", "remove"]
+__all__ = ["dividing", "divide", "leaving", "remove", "append_to_row"]
 
 
 @njit(cache=True)
@@ -34,7 +34,9 @@ def dividing(n, length, l_split):
 
 
 @njit(cache=True)
-def _append(nbr, nbr_count, row, value):
+def append_to_row(nbr, nbr_count, row, value):
+    """Append ``value`` to row ``row`` of the Verlet list (``nbr`` rows, ``nbr_count`` their
+    lengths; 2D and 3D alike); returns False, and leaves the row as it was, when the row is full."""
     k = nbr_count[row]
     if k >= nbr.shape[1]:
         return False
@@ -130,13 +132,13 @@ def divide(n, mothers, draws, t, body, rods, lineage, lists):
         nbr_count[d2] = 0
         for r in range(count):
             other = nbr[m, r]
-            list_ok &= _append(nbr, nbr_count, d2, other)
-            list_ok &= _append(nbr, nbr_count, other, d2)
-        if _append(nbr, nbr_count, d2, m):
-            _sort_row(nbr, d2, nbr_count[d2])
+            list_ok &= append_to_row(nbr, nbr_count, d2, other)
+            list_ok &= append_to_row(nbr, nbr_count, other, d2)
+        if append_to_row(nbr, nbr_count, d2, m):
+            sort_row(nbr, d2, nbr_count[d2])
         else:
             list_ok = False
-        list_ok &= _append(nbr, nbr_count, m, d2)
+        list_ok &= append_to_row(nbr, nbr_count, m, d2)
         if nbr_count[m] > nbr.shape[1]:
             list_ok = False
     return n + k, list_ok

@@ -27,7 +27,7 @@ from .device import (friction_rotational, friction_translational, inertia_perp, 
 from .twins import serial_twin
 
 __all__ = ["drift", "forces", "forces_walls", "drift_overdamped", "forces_overdamped", "drift_serial",
-           "forces_serial", "forces_walls_serial", "drift_overdamped_serial", "forces_overdamped_serial"]
+           "forces_serial", "forces_walls_serial", "drift_overdamped_serial", "forces_overdamped_serial", "chunk_sums"]
 
 
 @njit(inline="always", cache=True)
@@ -88,8 +88,10 @@ def _expansion_terms(i, x, y, ref_ends, cx, cy):
 
 
 @njit(inline="always", cache=True)
-def _chunk_sums(sums, nchunks):
-    """(sum_now, sum_ref, finite) of a drift's per-chunk (r2_now, r2_ref, bad) rows, in chunk order."""
+def chunk_sums(sums, nchunks):
+    """(sum_now, sum_ref, finite) of a drift's per-chunk (r2_now, r2_ref, bad) rows, ``sums``
+    (nchunks, 3), summed in chunk order so that the result does not depend on the threads
+    (the 2D and 3D drifts alike)."""
     sum_now = 0.0
     sum_ref = 0.0
     finite = True
@@ -174,7 +176,7 @@ def _drift_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force,
         sums[c, 0] = r2_now
         sums[c, 1] = r2_ref
         sums[c, 2] = bad
-    return _chunk_sums(sums, nchunks)
+    return chunk_sums(sums, nchunks)
 
 
 @njit(parallel=True, cache=True)
@@ -207,7 +209,7 @@ def _drift_overdamped_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, om
         sums[c, 0] = r2_now
         sums[c, 1] = r2_ref
         sums[c, 2] = bad
-    return _chunk_sums(sums, nchunks)
+    return chunk_sums(sums, nchunks)
 
 
 @njit(parallel=True, cache=True)
@@ -426,7 +428,7 @@ def _wall_rows(first, last, pos, axis, half, vel, omega, mass_, inertia, table, 
 
     A call, not inlined: it runs once per block, and inlining the wall law at its two call
     sites made numba's inlining pass over :func:`_chunk_forces` take 5-6 s of the first
-    run's compilation (0.3 s without; docs/performance.md, "seventh pass")."""
+    run's compilation (0.3 s without)."""
     for i in range(first, last):
         for w in range(table.shape[0]):
             fx, fy, ti, overlap, stiff = rod_wall_force_2d(pos[i, 0], pos[i, 1], axis[i, 0], axis[i, 1], half[i],

@@ -17,7 +17,8 @@ from numba import njit, prange
 from .device import segment_parameters
 from .twins import serial_twin
 
-__all__ = ["build_neighbours", "build_neighbours_serial", "refresh_rows", "locality_order", "centroid"]
+__all__ = ["build_neighbours", "build_neighbours_serial", "refresh_rows", "locality_order", "reference_grid",
+           "sort_row"]
 
 
 @njit(cache=True)
@@ -53,31 +54,26 @@ def _grid(n, pos, width):
 
 
 @njit(cache=True)
-def centroid(n, pos):
-    """Mean of the first ``n`` rows of ``pos`` (cap, dim) [d], the dilation centre of the
-    skin test. numpy's ``pos[:n].mean(axis=0)`` took 0.56 ms at 2.5x10^4 cells (its reduction
-    over the first axis of an (N, 2) array), 4 % of a full list build."""
-    dim = pos.shape[1]
-    centre = np.zeros(dim)
-    for i in range(n):
-        for k in range(dim):
-            centre[k] += pos[i, k]
-    for k in range(dim):
-        centre[k] /= n
-    return centre
-
-
-@njit(cache=True)
 def locality_order(n, pos, width):
     """A permutation of the rods that sorts them by cell-list bin (for memory locality)."""
     cell, start, order, nx, ny, xmin, ymin = _grid(n, pos, width)
     return order
 
 
+def reference_grid(n, pos, width):
+    """The cell list of the first ``n`` centres ``pos`` (cap, 2) [d] with cells of side ``width``
+    [d], in the form of :attr:`sessile.engine.state.NeighbourList.grid`: ``((xmin, ymin, width,
+    nx, ny), start, order)``, ``start`` (nx ny + 1,) the first index of each cell in ``order``
+    (n,), the slots sorted by cell."""
+    _, start, order, nx, ny, xmin, ymin = _grid(n, pos, width)
+    return (float(xmin), float(ymin), float(width), float(nx), float(ny)), start, order
+
+
 @njit(inline="always", cache=True)
-def _sort_row(nbr, i, count):
-    """Insertion sort of row i (rows are short): rows are kept ascending, so the
-    order in which forces are summed does not depend on when the list was built."""
+def sort_row(nbr, i, count):
+    """Insertion sort of the first ``count`` entries of row i of ``nbr`` (rows are short): rows
+    are kept ascending, so the order in which forces are summed does not depend on when the
+    list was built (the 2D and 3D lists alike)."""
     for a in range(1, count):
         v = nbr[i, a]
         b = a - 1
@@ -205,7 +201,7 @@ def _build_parallel(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_ends
             nbr_count[j] = k + 1
     largest = 0
     for i in prange(n):
-        _sort_row(nbr, i, min(nbr_count[i], capacity))
+        sort_row(nbr, i, min(nbr_count[i], capacity))
     for i in range(n):
         largest = max(largest, nbr_count[i])
     return largest

@@ -20,10 +20,7 @@ import numpy as np
 from ...errors import InputError
 from ...physics import bodies, rigid
 from ...physics.contact3d import WALL_CYLINDER_INSIDE, WALL_PLANE
-from ..backend import StepReport
-from ..cpu import division as division2d
-from ..cpu.neighbours import centroid
-from ..cpu.threads import ThreadGovernor
+from ..host import HostBackend
 from ..state3d import EngineState3
 from ..warmup import NOTICE_AFTER, compile_with_notice
 from . import division, kernels, neighbours
@@ -138,7 +135,7 @@ def _kernels(n: int):
     return kernels.drift_serial, kernels.forces_serial, neighbours.build_neighbours_serial
 
 
-class CPU3DBackend:
+class CPU3DBackend(HostBackend):
     """Runs the 3D engine with the numba kernels of :mod:`sessile.engine.cpu3d.kernels`.
 
     ``physics`` needs diameter, density, stiffness, damping_normal, damping_tangential,
@@ -151,11 +148,19 @@ class CPU3DBackend:
     |x| beyond it leave through a channel's open ends (:meth:`leaving`), default
     :func:`exit_bound_from_config` of ``physics.walls`` (inf: none).
     ``threads`` and the fixed chunking are as in :class:`sessile.engine.cpu.backend.CPUBackend`:
-    results are bit-for-bit reproducible for a chunk count.
+    results are bit-for-bit reproducible for a chunk count. What the 2D and 3D backends share
+    is in :class:`~sessile.engine.host.HostBackend`; this class adds the 3D state, gravity
+    and the wall table, and compacts the Verlet list on removal instead of rebuilding it.
     """
 
     name = "cpu3d"
     dimensions = 3
+    state_type = EngineState3
+    SNAPSHOT = _SNAPSHOT
+    parallel_min_cells = PARALLEL_MIN_CELLS
+    force_columns = 6  # force (3) and torque (3)
+    locality_order = staticmethod(neighbours.locality_order)
+    divide_rods = staticmethod(division.divide)
 
     def __init__(self, physics, *, skin: float, threads: int | None = None, gravity: float | None = None,
                  walls=None, exit_bound: float | None = None, _warm: bool = True):
@@ -169,18 +174,12 @@ class CPU3DBackend:
             gravity = getattr(physics, "gravity", 1.0)
         if _warm:
             warm_up()  # first: no compilation inside a timed run, and no thread count left behind
-        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if threads is None else threads)
-        self.nchunks = numba.get_num_threads()
-        self.governor = ThreadGovernor(self.nchunks, adaptive=threads is None)
-        self.skin = float(skin)
+        self._configure(physics, skin, threads, adaptive=threads is None)
         if not (math.isfinite(self.skin) and self.skin > 0.0):
             raise InputError(f"run.skin: must be a positive number of diameters, got {skin!r}")
         gravity = float(gravity)
         if not (math.isfinite(gravity) and gravity >= 0.0):
             raise InputError(f"gravity: must be finite and >= 0 (units of g), got {gravity!r}")
-        self.body = (float(physics.diameter), float(physics.density))
-        self.law = (float(physics.diameter), float(physics.stiffness), float(physics.damping_normal),
-                    float(physics.damping_tangential), float(physics.friction_cell))
         self.wall_law = self.law[:4] + (float(physics.friction_wall),)
         self.walls = _check_walls(np.zeros((0, 7)) if walls is None else walls, self.body[0])
         if exit_bound is None:
@@ -190,10 +189,6 @@ class CPU3DBackend:
         self.field = (gravity, float(physics.drag))
 
     # ------------------------------------------------------------------ state
-    def allocate(self, capacity: int = 64) -> EngineState3:
-        """An empty 3D state with room for ``capacity`` rods."""
-        return EngineState3.allocate(capacity)
-
     def load(self, state: EngineState3, colony, *, quaternion=None, force=None, torque=None) -> None:
         """Fill ``state`` with a 3D ``colony`` (finite l_split and birth_time).
 
@@ -206,10 +201,7 @@ class CPU3DBackend:
         if colony.dim != 3:
             raise InputError(f"colony: the 3D backend needs a 3D colony, got a {colony.dim}D one")
         diameter, density = self.body
-        n = colony.n
-        state.reserve(max(n, 1))
-        state.n = n
-        r, g = state.rods, state.lineage
+        r, n = self._load_common(state, colony, force)
         if quaternion is None:
             for i in range(n):
                 q = rigid.quat_from_axis(*colony.u[i])
@@ -221,151 +213,45 @@ class CPU3DBackend:
                 raise InputError(f"quaternion: expected shape {(n, 4)}, got {quaternion.shape}")
             r.quat[:n] = quaternion
             r.axis[:n] = colony.u
-        r.pos[:n] = colony.x
-        r.length[:n] = colony.length
-        r.half[:n] = 0.5 * (colony.length - diameter)
-        r.vel[:n] = colony.v
         r.omega[:n] = colony.omega
-        r.mass[:n] = bodies.mass(colony.length, diameter, density)
         r.inertia_axis[:n] = bodies.inertia_axis(colony.length, diameter, density)
         r.inertia_perp[:n] = bodies.inertia_perp(colony.length, diameter, density)
-        r.force[:n] = 0.0 if force is None else force
         r.torque[:n] = 0.0 if torque is None else torque
-        g.l_split[:n] = colony.l_split
-        g.ids[:n] = colony.id
-        g.parent[:n] = colony.parent
-        g.birth_time[:n] = colony.birth_time
-
-    def snapshot(self, state: EngineState3, names=None, *, copy: bool = True) -> dict:
-        """Host arrays of the live slots: ``names`` from x, u, q (n, 4), length, v, omega (n, 3),
-        force, torque (n, 3), l_split, id, parent, birth_time (default: all)."""
-        n = state.n
-        out = {}
-        for name in (names or _SNAPSHOT):
-            if name not in _SNAPSHOT:
-                raise InputError(f"snapshot: unknown 3D field {name!r} (choose from {', '.join(_SNAPSHOT)})")
-            group, field = _SNAPSHOT[name]
-            arr = getattr(getattr(state, group), field)[:n]
-            out[name] = arr.copy() if copy else arr
-        return out
-
-    def extent(self, state: EngineState3) -> tuple[float, float]:
-        """(fastest tip speed, largest distance from the centroid) of the live rods: see
-        :meth:`sessile.engine.backend.Backend.extent` (:func:`sessile.checks.state_extent` on views)."""
-        from ...checks import state_extent
-
-        k = self.snapshot(state, ("x", "v", "omega", "length"), copy=False)
-        return state_extent(k["x"], k["v"], k["omega"], k["length"])
-
-    def counters(self, state: EngineState3) -> dict:
-        """Full list builds so far, the active thread count and the mean row length."""
-        nl = state.nlist
-        return {"rebuilds": nl.rebuilds, "refreshes": 0, "threads": self.governor.threads,
-                "thread_changes": self.governor.changes,
-                "mean_neighbours": float(nl.count[: state.n].mean()) if state.n else 0.0}
 
     # ------------------------------------------------------------------ list
-    def rebuild(self, state: EngineState3, *, sort: bool = True) -> None:
-        """Rebuild the Verlet list in full (optionally re-sorting the slots by bin first)."""
-        n = state.n
-        if n == 0:
-            return
-        r, nl = state.rods, state.nlist
-        if sort and n > 1:
-            width = 2.0 * float(r.half[:n].max()) + self.body[0] + self.skin
-            state.permute(neighbours.locality_order(n, r.pos, width))
-        build = _kernels(n)[2]
-        while True:
-            largest = build(n, r, self.body[0], self.skin, nl.arrays)
-            if largest <= nl.nbr.shape[1]:
-                break
-            nl.grow_rows(int(largest * 1.25) + 1)
-        nl.moves[:n] = 0.0
-        centre = centroid(n, r.pos)
-        nl.centre = (float(centre[0]), float(centre[1]), float(centre[2]))
-        nl.rebuilds += 1
+    def _build_kernel(self, n: int):
+        return _kernels(n)[2]
+
+    def _after_build(self, state: EngineState3) -> None:
+        """Every rod's axis is on its new reference: no move yet."""
+        state.nlist.moves[: state.n] = 0.0
 
     # ------------------------------------------------------------------ step
-    def _scratch(self, state: EngineState3) -> np.ndarray:
-        buf = state.extra.get("force_buffer")
-        if buf is None or buf.shape[0] != self.nchunks or buf.shape[1] < state.capacity:
-            buf = np.zeros((self.nchunks, state.capacity, 6))
-            state.extra["force_buffer"] = buf
-        return buf
-
-    def step(self, state: EngineState3, dt: float, growth: float) -> StepReport:
-        """One step of length dt [sqrt(d/g)] (kick, drift, free rotation, grow, forces, kick),
-        lengths l -> growth * l. The list is rebuilt when a rod's axis moved more than
-        skin/2 from its dilated reference (the never-miss rule of :mod:`.neighbours`)."""
+    def _drift(self, state: EngineState3, dt: float, growth: float) -> tuple:
+        """Kick, drift, free rotation and growth; the dilation is about the list's centre
+        (the never-miss rule of :mod:`.neighbours`)."""
         s = state
-        n = s.n
-        drift, forces, _ = _kernels(n)
-        if n >= PARALLEL_MIN_CELLS:
-            self.governor.tick()
-        max_move, _, finite = drift(n, self.nchunks, dt, growth, s.rods, self.body, s.nlist.ref_ends,
-                                    s.nlist.moves, s.nlist.centre)
-        rebuilt = False
-        if finite and max_move > 0.5 * self.skin:
-            self.rebuild(s, sort=False)
-            rebuilt = True
-        max_overlap, max_rate2 = forces(n, self.nchunks, s.rods, s.nlist.arrays, self.law,
-                                        (self.walls, self.wall_law), self.field, self._scratch(s), dt)
-        return StepReport(max_overlap=max_overlap, max_rate2=max_rate2, finite=finite, rebuilt=rebuilt)
+        return _kernels(s.n)[0](s.n, self.nchunks, dt, growth, s.rods, self.body, s.nlist.ref_ends, s.nlist.moves,
+                                s.nlist.centre)
 
-    def compute_forces(self, state: EngineState3) -> tuple[float, float]:
-        """Evaluate forces and torques for the current state (no integration); returns
-        (max_overlap [d], max_rate2 [g/d])."""
+    def _forces(self, state: EngineState3, dt: float) -> tuple[float, float]:
+        """Contacts, walls and gravity, and the step's closing half-kick (none for dt = 0)."""
         s = state
         return _kernels(s.n)[1](s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, (self.walls, self.wall_law),
-                                self.field, self._scratch(s), 0.0)
+                                self.field, self._scratch(s), dt)
 
     # ------------------------------------------------------------------ exits
-    def leaving(self, state: EngineState3) -> np.ndarray:
-        """Slots (ascending, int64) of the rods whose centre has left the channel through an
-        open end, |x| > length/2 (none without a channel length)."""
-        return division2d.leaving(state.n, state.rods.pos, self.exit_bound)
+    def _compact(self, state: EngineState3, slots: np.ndarray) -> None:
+        """Compact the slots and the Verlet list with them (:func:`sessile.engine.cpu3d.division.remove`).
 
-    def remove(self, state: EngineState3, slots: np.ndarray) -> np.ndarray:
-        """Remove the rods in ``slots`` (ascending, distinct), the others keeping their order
-        (slots are compacted, :func:`sessile.engine.cpu3d.division.remove`); returns their ids.
-
-        The Verlet list is compacted with them rather than rebuilt: a row loses the removed
-        rods and is renumbered (still ascending), and each survivor keeps its reference axis
-        and dilation centre. Removing rods removes pairs only, and any dilation lam >= 1
-        about any centre keeps the never-miss bound (:mod:`.neighbours`), so the list stays
-        valid; the forces, summed over the contacts in ascending order, are the same as
-        after a rebuild, which keeps runs (and resumes) exact."""
+        The list is compacted rather than rebuilt: a row loses the removed rods and is
+        renumbered (still ascending), and each survivor keeps its reference axis and dilation
+        centre. Removing rods removes pairs only, and any dilation lam >= 1 about any centre
+        keeps the never-miss bound (:mod:`.neighbours`), so the list stays valid; the forces,
+        summed over the contacts in ascending order, are the same as after a rebuild, which
+        keeps runs (and resumes) exact."""
         s = state
-        slots = np.ascontiguousarray(slots, dtype=np.int64)
-        ids = s.lineage.ids[slots].copy()
-        if slots.size == 0:
-            return ids
         s.n = division.remove(s.n, slots, s.rods, s.lineage, s.nlist.arrays, s.nlist.moves)
-        return ids
-
-    # ------------------------------------------------------------------ division
-    def dividing(self, state: EngineState3) -> np.ndarray:
-        """Slots (ascending, int64) of the rods due to divide (l >= l_split)."""
-        return division2d.dividing(state.n, state.rods.length, state.lineage.l_split)
-
-    def divide(self, state, mothers, fraction, new_split, new_ids, t) -> np.ndarray:
-        """Divide the rods in ``mothers`` (see :func:`sessile.engine.cpu3d.division.divide`);
-        returns the mothers' ids."""
-        s = state
-        k = len(mothers)
-        mother_ids = s.lineage.ids[mothers].copy()
-        if k == 0:
-            return mother_ids
-        s.reserve(s.n + k)
-        n_new, list_ok = division.divide(s.n, np.asarray(mothers, dtype=np.int64),
-                                         (np.asarray(fraction, dtype=np.float64),
-                                          np.asarray(new_split, dtype=np.float64),
-                                          np.asarray(new_ids, dtype=np.int64)),
-                                         float(t), self.body, s.rods, s.lineage, s.nlist.arrays)
-        s.n = n_new
-        if not list_ok:
-            self.rebuild(s, sort=False)
-        return mother_ids
 
 
 _warm_lock = threading.Lock()

@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..cpu.division import _append
-from ..cpu.neighbours import _sort_row
+from ..cpu.division import append_to_row
+from ..cpu.neighbours import sort_row
 from .device import inertia_axis, inertia_perp, mass
 
 __all__ = ["divide", "remove"]
@@ -126,13 +126,13 @@ def divide(n, mothers, draws, t, body, rods, lineage, lists):
         nbr_count[d2] = 0
         for r in range(count):
             other = nbr[m, r]
-            list_ok &= _append(nbr, nbr_count, d2, other)
-            list_ok &= _append(nbr, nbr_count, other, d2)
-        if _append(nbr, nbr_count, d2, m):
-            _sort_row(nbr, d2, nbr_count[d2])
+            list_ok &= append_to_row(nbr, nbr_count, d2, other)
+            list_ok &= append_to_row(nbr, nbr_count, other, d2)
+        if append_to_row(nbr, nbr_count, d2, m):
+            sort_row(nbr, d2, nbr_count[d2])
         else:
             list_ok = False
-        list_ok &= _append(nbr, nbr_count, m, d2)
+        list_ok &= append_to_row(nbr, nbr_count, m, d2)
         if nbr_count[m] > nbr.shape[1]:
             list_ok = False
     return n + k, list_ok

@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..cpu.kernels import _chunk_sums
+from ..cpu.kernels import chunk_sums
 from ..cpu.twins import serial_twin
 from .device import free_rotation, inertia_axis, inertia_perp, kick, mass, pair_force_3d, sphere_wall_force
 
@@ -141,7 +141,7 @@ def _drift_parallel(n, nchunks, dt, growth, pos, quat, axis, vel, omega, force, 
         sums[c, 0] = r2_now
         sums[c, 1] = r2_ref
         sums[c, 2] = flag
-    sum_now, sum_ref, finite = _chunk_sums(sums, nchunks)
+    sum_now, sum_ref, finite = chunk_sums(sums, nchunks)
     lam = 1.0
     if sum_ref > 0.0 and sum_now > sum_ref:
         lam = math.sqrt(sum_now / sum_ref)
@@ -198,8 +198,8 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, i_perp, nbr, nbr_c
 
     A function of its own rather than the body of the prange loop: the serial and the
     parallel kernel share one compilation of it, and numba's parfor lowering of the large
-    body was the slowest step of the first run's compilation (docs/performance.md,
-    "seventh pass"); the operations, hence the results, are the same.
+    body was the slowest step of the first run's compilation (10.4 s, and 4.4 s of
+    fusion); the operations, hence the results, are the same.
     """
     diameter = law[0]
     stiffness = law[1]

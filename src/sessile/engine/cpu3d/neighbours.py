@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..cpu.neighbours import _sort_row
+from ..cpu.neighbours import sort_row
 from ..cpu.twins import serial_twin
 from .device import segment_parameters
 
@@ -145,7 +145,7 @@ def _build_parallel(n, pos, axis, half, diameter, skin, nbr, nbr_count, ref_ends
                 nbr[j, k] = i
             nbr_count[j] = k + 1
     for i in prange(n):
-        _sort_row(nbr, i, min(nbr_count[i], capacity))
+        sort_row(nbr, i, min(nbr_count[i], capacity))
     largest = 0
     for i in range(n):
         largest = max(largest, nbr_count[i])

@@ -23,7 +23,7 @@ from numba import cuda
 
 from ...errors import InputError
 from ..backend import StepReport
-from ..state import EngineState, Lineage, NeighbourList, Rods, _LINEAGE_ARRAYS, _ROD_ARRAYS
+from ..state import LINEAGE_ARRAYS, ROD_ARRAYS, EngineState, Lineage, NeighbourList, Rods
 from ..warmup import NOTICE_AFTER, compile_with_notice
 from . import division, kernels, neighbours
 from .device import MAX_BLOCKS, SIMULATOR, launch
@@ -139,8 +139,8 @@ class CUDABackend:
     def allocate(self, capacity: int = 64) -> EngineState:
         """An empty state with room for ``capacity`` rods, on the device."""
         capacity = max(int(capacity), 1)
-        rods = Rods(**{k: _zeros((capacity,) + shape, dtype) for k, (shape, dtype) in _ROD_ARRAYS.items()})
-        lineage = Lineage(**{k: _zeros((capacity,) + shape, dtype) for k, (shape, dtype) in _LINEAGE_ARRAYS.items()})
+        rods = Rods(**{k: _zeros((capacity,) + shape, dtype) for k, (shape, dtype) in ROD_ARRAYS.items()})
+        lineage = Lineage(**{k: _zeros((capacity,) + shape, dtype) for k, (shape, dtype) in LINEAGE_ARRAYS.items()})
         nlist = NeighbourList(nbr=_zeros((capacity, 32), np.int32), count=_zeros(capacity, np.int32),
                               ref_ends=_zeros((capacity, 5), np.float64), moves=_zeros(capacity, np.float64),
                               stale=_zeros(capacity, np.bool_))

@@ -109,7 +109,7 @@ def drift(rods, ref_ends, body, centre, dt, growth, n, partial, stats):
 
 @cuda.jit(cache=True)
 def extent(rods, sums, n, out):
-    """:func:`sessile.checks.state_extent` on the device: ``out[0]`` the fastest tip speed
+    """:func:`sessile.engine.extent.state_extent` on the device: ``out[0]`` the fastest tip speed
     |v| + |omega| l/2 [d/sqrt(d/g)], ``out[1]`` the largest distance of a centre from the
     centroid ``sums[0] / n`` (``sums[0]``: the column sums of the centres) [d], ``out[2]``,
     ``out[3]`` > 0 where a tip speed or a distance is NaN (then the CPU returns NaN). ``out``

@@ -1,4 +1,5 @@
-"""Shared helpers of the experimental importers: read a CSV table, check columns, pick a frame.
+"""Shared helpers of the experimental importers: read a CSV table, check columns, pick a frame,
+and write frame numbers as ranges (also used by ``sessile info``).
 
 Every failure is an :class:`~sessile.errors.InputError` whose one-line message names the
 file, the column and, for bad values, the line of the file (1-based, the header is line 1).
