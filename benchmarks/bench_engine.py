@@ -110,8 +110,15 @@ def contacts_per_cell(sim: Simulation) -> float:
     return net.n_edges / max(colony.n, 1)
 
 
+#: [growth] overrides of every benchmark's config (``--pressure-law``, ``--p-stall``): the
+#: pressure-limited growth law on or off (docs/model.md, "Pressure-limited growth").
+GROWTH_OVERRIDES: dict = {}
+
+
 def _config(threads, preset, backend, **run):
     over = {"run": {"backend": backend, **run}}
+    if GROWTH_OVERRIDES:
+        over["growth"] = dict(GROWTH_OVERRIDES)
     if threads:
         over["run"]["threads"] = threads
     return load_config(overrides=over, preset=preset)
@@ -309,7 +316,15 @@ def main(argv=None) -> list[dict]:
                     help="growth to the first --grow target idle and with one busy competitor process")
     ap.add_argument("--repeats", type=int, default=3, help="repeats of each --contended run")
     ap.add_argument("--competitor-s", type=float, default=600.0, help="upper bound on the competitor's life [s]")
+    ap.add_argument("--pressure-law", default=None, choices=["none", "linear", "exponential", "hill"],
+                    help="growth.pressure_law of every run (default: the preset's, 'none')")
+    ap.add_argument("--p-stall", type=float, default=None, help="growth.p_stall with --pressure-law")
     args = ap.parse_args(argv)
+    GROWTH_OVERRIDES.clear()
+    if args.pressure_law is not None:
+        GROWTH_OVERRIDES["pressure_law"] = args.pressure_law
+    if args.p_stall is not None:
+        GROWTH_OVERRIDES["p_stall"] = args.p_stall
     cuda_run = args.backend == "cuda"
     if args.smoke:
         sizes, threads, grow = [200], [1], [200]

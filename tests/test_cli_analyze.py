@@ -10,7 +10,6 @@ import pandas as pd
 import pytest
 
 from cli_helpers import assert_one_line_error, run_cli
-from sessile.cli import main
 from sessile.analysis.synthetic import planted_domains
 from sessile.colony import Colony
 from sessile.analysis.network.mappings import parse_ct
@@ -18,19 +17,7 @@ from sessile.commands.analyze import analyze_file, parse_mappings, resolve_confi
 from sessile.config import AnalysisConfig, ConfigError
 from sessile.errors import InputError
 from sessile.reporting.report import read_domains_h5
-from sessile.io.experimental import example_k12_path
 from sessile.io.trajectory import read_colony, write_colony
-
-
-@pytest.fixture(scope="module")
-def k12(tmp_path_factory):
-    """The shipped K-12 example, frame 89, imported with `sessile import cellprofiler`."""
-    out = tmp_path_factory.mktemp("k12") / "k12.h5"
-    try:
-        main(["import", "cellprofiler", str(example_k12_path()), "--out", str(out)])
-    except SystemExit as exc:
-        assert exc.code in (0, None)
-    return out
 
 
 # --------------------------------------------------------------------------- --ct and --mapping
@@ -78,13 +65,13 @@ def test_parse_mappings_and_config_layers(tmp_path):
 
 
 # --------------------------------------------------------------------------- runs
-def test_analyze_k12_writes_long_form_domains_summary_and_figures(k12, tmp_path, capsys):
+def test_analyze_k12_writes_long_form_domains_summary_and_figures(k12_h5, tmp_path, capsys):
     out = tmp_path / "res"
-    code, stdout, err = run_cli(capsys, "analyze", k12, "--mapping", "linear,heaviside", "--ct", "0.9,0.96",
+    code, stdout, err = run_cli(capsys, "analyze", k12_h5, "--mapping", "linear,heaviside", "--ct", "0.9,0.96",
                                 "--repeats", "2", "--out", out, "--quiet", "--csv", "--pdf")
     assert code == 0, err
     assert stdout == ""
-    n = read_colony(k12).n
+    n = read_colony(k12_h5).n
     domains = pd.read_csv(out / "domains.csv")
     assert len(domains) == n * 2 * 2 * 2
     assert set(domains["mapping"]) == {"linear", "heaviside"} and set(domains["ct"]) == {0.9, 0.96}
@@ -97,7 +84,7 @@ def test_analyze_k12_writes_long_form_domains_summary_and_figures(k12, tmp_path,
         assert (out / "figures" / f"{stem}.png").is_file() and (out / "figures" / f"{stem}.pdf").is_file()
     # the written config reproduces the run
     again = tmp_path / "again"
-    code, stdout, err = run_cli(capsys, "analyze", k12, "--config", out / "config.toml", "--out", again)
+    code, stdout, err = run_cli(capsys, "analyze", k12_h5, "--config", out / "config.toml", "--out", again)
     assert code == 0, err
     assert "2 mapping(s) x 2 c_t x 2 repeats" in stdout
     assert not (again / "domains.csv").exists() and not list((again / "figures").glob("*.pdf"))
@@ -124,7 +111,7 @@ def nan_file(tmp_path):
     return path
 
 
-def _bad_cases(k12, tmp_path, nan_file):
+def _bad_cases(k12_h5, tmp_path, nan_file):
     garbage = tmp_path / "garbage.h5"
     garbage.write_bytes(b"\x00not hdf5 at all" * 10)
     foreign = tmp_path / "foreign.h5"
@@ -139,35 +126,35 @@ def _bad_cases(k12, tmp_path, nan_file):
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
     return [
-        ([k12, "--mapping", "linear,foo"], ["--mapping: unknown mapping 'foo'", "valid names"]),
-        ([k12, "--ct", "1.5"], ["--ct: threshold contact angle 1.5", "outside [0, 1]"]),
-        ([k12, "--ct", "0.5:1.1:0.1"], ["--ct:", "1.1", "outside [0, 1]"]),
-        ([k12, "--frame", "5"], ["frame 5 does not exist", "k12.h5"]),
+        ([k12_h5, "--mapping", "linear,foo"], ["--mapping: unknown mapping 'foo'", "valid names"]),
+        ([k12_h5, "--ct", "1.5"], ["--ct: threshold contact angle 1.5", "outside [0, 1]"]),
+        ([k12_h5, "--ct", "0.5:1.1:0.1"], ["--ct:", "1.1", "outside [0, 1]"]),
+        ([k12_h5, "--frame", "5"], ["frame 5 does not exist", "k12.h5"]),
         ([tmp_path / "missing.h5"], ["missing.h5: input file not found"]),
         ([garbage], ["garbage.h5", "not an HDF5 file"]),
         ([foreign], ["foreign.h5", "not a sessile trajectory"]),
         ([csv], ["cells.csv", "sessile import csv"]),
         ([nan_file], ["Colony.x: non-finite value at cell index 3"]),
-        ([k12, "--config", bad_toml], ["mapping: unknown mapping 'bogus'"]),
-        ([k12, "--config", bad_ct_toml], ["bad_ct.toml", "ct"]),
-        ([k12, "--config", tmp_path / "nope.toml"], ["nope.toml: config file not found"]),
-        ([k12, "--algorithm", "genlouvain"], ["--algorithm: expected leiden or louvain"]),
-        ([k12, "--repeats", "0"], ["repeats"]),
-        ([k12, "--contact-distance", "-1"], ["contact_distance"]),
+        ([k12_h5, "--config", bad_toml], ["mapping: unknown mapping 'bogus'"]),
+        ([k12_h5, "--config", bad_ct_toml], ["bad_ct.toml", "ct"]),
+        ([k12_h5, "--config", tmp_path / "nope.toml"], ["nope.toml: config file not found"]),
+        ([k12_h5, "--algorithm", "genlouvain"], ["--algorithm: expected leiden or louvain"]),
+        ([k12_h5, "--repeats", "0"], ["repeats"]),
+        ([k12_h5, "--contact-distance", "-1"], ["contact_distance"]),
     ], a_file
 
 
-def test_bad_input_gives_one_line_and_exit_status_2(k12, tmp_path, nan_file, capsys):
-    cases, a_file = _bad_cases(k12, tmp_path, nan_file)
+def test_bad_input_gives_one_line_and_exit_status_2(k12_h5, tmp_path, nan_file, capsys):
+    cases, a_file = _bad_cases(k12_h5, tmp_path, nan_file)
     for args, fragments in cases:
         code, _, err = run_cli(capsys, "analyze", *args, "--out", tmp_path / "o", "--quiet")
         assert_one_line_error(code, err, *fragments)
-    code, _, err = run_cli(capsys, "analyze", k12, "--out", a_file, "--quiet")
+    code, _, err = run_cli(capsys, "analyze", k12_h5, "--out", a_file, "--quiet")
     assert_one_line_error(code, err, "--out:", "is not a folder")
 
 
-def test_console_script_exit_status_for_a_bad_ct(k12, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "sessile", "analyze", str(k12), "--ct", "0.2:0.5:0.1,2",
+def test_console_script_exit_status_for_a_bad_ct(k12_h5, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "sessile", "analyze", str(k12_h5), "--ct", "0.2:0.5:0.1,2",
                            "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == ["sessile: error: --ct: threshold contact angle 2 (from '2') "

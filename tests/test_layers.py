@@ -29,7 +29,7 @@ PACKAGE = Path(sessile.__file__).resolve().parent
 #: study executor.
 LAYERS: list[tuple[str, ...]] = [
     ("errors", "interrupts"), ("jit",), ("colony",), ("physics",), ("config",), ("engine",), ("checks",), ("io",),
-    ("analysis",), ("simulation", "seeding", "stepper", "writers", "preflight"), ("reporting",), ("viz",), ("study",), ("calibrate",),
+    ("analysis",), ("simulation", "seeding", "stepper", "writers", "preflight"), ("reporting", "imaging"), ("viz",), ("study",), ("calibrate",),
     ("commands",), ("cli", "__main__"),
 ]
 

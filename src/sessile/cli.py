@@ -40,7 +40,8 @@ app = typer.Typer(
 )
 
 # Commands, in the order `sessile --help` lists them.
-_COMMAND_MODULES = ["simulate", "info", "render", "export", "config", "import_", "analyze", "calibrate", "study"]
+_COMMAND_MODULES = ["simulate", "info", "render", "export", "config", "import_", "analyze", "calibrate", "study", "synth",
+                   "segment", "roundtrip"]
 
 for _name in _COMMAND_MODULES:
     importlib.import_module(f"sessile.commands.{_name}").register(app)

@@ -43,6 +43,8 @@ THESIS_PHYSICS: dict = {
 THESIS_GROWTH: dict = {
     "rate": 2 * math.log(2), "split_mean": 4.0, "split_std": 0.3, "split_min": 3.0, "split_max": 5.0,
     "fraction_min": 0.45, "fraction_max": 0.55,
+    # the thesis grows without limit: no pressure law (its p_stall and n then act on nothing)
+    "pressure_law": "none", "p_stall": 1.0e4, "hill_n": 2.0,
 }
 
 #: Where the fitted default comes from (also in docs/model.md, "Calibration").
@@ -197,6 +199,14 @@ class GrowthConfig(ConfigSection):
         description="upper truncation of the division-length Gaussian [d]; split_mean + 3 split_std (thesis: 5)")
     fraction_min: float = Field(0.45, gt=0, lt=1, description="lower bound of the daughter fraction p")
     fraction_max: float = Field(0.55, gt=0, lt=1, description="upper bound of the daughter fraction p")
+    pressure_law: Literal["none", "linear", "exponential", "hill"] = Field(
+        "none", description="pressure-limited growth alpha(p) = alpha f(p / p_stall), p the cell's contact "
+                            "pressure: 'none' (f = 1), 'linear' (1 - x, clipped at 0), 'exponential' (exp(-x)), "
+                            "'hill' (1 / (1 + x^n)); docs/model.md, 'Pressure-limited growth'")
+    p_stall: float = Field(
+        1.0e4, gt=0, description="stall pressure p_stall of the pressure law [rho d^2 g in 2D, rho d g in 3D]; "
+                                 "unused with pressure_law = 'none'")
+    hill_n: float = Field(2.0, gt=0, le=64, description="exponent n of the 'hill' pressure law")
 
     @model_validator(mode="after")
     def _ranges(self):
@@ -300,7 +310,11 @@ class Config(ConfigSection):
         dynamics refuses them with one :class:`~sessile.errors.InputError` line."""
         from types import SimpleNamespace
 
-        return SimpleNamespace(**self.physics.model_dump(), walls=self.walls.model_copy())
+        from .physics.growth import PRESSURE_LAWS
+
+        g = self.growth
+        growth_law = (PRESSURE_LAWS[g.pressure_law], float(g.p_stall), float(g.hill_n))
+        return SimpleNamespace(**self.physics.model_dump(), walls=self.walls.model_copy(), growth_law=growth_law)
 
     @classmethod
     def preset(cls, name: str = "default", overrides: dict | None = None) -> "Config":

@@ -311,6 +311,8 @@ class Simulation:
             colony = traj.frame(-1)
             check_resumed_walls(colony, config, path)
             force, torque = traj.extra(-1, "force"), traj.extra(-1, "torque")
+            # the contact pressure of the last evaluation, stored with a pressure law (growth reads it)
+            stored = {"pressure": traj.extra(-1, "pressure")} if "pressure" in traj.extra_names else {}
             orientation = traj.extra(-1, ORIENTATION[traj.dim][0])
             state = traj.state(-1)
         sim = cls.__new__(cls)
@@ -319,7 +321,7 @@ class Simulation:
         # the integrated orientation itself, not one computed from u: theta is unwrapped, and
         # cos/sin of a wrapped angle differ in the last bit (3D: the quaternion q); the axis is
         # the frame's u
-        sim._load(colony, force=force, torque=torque, **{ORIENTATION[sim.dim][1]: orientation})
+        sim._load(colony, force=force, torque=torque, **{ORIENTATION[sim.dim][1]: orientation}, **stored)
         sim.step = int(state["step"])
         sim.t0 = float(state.get("t0", 0.0))
         sim.rng.bit_generator.state = state["rng"]

@@ -158,12 +158,11 @@ class TrajectoryOutput(WriterBase):
         n = len(arrays["length"])
         orientation = ORIENTATION[sim.dim][0]
         # 2D: force (N, 2), torque (N, 1), theta (N,); 3D: force, torque (N, 3), q (N, 4)
-        self._writer.append_frame(
-            sim.colony(arrays),
-            extra={"force": arrays["force"], "torque": arrays["torque"].reshape(n, ROTATIONS[sim.dim]),
-                   orientation: arrays[orientation]},
-            state=sim.resume_state(),
-        )
+        extra = {"force": arrays["force"], "torque": arrays["torque"].reshape(n, ROTATIONS[sim.dim]),
+                 orientation: arrays[orientation]}
+        if sim.config.growth.pressure_law != "none":  # the next step's growth reads it: resume needs it
+            extra["pressure"] = arrays["pressure"]
+        self._writer.append_frame(sim.colony(arrays), extra=extra, state=sim.resume_state())
 
     def close(self, failed: bool = False) -> None:
         """Close the file; ``failed``: the run stopped on an error (an overwritten file that the

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..physics import bodies
+from ..physics.growth import NO_LAW
 from .backend import StepReport
 from .cpu import division as host_division
 from .cpu.threads import ThreadGovernor
@@ -59,8 +60,10 @@ class HostBackend:
     def _configure(self, physics, skin: float, threads: int | None, *, adaptive: bool) -> None:
         """The thread count, chunk count and governor, the skin [d], ``body`` = (diameter [d],
         density [rho]) and the contact ``law`` = (diameter, stiffness, damping_normal,
-        damping_tangential, friction_cell) of ``physics``. Call after the kernels' warm-up,
-        which runs with its own thread count."""
+        damping_tangential, friction_cell) of ``physics``, and its ``growth_law`` = (code,
+        p_stall, hill_n) of :mod:`sessile.physics.growth` (none when absent): with a law the
+        force buffer gets one more column, for the contact virial. Call after the kernels'
+        warm-up, which runs with its own thread count."""
         # the chunk count fixes the results; a thread count left behind by an earlier
         # governor in this process must not change it
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if threads is None else threads)
@@ -70,16 +73,21 @@ class HostBackend:
         self.body = (float(physics.diameter), float(physics.density))
         self.law = (float(physics.diameter), float(physics.stiffness), float(physics.damping_normal),
                     float(physics.damping_tangential), float(physics.friction_cell))
+        code, p_stall, hill_n = getattr(physics, "growth_law", NO_LAW)
+        #: the growth law (code, p_stall, hill_n) the kernels take (:mod:`sessile.physics.growth`)
+        self.pressure_law = (float(code), float(p_stall), float(hill_n))
+        self.force_columns = type(self).force_columns + (1 if self.pressure_law[0] else 0)
 
     # ------------------------------------------------------------------ state
     def allocate(self, capacity: int = 64):
         """An empty state with room for ``capacity`` rods."""
         return self.state_type.allocate(capacity)
 
-    def _load_common(self, state, colony, force) -> tuple:
+    def _load_common(self, state, colony, force, pressure=None) -> tuple:
         """Fill the fields that 2D and 3D load alike: the count, centres, lengths, half-lengths,
-        velocities, masses, ``force`` (the last evaluation's on a resume, else zero) and the
-        lineage. Returns (rods, n) for the orientation, spin, inertia and torque."""
+        velocities, masses, ``force`` and ``pressure`` (n,) (the last evaluation's on a resume,
+        else zero) and the lineage. Returns (rods, n) for the orientation, spin, inertia and
+        torque."""
         diameter, density = self.body
         n = colony.n
         state.reserve(max(n, 1))
@@ -91,6 +99,7 @@ class HostBackend:
         r.vel[:n] = colony.v
         r.mass[:n] = bodies.mass(colony.length, diameter, density)
         r.force[:n] = 0.0 if force is None else force
+        r.pressure[:n] = 0.0 if pressure is None else np.reshape(pressure, n)
         g.l_split[:n] = colony.l_split
         g.ids[:n] = colony.id
         g.parent[:n] = colony.parent

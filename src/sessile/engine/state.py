@@ -20,6 +20,9 @@ by :class:`EngineState`; a backend acts on it and keeps no state of its own.
   torque       (cap,)      torque of the last evaluation [rho d^4 g]
   mass         (cap,)      m (eq 2.1) [rho d^3]
   inertia      (cap,)      I_perp (eqs 2.2-2.3) [rho d^5]
+  pressure     (cap,)      contact pressure of the last evaluation, W/(2A)
+                           [rho d^2 g]; computed only with a pressure law
+                           (:mod:`sessile.physics.growth`), else 0
   ===========  ==========  ===============================================
 
 - :class:`Lineage` (namedtuple): ``l_split`` (cap,) division length [d], ``ids``
@@ -53,6 +56,7 @@ ROD_ARRAYS = {
     "torque": ((), np.float64),
     "mass": ((), np.float64),
     "inertia": ((), np.float64),
+    "pressure": ((), np.float64),
 }
 #: per-slot division length, identity and birth time: name -> (trailing shape, dtype), in 2D and 3D
 LINEAGE_ARRAYS = {

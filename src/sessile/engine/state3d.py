@@ -18,6 +18,8 @@
   mass          (cap,)      m (eq 2.1) [rho d^3]
   inertia_axis  (cap,)      I_axis, about the symmetry axis (MODEL-NOTES) [rho d^5]
   inertia_perp  (cap,)      I_perp, about a normal through the centre [rho d^5]
+  pressure      (cap,)      contact pressure of the last evaluation, W/(3V) [rho d g];
+                            computed only with a pressure law, else 0
   ============  ==========  ================================================
 
 - :class:`~sessile.engine.state.Lineage` (shared with 2D): ``l_split``, ``ids``,
@@ -51,6 +53,7 @@ _ROD_ARRAYS_3D = {
     "mass": ((), np.float64),
     "inertia_axis": ((), np.float64),
     "inertia_perp": ((), np.float64),
+    "pressure": ((), np.float64),
 }
 
 Rods3 = namedtuple("Rods3", list(_ROD_ARRAYS_3D))

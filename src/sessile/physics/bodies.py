@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["mass", "inertia_axis", "inertia_perp"]
+__all__ = ["mass", "inertia_axis", "inertia_perp", "area", "volume"]
 
 
 def mass(length, diameter, density):
@@ -41,3 +41,15 @@ def inertia_perp(length, diameter, density):
         r * r * cyl * (cyl * cyl / 12.0 + r * r / 4.0)
         + 4.0 / 3.0 * r ** 3 * (83.0 / 320.0 * r * r + (cyl / 2.0 + 3.0 * r / 8.0) ** 2)
     )
+
+
+def area(length, diameter):
+    """Area of the rod's outline in the plane, A = (l - d) d + pi d^2 / 4 [d^2] (a rectangle
+    and two half discs): the 2D cell area of the contact pressure (:mod:`sessile.physics.growth`)."""
+    return (length - diameter) * diameter + math.pi * diameter * diameter / 4.0
+
+
+def volume(length, diameter):
+    """Volume of the spherocylinder, V = (l - d) pi d^2 / 4 + pi d^3 / 6 [d^3] (eq 2.1 without
+    the density): the 3D cell volume of the contact pressure."""
+    return (length - diameter) * math.pi * diameter * diameter / 4.0 + math.pi * diameter * diameter * diameter / 6.0

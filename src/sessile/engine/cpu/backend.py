@@ -44,7 +44,7 @@ _SNAPSHOT = {
     "x": ("rods", "pos"), "u": ("rods", "axis"), "theta": ("rods", "theta"), "length": ("rods", "length"),
     "v": ("rods", "vel"), "omega": ("rods", "omega"), "force": ("rods", "force"), "torque": ("rods", "torque"),
     "l_split": ("lineage", "l_split"), "id": ("lineage", "ids"), "parent": ("lineage", "parent"),
-    "birth_time": ("lineage", "birth_time"),
+    "birth_time": ("lineage", "birth_time"), "pressure": ("rods", "pressure"),
 }
 
 
@@ -114,6 +114,8 @@ def _load_kernels(plain: bool, modes) -> None:
     r.inertia[:4] = 1.0
     s.lineage.l_split[:4] = 4.0
     body, law, drag = backend.body, backend.law, backend.drag
+    # the growth law's type, as every backend passes it (its value is read at run time)
+    plaw = backend.pressure_law
     walls = (np.array([[0.0, 0.0, -3.0, 0.0, 1.0, 0.0]]), law)
     overdamped_body = (body[0], body[1], 1.0)
     friction = np.zeros((2, s.capacity))
@@ -121,16 +123,16 @@ def _load_kernels(plain: bool, modes) -> None:
         drift, forces, build = _kernels(size)
         if plain:
             build(s.n, r, body[0], backend.skin, s.nlist.arrays)
-            forces(s.n, backend.nchunks, r, s.nlist.arrays, law, drag, backend._scratch(s), 1e-4)
-            drift(s.n, backend.nchunks, 1e-4, 1.0, r, body, s.nlist.ref_ends, s.nlist.moves, (0.0, 0.0, 1.0))
+            forces(s.n, backend.nchunks, r, s.nlist.arrays, law, drag, backend._scratch(s), 1e-4, plaw)
+            drift(s.n, backend.nchunks, 1e-4, 1.0, r, body, s.nlist.ref_ends, s.nlist.moves, (0.0, 0.0, 1.0), plaw)
         if "walls" in modes:
             _kernels(size, "walls")[1](s.n, backend.nchunks, r, s.nlist.arrays, law, walls, drag,
-                                       backend._scratch(s), 1e-4)
+                                       backend._scratch(s), 1e-4, plaw)
         if "overdamped" in modes:
             drift, forces, _ = _kernels(size, "overdamped")
-            forces(s.n, backend.nchunks, r, s.nlist.arrays, law, walls, 1.0, backend._scratch(s), friction)
+            forces(s.n, backend.nchunks, r, s.nlist.arrays, law, walls, 1.0, backend._scratch(s), friction, plaw)
             drift(s.n, backend.nchunks, 1e-6, 1.0, r, overdamped_body, s.nlist.arrays, s.nlist.moves,
-                  (0.0, 0.0, 1.0))
+                  (0.0, 0.0, 1.0), plaw)
     if "walls" in modes:  # channel exits
         division.leaving(s.n, r.pos, 1e300)
         backend.remove(s, np.array([3], dtype=np.int64))
@@ -204,16 +206,17 @@ class CPUBackend(HostBackend):
             self.mode = "walls" if self.wall_table.shape[0] else "plain"
 
     # ------------------------------------------------------------------ state
-    def load(self, state: EngineState, colony, *, theta=None, force=None, torque=None) -> None:
+    def load(self, state: EngineState, colony, *, theta=None, force=None, torque=None, pressure=None) -> None:
         """Fill ``state`` with ``colony`` (its l_split and birth_time must be finite).
 
         Without ``theta`` the angle is atan2(u) and the axis (cos, sin) of it; with the
         stored, unwrapped ``theta`` of a frame (resume) the axis is the frame's u as it
         was integrated, bit for bit. ``force`` (n, 2) and ``torque`` (n,) are the last
-        evaluation's (resume); otherwise zero. The neighbour list is not built.
+        evaluation's (resume); otherwise zero, as is ``pressure`` (n,) unless given (a
+        frame's, with a pressure law). The neighbour list is not built.
         """
         diameter, density = self.body
-        r, n = self._load_common(state, colony, force)
+        r, n = self._load_common(state, colony, force, pressure)
         if theta is None:
             r.theta[:n] = np.arctan2(colony.u[:, 1], colony.u[:, 0])
             r.axis[:n] = np.column_stack([np.cos(r.theta[:n]), np.sin(r.theta[:n])])
@@ -271,22 +274,24 @@ class CPUBackend(HostBackend):
         reference = (nl.centre[0], nl.centre[1], nl.lam_floor)
         if self.mode == "overdamped":
             return drift(n, self.nchunks, dt, growth, s.rods, self.body + (self.zeta,), nl.arrays, nl.moves,
-                         reference)
-        return drift(n, self.nchunks, dt, growth, s.rods, self.body, nl.ref_ends, nl.moves, reference)
+                         reference, self.pressure_law)
+        return drift(n, self.nchunks, dt, growth, s.rods, self.body, nl.ref_ends, nl.moves, reference,
+                     self.pressure_law)
 
     def _forces(self, state: EngineState, dt: float) -> tuple[float, float]:
         """Forces and torques of the mode's kernel; in overdamped dynamics ``max_rate2`` holds
         the bound on the relaxation *rate* (:func:`sessile.engine.cpu.kernels.forces_overdamped`)."""
         s = state
         forces = _kernels(s.n, self.mode)[1]
+        plaw = self.pressure_law
         if self.mode == "plain":
-            return forces(s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, self.drag, self._scratch(s), dt)
+            return forces(s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, self.drag, self._scratch(s), dt, plaw)
         walls = (self.wall_table, self.wall_law)
         if self.mode == "walls":
             return forces(s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, walls, self.drag, self._scratch(s),
-                          dt)
+                          dt, plaw)
         return forces(s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, walls, self.zeta, self._scratch(s),
-                      self._friction_scratch(s))
+                      self._friction_scratch(s), plaw)
 
     # ------------------------------------------------------------------ exits
     def _compact(self, state: EngineState, slots: np.ndarray) -> None:

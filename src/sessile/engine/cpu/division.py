@@ -54,7 +54,9 @@ def divide(n, mothers, draws, t, body, rods, lineage, lists):
     centre x + p (l/2) u) that tile the mother exactly, caps touching. Each takes
     the rigid-body velocity of its new centre, v + omega x (x_d - x), and the
     mother's omega; the first half-kick of the next step uses the mother's linear
-    and angular acceleration (force scaled by m_d/m, torque by I_d/I).
+    and angular acceleration (force scaled by m_d/m, torque by I_d/I), and the first
+    growth after division the mother's pressure (an intensive quantity; the next force
+    evaluation computes the daughters' own).
     ``draws = (fraction, new_split, new_ids)``: fraction (k,) in
     [fraction_min, fraction_max], new_split (2k,) the daughters' division lengths [d],
     new_ids (2k,) int64 their ids; t the birth time [sqrt(d/g)], ``body = (diameter,
@@ -103,6 +105,7 @@ def divide(n, mothers, draws, t, body, rods, lineage, lists):
         force[d2, 0] = force[m, 0] * mass_[d2] / m_mother
         force[d2, 1] = force[m, 1] * mass_[d2] / m_mother
         torque[d2] = torque[m] * inertia[d2] / i_mother
+        rods.pressure[d2] = rods.pressure[m]
         l_split[d2] = new_split[2 * q + 1]
         ids[d2] = new_ids[2 * q + 1]
         parent[d2] = mother_id
@@ -183,7 +186,7 @@ def remove(n, slots, rods, lineage):
             arr[write, 0] = arr[read, 0]
             arr[write, 1] = arr[read, 1]
         for arr in (rods.theta, rods.length, rods.half, rods.omega, rods.torque, rods.mass, rods.inertia,
-                    lineage.l_split, lineage.birth_time):
+                    rods.pressure, lineage.l_split, lineage.birth_time):
             arr[write] = arr[read]
         lineage.ids[write] = lineage.ids[read]
         lineage.parent[write] = lineage.parent[read]

@@ -22,8 +22,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .device import (friction_rotational, friction_translational, inertia_perp, mass, pair_contact_2d,
-                     rod_wall_force_2d)
+from ...physics.growth import NO_LAW
+from .device import (friction_rotational, friction_translational, growth_factor, inertia_perp, mass,
+                     pair_contact_2d, pressure_2d, rod_wall_force_2d)
 from .twins import serial_twin
 
 __all__ = ["drift", "forces", "forces_walls", "drift_overdamped", "forces_overdamped", "drift_serial",
@@ -41,25 +42,29 @@ def _distance_to_segment(px, py, ax, ay, ex, ey, inv_len2):
 
 
 @njit(cache=True)
-def drift(n, nchunks, dt, growth, rods, body, ref_ends, moves, reference):
+def drift(n, nchunks, dt, growth, rods, body, ref_ends, moves, reference, pressure_law=NO_LAW):
     """First half of a velocity-Verlet step, then growth (eq 3.11): see :func:`_drift_parallel`.
 
     ``rods``: :class:`~sessile.engine.state.Rods`; ``body = (diameter, density)``;
     ``ref_ends`` (cap, 5) and ``moves`` (cap,) of the
     :class:`~sessile.engine.state.NeighbourList`; ``reference = (cx, cy, lam_floor)``,
-    its dilation centre and floor. Returns ``(max_move, lam, finite)``.
+    its dilation centre and floor; ``pressure_law = (code, p_stall, hill_n)`` the growth
+    law of :mod:`sessile.physics.growth` (each rod grows by
+    :func:`~sessile.physics.growth.growth_factor` of ``growth`` = 1 + alpha dt at its
+    pressure of the last evaluation). Returns ``(max_move, lam, finite)``.
     """
     cx, cy, lam_floor = reference
-    sum_now, sum_ref, finite = _drift_parallel(n, nchunks, dt, growth, rods.pos, rods.theta, rods.axis, rods.vel,
-                                               rods.omega, rods.force, rods.torque, rods.mass, rods.inertia,
-                                               rods.length, rods.half, ref_ends, body, (cx, cy))
+    sum_now, sum_ref, finite = _drift_parallel(n, nchunks, dt, growth, pressure_law, rods.pos, rods.theta,
+                                               rods.axis, rods.vel, rods.omega, rods.force, rods.torque, rods.mass,
+                                               rods.inertia, rods.length, rods.half, rods.pressure, ref_ends, body,
+                                               (cx, cy))
     largest, lam = _skin_moves(n, nchunks, sum_now, sum_ref, lam_floor, rods.pos, rods.axis, rods.half, ref_ends,
                                (cx, cy), moves)
     return largest, lam, finite
 
 
 @njit(cache=True)
-def drift_overdamped(n, nchunks, dt, growth, rods, body, lists, moves, reference):
+def drift_overdamped(n, nchunks, dt, growth, rods, body, lists, moves, reference, pressure_law=NO_LAW):
     """One overdamped (forward Euler) step of the positions, then growth: v = F/zeta_t(l),
     omega = T/zeta_r(l) with the forces of the last evaluation (docs/model.md, "Overdamped
     dynamics"); see :func:`_drift_overdamped_parallel`.
@@ -69,10 +74,10 @@ def drift_overdamped(n, nchunks, dt, growth, rods, body, lists, moves, reference
     the rest as in :func:`drift`. Returns ``(max_move, lam, finite)``.
     """
     cx, cy, lam_floor = reference
-    sum_now, sum_ref, finite = _drift_overdamped_parallel(n, nchunks, dt, growth, rods.pos, rods.theta, rods.axis,
-                                                          rods.vel, rods.omega, rods.force, rods.torque, rods.mass,
-                                                          rods.inertia, rods.length, rods.half, lists.ref_ends, body,
-                                                          (cx, cy))
+    sum_now, sum_ref, finite = _drift_overdamped_parallel(n, nchunks, dt, growth, pressure_law, rods.pos,
+                                                          rods.theta, rods.axis, rods.vel, rods.omega, rods.force,
+                                                          rods.torque, rods.mass, rods.inertia, rods.length,
+                                                          rods.half, rods.pressure, lists.ref_ends, body, (cx, cy))
     largest, lam = _skin_moves(n, nchunks, sum_now, sum_ref, lam_floor, rods.pos, rods.axis, rods.half,
                                lists.ref_ends, (cx, cy), moves)
     return largest, lam, finite
@@ -104,10 +109,12 @@ def chunk_sums(sums, nchunks):
 
 
 @njit(inline="always", cache=True)
-def _move_rod(i, vx, vy, w, dt, growth, pos, theta, axis, vel, omega, length, half, mass_, inertia, diameter,
-              density):
+def _move_rod(i, vx, vy, w, dt, growth, pos, theta, axis, vel, omega, length, half, mass_, inertia, pressure,
+              diameter, density):
     """Set rod i's velocities to (vx, vy, w), move it by dt, rotate its axis by dt w and grow
-    it, l *= growth (mass, inertia and half-length follow l). Returns (x, y, theta)."""
+    it, l *= the factor of ``growth = (1 + alpha dt, pressure_law)`` at its ``pressure``
+    (:func:`~sessile.physics.growth.growth_factor`; mass, inertia and half-length follow l).
+    Returns (x, y, theta)."""
     vel[i, 0] = vx
     vel[i, 1] = vy
     omega[i] = w
@@ -133,7 +140,7 @@ def _move_rod(i, vx, vy, w, dt, growth, pos, theta, axis, vel, omega, length, ha
     fix = 1.5 - 0.5 * (ux * ux + uy * uy)
     axis[i, 0] = ux * fix
     axis[i, 1] = uy * fix
-    ll = length[i] * growth
+    ll = length[i] * growth_factor(growth[0], pressure[i], growth[1])
     length[i] = ll
     half[i] = 0.5 * (ll - diameter)
     mass_[i] = mass(ll, diameter, density)
@@ -142,13 +149,14 @@ def _move_rod(i, vx, vy, w, dt, growth, pos, theta, axis, vel, omega, length, ha
 
 
 @njit(parallel=True, cache=True)
-def _drift_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, mass_, inertia, length, half,
-          ref_ends, body, centre):
+def _drift_parallel(n, nchunks, dt, growth, pressure_law, pos, theta, axis, vel, omega, force, torque, mass_, inertia, length, half,
+                    pressure, ref_ends, body, centre):
     """First half of a velocity-Verlet step, then growth (eq 3.11).
 
     v += dt/2 F/m, omega += dt/2 T/I, x += dt v, theta += dt omega (the axis u is
-    rotated by dt omega), l *= growth, and mass, inertia and half-length follow l.
-    ``body = (diameter, density)``.
+    rotated by dt omega), l *= the rod's growth factor, and mass, inertia and half-length
+    follow l. ``growth`` = 1 + alpha dt and ``pressure_law`` give each rod's factor at its
+    ``pressure`` (cap,) of the last evaluation (:func:`_move_rod`); ``body = (diameter, density)``.
 
     Returns ``(sum_now, sum_ref, finite)`` for :func:`_skin_moves`: the sums over the rods
     of the squared distance of the centres from ``centre`` now and of the reference
@@ -166,8 +174,8 @@ def _drift_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force,
             vx = vel[i, 0] + 0.5 * dt * force[i, 0] / mass_[i]
             vy = vel[i, 1] + 0.5 * dt * force[i, 1] / mass_[i]
             w = omega[i] + 0.5 * dt * torque[i] / inertia[i]
-            x, y, th = _move_rod(i, vx, vy, w, dt, growth, pos, theta, axis, vel, omega, length, half, mass_,
-                                 inertia, diameter, density)
+            x, y, th = _move_rod(i, vx, vy, w, dt, (growth, pressure_law), pos, theta, axis, vel, omega, length, half, mass_,
+                                 inertia, pressure, diameter, density)
             now, ref = _expansion_terms(i, x, y, ref_ends, cx, cy)
             r2_now += now
             r2_ref += ref
@@ -180,8 +188,8 @@ def _drift_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force,
 
 
 @njit(parallel=True, cache=True)
-def _drift_overdamped_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, omega, force, torque, mass_, inertia,
-                               length, half, ref_ends, body, centre):
+def _drift_overdamped_parallel(n, nchunks, dt, growth, pressure_law, pos, theta, axis, vel, omega, force, torque, mass_, inertia,
+                               length, half, pressure, ref_ends, body, centre):
     """Overdamped step: v = F / zeta_t(l), omega = T / zeta_r(l) (zeta_t = zeta l,
     zeta_r = zeta l^3 / 12, :mod:`sessile.physics.overdamped`) with the forces and the
     length of the last evaluation, then x += dt v, theta += dt omega and growth as in
@@ -199,8 +207,9 @@ def _drift_overdamped_parallel(n, nchunks, dt, growth, pos, theta, axis, vel, om
         for i in range(c * n // nchunks, (c + 1) * n // nchunks):
             zt = friction_translational(length[i], zeta)
             zr = friction_rotational(length[i], zeta)
-            x, y, th = _move_rod(i, force[i, 0] / zt, force[i, 1] / zt, torque[i] / zr, dt, growth, pos, theta,
-                                 axis, vel, omega, length, half, mass_, inertia, diameter, density)
+            x, y, th = _move_rod(i, force[i, 0] / zt, force[i, 1] / zt, torque[i] / zr, dt, (growth, pressure_law),
+                                 pos, theta, axis, vel, omega, length, half, mass_, inertia, pressure, diameter,
+                                 density)
             now, ref = _expansion_terms(i, x, y, ref_ends, cx, cy)
             r2_now += now
             r2_ref += ref
@@ -254,32 +263,35 @@ def _skin_moves(n, nchunks, sum_now, sum_ref, lam_floor, pos, axis, half, ref_en
 
 
 @njit(cache=True)
-def forces(n, nchunks, rods, lists, law, drag, buffer, dt):
+def forces(n, nchunks, rods, lists, law, drag, buffer, dt, pressure_law=NO_LAW):
     """Contact forces and torques plus drag, then the second half kick: see :func:`_forces_parallel`.
 
     ``rods``: :class:`~sessile.engine.state.Rods`; ``lists``:
     :class:`~sessile.engine.state.ListArrays`; ``law = (diameter, stiffness,
     damping_normal, damping_tangential, friction)``; ``drag`` beta [sqrt(g/d)];
-    ``buffer`` (nchunks, cap, 3) scratch; ``dt = 0`` only evaluates. No walls (see
-    :func:`forces_walls`). Returns ``(max_overlap, max_rate2)``.
+    ``buffer`` (nchunks, cap, 3) scratch, (nchunks, cap, 4) with a pressure law;
+    ``dt = 0`` only evaluates; ``pressure_law`` as in :func:`drift`: with a law (code
+    > 0) the contact pressure of every rod is computed into ``rods.pressure``. No walls
+    (see :func:`forces_walls`). Returns ``(max_overlap, max_rate2)``.
     """
     return _forces_parallel(n, nchunks, rods.pos, rods.axis, rods.half, rods.vel, rods.omega, rods.mass,
                             rods.inertia, lists.nbr, lists.count, law, np.zeros((0, 6)), law, drag, buffer,
-                            rods.force, rods.torque, dt)
+                            rods.force, rods.torque, dt, pressure_law[0] != 0, rods.length, rods.pressure)
 
 
 @njit(cache=True)
-def forces_walls(n, nchunks, rods, lists, law, walls, drag, buffer, dt):
+def forces_walls(n, nchunks, rods, lists, law, walls, drag, buffer, dt, pressure_law=NO_LAW):
     """:func:`forces` with walls: ``walls = (table, wall_law)``, the (n_walls, 6) primitive
-    table of :mod:`sessile.physics.walls` and the law with mu_cw in place of mu_cc."""
+    table of :mod:`sessile.physics.walls` and the law with mu_cw in place of mu_cc (wall
+    contacts add no pressure: it is the other cells'). The rest as in :func:`forces`."""
     table, wall_law = walls
     return _forces_parallel(n, nchunks, rods.pos, rods.axis, rods.half, rods.vel, rods.omega, rods.mass,
                             rods.inertia, lists.nbr, lists.count, law, table, wall_law, drag, buffer,
-                            rods.force, rods.torque, dt)
+                            rods.force, rods.torque, dt, pressure_law[0] != 0, rods.length, rods.pressure)
 
 
 @njit(cache=True)
-def forces_overdamped(n, nchunks, rods, lists, law, walls, zeta, buffer, friction):
+def forces_overdamped(n, nchunks, rods, lists, law, walls, zeta, buffer, friction, pressure_law=NO_LAW):
     """Contact forces and torques of the overdamped model (no kick, no drag): see
     :func:`_forces_parallel`, called with the frictions zeta_t(l) = zeta l and
     zeta_r(l) = zeta l^3/12 in place of m and I.
@@ -287,7 +299,8 @@ def forces_overdamped(n, nchunks, rods, lists, law, walls, zeta, buffer, frictio
     ``law`` and ``walls`` as in :func:`forces_walls`, but with zero dampings (the
     backend drops them: velocities are not state), so the masses enter nothing but the
     rate bound; ``zeta`` the friction per unit length [rho d^2 sqrt(g/d)]; ``friction``
-    (2, cap) scratch that receives zeta_t and zeta_r of each rod.
+    (2, cap) scratch that receives zeta_t and zeta_r of each rod; ``pressure_law`` as in
+    :func:`forces`.
 
     Returns ``(max_overlap, max_rate)``: here the bound is on the largest *rate* (not its
     square) of the linearised overlap relaxation, lambda = 1.5 k_n delta^(1/2) sum over
@@ -301,7 +314,8 @@ def forces_overdamped(n, nchunks, rods, lists, law, walls, zeta, buffer, frictio
         zt[i] = friction_translational(rods.length[i], zeta)
         zr[i] = friction_rotational(rods.length[i], zeta)
     return _forces_parallel(n, nchunks, rods.pos, rods.axis, rods.half, rods.vel, rods.omega, zt, zr,
-                            lists.nbr, lists.count, law, table, wall_law, 0.0, buffer, rods.force, rods.torque, 0.0)
+                            lists.nbr, lists.count, law, table, wall_law, 0.0, buffer, rods.force, rods.torque, 0.0,
+                            pressure_law[0] != 0, rods.length, rods.pressure)
 
 
 #: Pairs per block of the force kernel (see :func:`_forces_parallel`). The staged copies of a
@@ -358,7 +372,7 @@ def _pair_block(m, staged, out, law):
 
 
 @njit(inline="always", cache=True)
-def _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak):
+def _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak, virial):
     """Evaluate the ``m`` staged pairs and add them into ``buf`` in staging order (the order
     of the list); returns the running (max_overlap, max_peak), the latter the largest
     delta (c_i + c_j)^2 of the pairs in contact, c = ``compliance`` (see
@@ -370,7 +384,11 @@ def _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak):
     0. So the sums are those of adding the contacts alone, bit for bit; in a grown colony
     most staged pairs touch (2.5 contacts of 3.2 staged pairs per cell), and the branch
     mispredicted (force kernel on a grown 2.5x10^4-cell colony, one thread, 4 alternations:
-    252-274 -> 229-240 ns per cell; the packed bench's state 180-184 -> 175-187)."""
+    252-274 -> 229-240 ns per cell; the packed bench's state 180-184 -> 175-187).
+
+    With ``virial`` the pair's F_ij . (x_i - x_j), the same for both rods, is added into
+    column 3 of both (the contact virial of :mod:`sessile.physics.growth`; +0.0 out of
+    contact, as the forces)."""
     _pair_block(m, staged, out, law)
     for k in range(m):
         overlap = out[4, k]
@@ -384,6 +402,10 @@ def _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak):
         buf[j, 0] -= fx
         buf[j, 1] -= fy
         buf[j, 2] += out[3, k]
+        if virial:
+            w = fx * (staged[0, k] - staged[9, k]) + fy * (staged[1, k] - staged[10, k])
+            buf[i, 3] += w
+            buf[j, 3] += w
         if overlap > max_overlap:
             max_overlap = overlap
         both = compliance[i] + compliance[j]
@@ -450,10 +472,10 @@ def _wall_rows(first, last, pos, axis, half, vel, omega, mass_, inertia, table, 
 
 @njit(cache=True)
 def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_count, law, table, wall_law, buf,
-                  staged, out, pairs, compliance):
+                  staged, out, pairs, compliance, virial):
     """The contact forces of rows lo..hi-1 into ``buf`` (one chunk of :func:`_forces_parallel`),
     with ``staged`` (18, BLOCK), ``out`` (5, BLOCK) and ``pairs`` (2, BLOCK) its block and
-    ``compliance`` (cap,) scratch.
+    ``compliance`` (cap,) scratch; with ``virial`` also the contact virials, into column 3.
 
     Rows are ascending, so the last entry of a row is its largest neighbour: only rows
     lo..top-1 of ``buf`` are written, and only those are zeroed. Returns ``(top,
@@ -477,6 +499,8 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_
         buf[k, 0] = 0.0
         buf[k, 1] = 0.0
         buf[k, 2] = 0.0
+        if virial:
+            buf[k, 3] = 0.0
         arm = half[k] + radius
         compliance[k] = 1.0 / mass_[k] + arm * arm / inertia[k]
     max_overlap = 0.0
@@ -506,14 +530,15 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_
             _stage(m, i, j, rod_i, pos, axis, half, vel, omega, mass_, staged, pairs)
             m += 1
             if m == BLOCK:
-                max_overlap, max_peak = _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak)
+                max_overlap, max_peak = _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak,
+                                               virial)
                 m = np.int64(0)
                 if has_walls:  # rows before i are complete now
                     max_overlap, max_rate2 = _wall_rows(walls_from, i, pos, axis, half, vel, omega, mass_, inertia,
                                                         table, wall_law, stiffness, radius, buf, max_overlap,
                                                         max_rate2)
                     walls_from = i
-    max_overlap, max_peak = _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak)
+    max_overlap, max_peak = _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak, virial)
     if has_walls:
         max_overlap, max_rate2 = _wall_rows(walls_from, hi, pos, axis, half, vel, omega, mass_, inertia, table,
                                             wall_law, stiffness, radius, buf, max_overlap, max_rate2)
@@ -522,7 +547,7 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_
 
 @njit(parallel=True, cache=True)
 def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_count, law, table,
-                     wall_law, drag, buffer, force, torque, dt):
+                     wall_law, drag, buffer, force, torque, dt, virial, length, pressure_out):
     """Contact forces and torques (eqs 2.5-2.7) plus Stokes drag, into ``force``/``torque``,
     then the second half kick of velocity Verlet, v += dt/2 F/m and omega += dt/2 T/I
     (fused here to spare a pass over the rods; ``dt = 0`` only evaluates).
@@ -548,7 +573,12 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
     the cap). A wall contact counts the rod alone (the wall is immobile) and sums
     1.5 k_n delta^(1/2) over the rod's spheres on that wall (a flat rod touches with two
     in parallel). The driver uses the latter for automatic sub-stepping.
+
+    When ``virial`` is true, ``pressure_out`` (cap,) receives each rod's contact pressure
+    W / (2 A(l)) [rho d^2 g], its pair virials summed over the chunks in chunk order
+    (:func:`sessile.physics.growth.pressure_2d`; ``length`` (cap,) the rods' lengths).
     """
+    diameter = law[0]
     stats = np.zeros((nchunks, 2))
     tops = np.empty(nchunks, dtype=np.int64)
     staging = np.empty((nchunks, _STAGED, BLOCK))
@@ -562,7 +592,7 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
         top, max_overlap, max_rate2 = _chunk_forces(c * n // nchunks, (c + 1) * n // nchunks, pos, axis, half, vel,
                                                     omega, mass_, inertia, nbr, nbr_count, law, table, wall_law,
                                                     buffer[c], staging[c], outputs[c], pair_slots[c],
-                                                    compliances[c])
+                                                    compliances[c], virial)
         tops[c] = top
         stats[c, 0] = max_overlap
         stats[c, 1] = max_rate2
@@ -575,6 +605,12 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
                 fx += buffer[c, i, 0]
                 fy += buffer[c, i, 1]
                 tz += buffer[c, i, 2]
+        if virial:
+            w = 0.0
+            for c in range(nchunks):
+                if firsts[c] <= i < tops[c]:
+                    w += buffer[c, i, 3]
+            pressure_out[i] = pressure_2d(w, length[i], diameter)
         fx -= drag * mass_[i] * vel[i, 0]
         fy -= drag * mass_[i] * vel[i, 1]
         tz -= drag * inertia[i] * omega[i]

@@ -41,7 +41,7 @@ _SNAPSHOT = {
     "x": ("rods", "pos"), "u": ("rods", "axis"), "q": ("rods", "quat"), "length": ("rods", "length"),
     "v": ("rods", "vel"), "omega": ("rods", "omega"), "force": ("rods", "force"), "torque": ("rods", "torque"),
     "l_split": ("lineage", "l_split"), "id": ("lineage", "ids"), "parent": ("lineage", "parent"),
-    "birth_time": ("lineage", "birth_time"),
+    "birth_time": ("lineage", "birth_time"), "pressure": ("rods", "pressure"),
 }
 
 
@@ -189,19 +189,21 @@ class CPU3DBackend(HostBackend):
         self.field = (gravity, float(physics.drag))
 
     # ------------------------------------------------------------------ state
-    def load(self, state: EngineState3, colony, *, quaternion=None, force=None, torque=None) -> None:
+    def load(self, state: EngineState3, colony, *, quaternion=None, force=None, torque=None,
+             pressure=None) -> None:
         """Fill ``state`` with a 3D ``colony`` (finite l_split and birth_time).
 
         Without ``quaternion`` (n, 4) each orientation is the shortest rotation of e_z
         onto the colony's u (:func:`sessile.physics.rigid.quat_from_axis`), and the axis
         is recomputed from it; with the stored quaternions of a frame (resume) the axis
         is the frame's u. ``force``/``torque`` (n, 3): the last evaluation's (resume),
-        otherwise zero. The neighbour list is not built.
+        otherwise zero, as is ``pressure`` (n,) unless given (a frame's, with a pressure law).
+        The neighbour list is not built.
         """
         if colony.dim != 3:
             raise InputError(f"colony: the 3D backend needs a 3D colony, got a {colony.dim}D one")
         diameter, density = self.body
-        r, n = self._load_common(state, colony, force)
+        r, n = self._load_common(state, colony, force, pressure)
         if quaternion is None:
             for i in range(n):
                 q = rigid.quat_from_axis(*colony.u[i])
@@ -232,13 +234,13 @@ class CPU3DBackend(HostBackend):
         (the never-miss rule of :mod:`.neighbours`)."""
         s = state
         return _kernels(s.n)[0](s.n, self.nchunks, dt, growth, s.rods, self.body, s.nlist.ref_ends, s.nlist.moves,
-                                s.nlist.centre)
+                                s.nlist.centre, self.pressure_law)
 
     def _forces(self, state: EngineState3, dt: float) -> tuple[float, float]:
         """Contacts, walls and gravity, and the step's closing half-kick (none for dt = 0)."""
         s = state
         return _kernels(s.n)[1](s.n, self.nchunks, s.rods, s.nlist.arrays, self.law, (self.walls, self.wall_law),
-                                self.field, self._scratch(s), dt)
+                                self.field, self._scratch(s), dt, self.pressure_law)
 
     # ------------------------------------------------------------------ exits
     def _compact(self, state: EngineState3, slots: np.ndarray) -> None:
@@ -294,9 +296,11 @@ def _load_kernels() -> None:
     s.lineage.l_split[:3] = 4.0
     for drift, forces, build in (_kernels(0), _kernels(PARALLEL_MIN_CELLS)):
         build(s.n, r, 1.0, backend.skin, s.nlist.arrays)
+        # with the growth-law tuple every backend passes (its type; the value is read at run time)
         forces(s.n, backend.nchunks, r, s.nlist.arrays, backend.law, (backend.walls, backend.wall_law),
-               backend.field, backend._scratch(s), 1e-4)
-        drift(s.n, backend.nchunks, 1e-4, 1.0, r, backend.body, s.nlist.ref_ends, s.nlist.moves, (0.0, 0.0, 0.0))
+               backend.field, backend._scratch(s), 1e-4, backend.pressure_law)
+        drift(s.n, backend.nchunks, 1e-4, 1.0, r, backend.body, s.nlist.ref_ends, s.nlist.moves, (0.0, 0.0, 0.0),
+              backend.pressure_law)
     backend.rebuild(s)
     backend.divide(s, np.array([0], dtype=np.int64), np.array([0.5]), np.array([4.0, 4.0]),
                    np.array([10, 11], dtype=np.int64), 0.0)

@@ -114,6 +114,8 @@ def divide(n, mothers, draws, t, body, rods, lineage, lists):
             torque[slot, 0] = tax * fa + tnx * fp
             torque[slot, 1] = tay * fa + tny * fp
             torque[slot, 2] = taz * fa + tnz * fp
+            # the mother's pressure, intensive, for the first growth after division
+            rods.pressure[slot] = rods.pressure[m]
             l_split[slot] = split
             ids[slot] = new_id
             parent[slot] = mother_id
@@ -189,8 +191,8 @@ def remove(n, slots, rods, lineage, lists, moves):
             rods.quat[w, c] = rods.quat[read, c]
         for c in range(7):
             ref_ends[w, c] = ref_ends[read, c]
-        for arr1 in (rods.length, rods.half, rods.mass, rods.inertia_axis, rods.inertia_perp, lineage.l_split,
-                     lineage.birth_time, moves):
+        for arr1 in (rods.length, rods.half, rods.mass, rods.inertia_axis, rods.inertia_perp, rods.pressure,
+                     lineage.l_split, lineage.birth_time, moves):
             arr1[w] = arr1[read]
         lineage.ids[w] = lineage.ids[read]
         lineage.parent[w] = lineage.parent[read]

@@ -24,7 +24,9 @@ from numba import njit, prange
 
 from ..cpu.kernels import chunk_sums
 from ..cpu.twins import serial_twin
-from .device import free_rotation, inertia_axis, inertia_perp, kick, mass, pair_force_3d, sphere_wall_force
+from ...physics.growth import NO_LAW
+from .device import (free_rotation, growth_factor, inertia_axis, inertia_perp, kick, mass, pair_force_3d,
+                     pressure_3d, sphere_wall_force)
 
 __all__ = ["drift", "forces", "drift_serial", "forces_serial", "distance_to_segment"]
 
@@ -41,19 +43,21 @@ def distance_to_segment(px, py, pz, ax, ay, az, ex, ey, ez, inv_len2):
 
 
 @njit(cache=True)
-def drift(n, nchunks, dt, growth, rods, body, ref_ends, moves, centre):
+def drift(n, nchunks, dt, growth, rods, body, ref_ends, moves, centre, pressure_law=NO_LAW):
     """First half of a step, then growth and the skin test: see :func:`_drift_parallel`.
     ``body = (diameter, density)``; ``ref_ends`` (cap, 7) and ``moves`` (cap,) of the
     :class:`~sessile.engine.state3d.NeighbourList3`, ``centre`` (cx, cy, cz) its dilation
-    centre. Returns ``(max_move, lam, finite)``."""
-    return _drift_parallel(n, nchunks, dt, growth, rods.pos, rods.quat, rods.axis, rods.vel, rods.omega,
-                           rods.force, rods.torque, rods.mass, rods.inertia_axis, rods.inertia_perp,
-                           rods.length, rods.half, ref_ends, body, centre, moves)
+    centre; ``pressure_law = (code, p_stall, hill_n)`` (:mod:`sessile.physics.growth`):
+    each rod grows by :func:`~sessile.physics.growth.growth_factor` of ``growth`` = 1 +
+    alpha dt at its pressure of the last evaluation. Returns ``(max_move, lam, finite)``."""
+    return _drift_parallel(n, nchunks, dt, growth, pressure_law, rods.pos, rods.quat, rods.axis, rods.vel,
+                           rods.omega, rods.force, rods.torque, rods.mass, rods.inertia_axis, rods.inertia_perp,
+                           rods.length, rods.half, rods.pressure, ref_ends, body, centre, moves)
 
 
 @njit(cache=True)
 def _chunk_drift(lo, hi, dt, growth, pos, quat, axis, vel, omega, force, torque, mass_, i_axis, i_perp, length, half,
-                 ref_ends, body, centre):
+                 pressure, ref_ends, body, centre):
     """The kick, drift, rotation and growth of rods lo..hi-1 (one chunk of
     :func:`_drift_parallel`); returns the chunk's ``(r2_now, r2_ref, flag)``: the sums of
     the squared distances of the centres from ``centre`` now and of the reference
@@ -95,7 +99,7 @@ def _chunk_drift(lo, hi, dt, growth, pos, quat, axis, vel, omega, force, torque,
         omega[i, 0] = wx
         omega[i, 1] = wy
         omega[i, 2] = wz
-        ll = length[i] * growth
+        ll = length[i] * growth_factor(growth[0], pressure[i], growth[1])
         length[i] = ll
         half[i] = 0.5 * (ll - diameter)
         mass_[i] = mass(ll, diameter, density)
@@ -112,14 +116,15 @@ def _chunk_drift(lo, hi, dt, growth, pos, quat, axis, vel, omega, force, torque,
 
 
 @njit(parallel=True, cache=True)
-def _drift_parallel(n, nchunks, dt, growth, pos, quat, axis, vel, omega, force, torque, mass_, i_axis, i_perp,
-                    length, half, ref_ends, body, centre, moves):
+def _drift_parallel(n, nchunks, dt, growth, pressure_law, pos, quat, axis, vel, omega, force, torque, mass_, i_axis, i_perp,
+                    length, half, pressure, ref_ends, body, centre, moves):
     """Half kick, drift, exact free rotation, growth, and the skin test (3D).
 
     v += dt/2 F/m; omega += dt/2 I^-1 T (I at the current orientation and length);
     x += dt v; (q, u, omega) <- the torque-free symmetric top after dt (angular
     momentum L = I omega conserved, omega re-evaluated at the new orientation);
-    l *= growth, and half-length, m, I_axis, I_perp follow l.
+    l *= the rod's growth factor, and half-length, m, I_axis, I_perp follow l (``growth`` =
+    1 + alpha dt and ``pressure_law`` at each rod's ``pressure`` (cap,) of the last evaluation).
 
     ``moves[i]`` is the largest distance of rod i's current axis ends from its
     reference segment (the axis at the last build) **dilated by lam about
@@ -135,9 +140,9 @@ def _drift_parallel(n, nchunks, dt, growth, pos, quat, axis, vel, omega, force, 
     cx, cy, cz = centre
     sums = np.zeros((nchunks, 3))
     for c in prange(nchunks):
-        r2_now, r2_ref, flag = _chunk_drift(c * n // nchunks, (c + 1) * n // nchunks, dt, growth, pos, quat, axis,
-                                            vel, omega, force, torque, mass_, i_axis, i_perp, length, half,
-                                            ref_ends, body, centre)
+        r2_now, r2_ref, flag = _chunk_drift(c * n // nchunks, (c + 1) * n // nchunks, dt, (growth, pressure_law),
+                                            pos, quat, axis, vel, omega, force, torque, mass_, i_axis, i_perp,
+                                            length, half, pressure, ref_ends, body, centre)
         sums[c, 0] = r2_now
         sums[c, 1] = r2_ref
         sums[c, 2] = flag
@@ -173,28 +178,33 @@ def _drift_parallel(n, nchunks, dt, growth, pos, quat, axis, vel, omega, force, 
 
 
 @njit(cache=True)
-def forces(n, nchunks, rods, lists, law, walls, field, buffer, dt):
+def forces(n, nchunks, rods, lists, law, walls, field, buffer, dt, pressure_law=NO_LAW):
     """Contacts, walls, gravity and drag, then the second half kick: see :func:`_forces_parallel`.
 
     ``law = (diameter, stiffness, damping_normal, damping_tangential, mu_cc)``;
     ``walls = (wall_table, wall_law)``: the (nwalls, 7) wall table of planes and cylinder
     insides (:mod:`sessile.physics.contact3d`) and the law with mu_cw;
     ``field = (gravity, drag)``: g along -z [g] and beta [sqrt(g/d)]; ``buffer``
-    (nchunks, cap, 6) scratch; ``dt = 0`` only evaluates. Returns ``(max_overlap, max_rate2)``.
+    (nchunks, cap, 6) scratch, (nchunks, cap, 7) with a pressure law; ``dt = 0`` only
+    evaluates; ``pressure_law`` as in :func:`drift`: with a law (code > 0) each rod's contact
+    pressure is computed into ``rods.pressure``. Returns ``(max_overlap, max_rate2)``.
     """
     table, wall_law = walls
     gravity, drag = field
     return _forces_parallel(n, nchunks, rods.pos, rods.axis, rods.half, rods.vel, rods.omega, rods.mass,
                             rods.inertia_axis, rods.inertia_perp, lists.nbr, lists.count, law, table, wall_law,
-                            gravity, drag, buffer, rods.force, rods.torque, dt)
+                            gravity, drag, buffer, rods.force, rods.torque, dt, pressure_law[0] != 0, rods.length,
+                            rods.pressure)
 
 
 @njit(cache=True)
-def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, i_perp, nbr, nbr_count, law, table, wall_law, buf):
+def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, i_perp, nbr, nbr_count, law, table, wall_law, buf,
+                  virial):
     """The contacts of rows lo..hi-1 (one chunk of :func:`_forces_parallel`) into ``buf``
     (cap, 6): rod-rod pairs j > i from the list, then each rod's wall contacts. Rows are
-    ascending, so only rows lo..top-1 are written (and zeroed). Returns ``(top,
-    max_overlap, max_rate2)``.
+    ascending, so only rows lo..top-1 are written (and zeroed). With ``virial`` each pair's
+    F_ij . (x_i - x_j) is added into column 6 of both rods (``buf`` (cap, 7); walls add
+    none). Returns ``(top, max_overlap, max_rate2)``.
 
     A function of its own rather than the body of the prange loop: the serial and the
     parallel kernel share one compilation of it, and numba's parfor lowering of the large
@@ -209,8 +219,9 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, i_perp, nbr, nbr_c
     for i in range(lo, hi):
         if nbr_count[i] > 0:
             top = max(top, nbr[i, nbr_count[i] - 1] + 1)
+    columns = 7 if virial else 6
     for k in range(lo, top):
-        for e in range(6):
+        for e in range(columns):
             buf[k, e] = 0.0
     max_overlap = 0.0
     max_rate2 = 0.0
@@ -246,6 +257,10 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, i_perp, nbr, nbr_c
             buf[j, 3] += tjx
             buf[j, 4] += tjy
             buf[j, 5] += tjz
+            if virial:
+                w = fx * rx + fy * ry + fz * rz
+                buf[i, 6] += w
+                buf[j, 6] += w
             if overlap > max_overlap:
                 max_overlap = overlap
             arm_j = half[j] + radius
@@ -280,7 +295,7 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, i_perp, nbr, nbr_c
 
 @njit(parallel=True, cache=True)
 def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, i_axis, i_perp, nbr, nbr_count, law, table,
-                     wall_law, gravity, drag, buffer, force, torque, dt):
+                     wall_law, gravity, drag, buffer, force, torque, dt, virial, length, pressure_out):
     """Forces and torques (eqs 2.5-2.10 in 3D) into ``force``/``torque``, then v += dt/2 F/m
     and omega += dt/2 I^-1 T (``dt = 0`` only evaluates).
 
@@ -295,13 +310,18 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, i_axis, i_p
     bound on the largest squared contact frequency, 1.5 k_n delta^(1/2) times
     sum(1/m + (h + d/2)^2 / I_perp) over the bodies in contact (a wall, of infinite mass,
     adds no term of its own; a curved wall is no stiffer than a plane at the same overlap).
+
+    When ``virial`` is true, ``pressure_out`` (cap,) receives each rod's contact pressure
+    W / (3 V(l)) [rho d g], its pair virials summed over the chunks in chunk order
+    (:func:`sessile.physics.growth.pressure_3d`; ``length`` (cap,) the rods' lengths).
     """
+    diameter = law[0]
     stats = np.zeros((nchunks, 2))
     tops = np.empty(nchunks, dtype=np.int64)
     for c in prange(nchunks):
         top, max_overlap, max_rate2 = _chunk_forces(c * n // nchunks, (c + 1) * n // nchunks, pos, axis, half, vel,
                                                     omega, mass_, i_perp, nbr, nbr_count, law, table, wall_law,
-                                                    buffer[c])
+                                                    buffer[c], virial)
         tops[c] = top
         stats[c, 0] = max_overlap
         stats[c, 1] = max_rate2
@@ -320,6 +340,12 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, i_axis, i_p
                 tx += buffer[c, i, 3]
                 ty += buffer[c, i, 4]
                 tz += buffer[c, i, 5]
+        if virial:
+            w = 0.0
+            for c in range(nchunks):
+                if c * n // nchunks <= i < tops[c]:
+                    w += buffer[c, i, 6]
+            pressure_out[i] = pressure_3d(w, length[i], diameter)
         m = mass_[i]
         ia = i_axis[i]
         ip = i_perp[i]

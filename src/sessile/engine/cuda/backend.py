@@ -22,6 +22,7 @@ import numpy as np
 from numba import cuda
 
 from ...errors import InputError
+from ...physics.growth import NO_LAW
 from ..backend import StepReport
 from ..state import LINEAGE_ARRAYS, ROD_ARRAYS, EngineState, Lineage, NeighbourList, Rods
 from ..warmup import NOTICE_AFTER, compile_with_notice
@@ -41,7 +42,7 @@ _SNAPSHOT = {
     "x": ("rods", "pos"), "u": ("rods", "axis"), "theta": ("rods", "theta"), "length": ("rods", "length"),
     "v": ("rods", "vel"), "omega": ("rods", "omega"), "force": ("rods", "force"), "torque": ("rods", "torque"),
     "l_split": ("lineage", "l_split"), "id": ("lineage", "ids"), "parent": ("lineage", "parent"),
-    "birth_time": ("lineage", "birth_time"),
+    "birth_time": ("lineage", "birth_time"), "pressure": ("rods", "pressure"),
 }
 
 
@@ -132,6 +133,9 @@ class CUDABackend:
         self.law = (float(physics.diameter), float(physics.stiffness), float(physics.damping_normal),
                     float(physics.damping_tangential), float(physics.friction_cell))
         self.drag = float(physics.drag)
+        code, p_stall, hill_n = getattr(physics, "growth_law", NO_LAW)
+        #: the growth law (code, p_stall, hill_n) the kernels take (:mod:`sessile.physics.growth`)
+        self.pressure_law = (float(code), float(p_stall), float(hill_n))
         if _warm:
             warm_up()
 
@@ -184,7 +188,7 @@ class CUDABackend:
             setattr(nl, name, _grown(getattr(nl, name), cap, n))
         self._scratch(state)
 
-    def load(self, state: EngineState, colony, *, theta=None, force=None, torque=None) -> None:
+    def load(self, state: EngineState, colony, *, theta=None, force=None, torque=None, pressure=None) -> None:
         """Fill ``state`` with ``colony`` (finite l_split and birth_time), as the CPU backend does:
         theta = atan2(u) and u = (cos, sin) theta, or the stored theta and u of a frame
         (resume); ``force`` (n, 2), ``torque`` (n,) the last evaluation's, else zero. half,
@@ -205,6 +209,7 @@ class CUDABackend:
             ("rods", "length"): colony.length, ("rods", "vel"): colony.v, ("rods", "omega"): colony.omega[:, 0],
             ("rods", "force"): np.zeros((n, 2)) if force is None else force,
             ("rods", "torque"): np.zeros(n) if torque is None else np.reshape(torque, n),
+            ("rods", "pressure"): np.zeros(n) if pressure is None else np.reshape(pressure, n),
             ("lineage", "l_split"): colony.l_split, ("lineage", "ids"): colony.id,
             ("lineage", "parent"): colony.parent, ("lineage", "birth_time"): colony.birth_time,
         }
@@ -302,7 +307,7 @@ class CUDABackend:
         t0 = time.perf_counter()
         kernels.reset_stats[1, 1](stats)
         kernels.drift[grid](s.rods, nl.ref_ends, self.body, nl.centre, float(dt), float(growth), n, x["partial"],
-                            stats)
+                            stats, self.pressure_law)
         sum_columns(x["partial"], n, x["sums"], x["blocks"])
         kernels.moves[grid](s.rods, nl.ref_ends, nl.centre, float(nl.lam_floor), x["sums"], n, nl.moves, stats)
         report = stats.copy_to_host()
@@ -318,7 +323,7 @@ class CUDABackend:
             cuda.synchronize()
             t2 = time.perf_counter()
             timings["list"] += t2 - t1
-        kernels.forces[grid](s.rods, nl.arrays, self.law, self.drag, n, stats)
+        kernels.forces[grid](s.rods, nl.arrays, self.law, self.drag, n, stats, self.pressure_law)
         kernels.kick[grid](s.rods, float(dt), n)
         report = stats.copy_to_host()
         if timings is not None:
@@ -334,7 +339,7 @@ class CUDABackend:
             return 0.0, 0.0
         stats = self._scratch(s)["stats"]
         kernels.reset_stats[1, 1](stats)
-        kernels.forces[launch(s.n)](s.rods, s.nlist.arrays, self.law, self.drag, s.n, stats)
+        kernels.forces[launch(s.n)](s.rods, s.nlist.arrays, self.law, self.drag, s.n, stats, self.pressure_law)
         report = stats.copy_to_host()
         return float(report[1]), float(report[2])
 

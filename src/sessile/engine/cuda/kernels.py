@@ -26,7 +26,7 @@ import math
 
 from numba import cuda, float64
 
-from .device import SHARED, derived, distance_to_segment, mul_rn, pair_contact_2d
+from .device import SHARED, derived, distance_to_segment, growth_factor, mul_rn, pair_contact_2d, pressure_2d
 from .reduce import block_max
 
 __all__ = ["reset_stats", "drift", "extent", "moves", "forces", "kick", "derive"]
@@ -51,11 +51,14 @@ def derive(rods, body, n):
 
 
 @cuda.jit(cache=True)
-def drift(rods, ref_ends, body, centre, dt, growth, n, partial, stats):
+def drift(rods, ref_ends, body, centre, dt, growth, n, partial, stats, pressure_law):
     """First half kick, drift, rotation and growth of each rod (eq 3.11), as on the CPU.
 
     v += dt/2 F/m, omega += dt/2 T/I, x += dt v, theta += dt omega (the axis rotated by
-    dt omega with the CPU backend's series), l *= growth; mass, inertia and half follow l.
+    dt omega with the CPU backend's series), l *= the rod's growth factor
+    (:func:`sessile.physics.growth.growth_factor` of ``growth`` = 1 + alpha dt at its
+    pressure of the last evaluation, ``pressure_law = (code, p_stall, hill_n)``); mass,
+    inertia and half follow l.
     ``body = (diameter, density)``; ``centre`` (2,) the dilation centre [d]. Writes
     ``partial[i] = (|x_i - c|^2, |m_i - c|^2)`` with m_i the midpoint of the reference
     segment (summed by :func:`sessile.engine.cuda.reduce.sum_columns` for the dilation
@@ -94,7 +97,8 @@ def drift(rods, ref_ends, body, centre, dt, growth, n, partial, stats):
         fix = 1.5 - 0.5 * (ux * ux + uy * uy)
         axis[i, 0] = ux * fix
         axis[i, 1] = uy * fix
-        ll = mul_rn(rods.length[i], growth)  # rounded: what is stored is what the rest is derived from
+        # rounded: what is stored is what the rest is derived from
+        ll = mul_rn(rods.length[i], growth_factor(growth, rods.pressure[i], pressure_law))
         rods.length[i] = ll
         rods.half[i], rods.mass[i], rods.inertia[i] = derived(ll, diameter, density)
         partial[i, 0] = (x - cx) ** 2 + (y - cy) ** 2
@@ -189,8 +193,11 @@ def moves(rods, ref_ends, centre, lam_floor, sums, n, moved, stats):
 
 
 @cuda.jit(cache=True)
-def forces(rods, lists, law, drag, n, stats):
-    """Contact forces and torques (eqs 2.5-2.7) plus Stokes drag into ``rods.force``/``torque``.
+def forces(rods, lists, law, drag, n, stats, pressure_law):
+    """Contact forces and torques (eqs 2.5-2.7) plus Stokes drag into ``rods.force``/``torque``;
+    with a growth law (``pressure_law[0]`` > 0) also each rod's contact pressure W / (2 A)
+    into ``rods.pressure`` [rho d^2 g] (:mod:`sessile.physics.growth`), its pair virials
+    F_lo . (x_lo - x_hi), the same for both rods of a pair, summed over the row in order.
 
     ``law = (diameter, stiffness, damping_normal, damping_tangential, friction)``; drag
     F = -beta m v, T = -beta I omega. Thread i sums over its full row in ascending order
@@ -205,6 +212,7 @@ def forces(rods, lists, law, drag, n, stats):
     pos, axis, half, vel, omega = rods.pos, rods.axis, rods.half, rods.vel, rods.omega
     mass_, inertia = rods.mass, rods.inertia
     nbr, count = lists.nbr, lists.count
+    virial = pressure_law[0] != 0
     max_overlap = 0.0
     max_rate2 = 0.0
     for i in range(cuda.grid(1), n, cuda.gridsize(1)):
@@ -224,6 +232,7 @@ def forces(rods, lists, law, drag, n, stats):
         fx = 0.0
         fy = 0.0
         tz = 0.0
+        wsum = 0.0
         for q in range(count[i]):
             j = nbr[i, q]
             xj = pos[j, 0]
@@ -259,6 +268,8 @@ def forces(rods, lists, law, drag, n, stats):
                 fx -= px
                 fy -= py
                 tz += t_hi
+            if virial:  # x_hi - x_lo is -(x_lo - x_hi) exactly
+                wsum += px * (rx if first else -rx) + py * (ry if first else -ry)
             if overlap > max_overlap:
                 max_overlap = overlap
             h_lo = hi_ if first else hj
@@ -280,6 +291,8 @@ def forces(rods, lists, law, drag, n, stats):
         rods.force[i, 0] = fx
         rods.force[i, 1] = fy
         rods.torque[i] = tz
+        if virial:
+            rods.pressure[i] = pressure_2d(wsum, rods.length[i], diameter)
     max_overlap = block_max(buf, max_overlap)
     max_rate2 = block_max(buf, max_rate2)
     if cuda.threadIdx.x == 0:

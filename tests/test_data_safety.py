@@ -1,4 +1,4 @@
-"""Hardening: no silent data loss (A), no partial output that looks complete (B),
+"""Data safety: no silent data loss (A), no partial output that looks complete (B),
 no garbage frames (C). Small colonies only; the SIGKILL tests run real child processes."""
 from __future__ import annotations
 
@@ -274,21 +274,11 @@ def test_a_failing_export_leaves_no_partial_file(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "run.h5"]
 
 
-@pytest.fixture(scope="module")
-def small_colony_file(tmp_path_factory):
-    from sessile.analysis.synthetic import planted_domains
-
-    colony, _ = planted_domains(n_side=2, seed=3)
-    path = tmp_path_factory.mktemp("analysis") / "c.h5"
-    write_colony(path, colony)
-    return path
-
-
-def test_reused_analysis_folder_is_cleared_and_marked_complete(small_colony_file, tmp_path, capsys):
+def test_reused_analysis_folder_is_cleared_and_marked_complete(planted_colony_file, tmp_path, capsys):
     from sessile.reporting.report import MANIFEST, MARKER
 
     out = tmp_path / "out"
-    args = ["analyze", small_colony_file, "--repeats", "1", "-q", "--out", out]
+    args = ["analyze", planted_colony_file, "--repeats", "1", "-q", "--out", out]
     code, _, err = run_cli(capsys, *args, "--ct", "0.8,0.9")
     assert code == 0, err
     assert (out / MARKER).is_file() and (out / "figures" / "summary_S_sigma.png").is_file()
@@ -307,14 +297,14 @@ def test_reused_analysis_folder_is_cleared_and_marked_complete(small_colony_file
     assert not [p for p in out.rglob(".*tmp*")]
 
 
-def test_a_killed_analysis_leaves_no_marker_and_is_cleared_next_time(small_colony_file, tmp_path, monkeypatch):
+def test_a_killed_analysis_leaves_no_marker_and_is_cleared_next_time(planted_colony_file, tmp_path, monkeypatch):
     from sessile.reporting import report
     from sessile.commands.analyze import analyze_file
     from sessile.config import AnalysisConfig
 
     out = tmp_path / "out"
     cfg = AnalysisConfig(mappings=["linear"], ct=[0.8, 0.9], repeats=1)
-    analyze_file(small_colony_file, out, config=cfg, quiet=True)
+    analyze_file(planted_colony_file, out, config=cfg, quiet=True)
     assert (out / report.MARKER).exists()
     real = report.save_figure
     count = []
@@ -327,12 +317,12 @@ def test_a_killed_analysis_leaves_no_marker_and_is_cleared_next_time(small_colon
 
     monkeypatch.setattr(report, "save_figure", dies)
     with pytest.raises(KeyboardInterrupt):
-        analyze_file(small_colony_file, out, config=cfg.model_copy(update={"ct": [0.9]}), quiet=True)
+        analyze_file(planted_colony_file, out, config=cfg.model_copy(update={"ct": [0.9]}), quiet=True)
     assert not (out / report.MARKER).exists()
     assert not (out / "summary.csv").exists() or set(pd.read_csv(out / "summary.csv")["ct"]) == {0.9}
     assert not (out / "figures" / "summary_S_sigma.png").exists()  # old figures went before new files came
     monkeypatch.setattr(report, "save_figure", real)
-    analyze_file(small_colony_file, out, config=cfg.model_copy(update={"ct": [0.9]}), quiet=True)
+    analyze_file(planted_colony_file, out, config=cfg.model_copy(update={"ct": [0.9]}), quiet=True)
     assert (out / report.MARKER).exists() and not [p for p in out.rglob(".*tmp*")]
 
 

@@ -1,4 +1,4 @@
-"""Hardening, E: no hangs. Every command's work is bounded by its real input size: a stray cell
+"""Bounded work, no hangs. Every command's work is bounded by its real input size: a stray cell
 far from a small colony, or a colony in the wrong units, no longer makes the packing
 fraction's tessellation (or a run's neighbour grid) scale with the spread; sweeps are capped;
 a trajectory whose last frame has n < 0 is refused."""

@@ -1,4 +1,4 @@
-"""Hardening, D: one line instead of a traceback, for every hostile input (damaged trajectories,
+"""One line instead of a traceback, for every hostile input (damaged trajectories,
 `info --check`, options out of range, Ctrl-C while importing, configs that are not text or
 not strictly numeric, absurd magnitudes, dangling CellProfiler parents, huge values in
 messages, the logging handler). In-process CLI calls; a subprocess only for Ctrl-C."""
@@ -29,18 +29,6 @@ def _one_line(code, err, *fragments):
     """Like assert_one_line_error, but warnings (``sessile: WARNING``) may precede the error."""
     lines = [ln for ln in err.strip().splitlines() if not ln.startswith("sessile: WARNING")]
     assert_one_line_error(code, "\n".join(lines), *fragments)
-
-
-@pytest.fixture(scope="module")
-def good_run(tmp_path_factory):
-    """A 3-frame trajectory with the arrays and state a resume needs."""
-    from sessile.simulation import Simulation, TrajectoryOutput
-
-    path = tmp_path_factory.mktemp("d") / "good.h5"
-    sim = Simulation(load_config(overrides={"run": {"frame_interval": 0.01}}))
-    sim.attach(TrajectoryOutput(path, interval=0.01))
-    sim.run(steps=25, progress=False)
-    return path
 
 
 def _copy(src, tmp_path, name="bad.h5"):
@@ -92,30 +80,30 @@ _WHAT = {"config": "config_json attribute is not JSON", "header": "cells/x", "ce
 
 @pytest.mark.parametrize("kind", sorted(_WHAT))
 @pytest.mark.parametrize("command", sorted(_COMMANDS))
-def test_damaged_trajectory_is_one_line_everywhere(good_run, tmp_path, capsys, kind, command):
-    path = _copy(good_run, tmp_path)
+def test_damaged_trajectory_is_one_line_everywhere(short_run, tmp_path, capsys, kind, command):
+    path = _copy(short_run, tmp_path)
     _damage(path, kind)
     code, out, err = run_cli(capsys, *_COMMANDS[command](path, tmp_path))
     _one_line(code, err, "bad.h5: not a valid sessile trajectory (", _WHAT[kind])
 
 
 @pytest.mark.parametrize("command", ["check", "resume"])
-def test_a_state_that_is_not_utf8_is_one_line(good_run, tmp_path, capsys, command):
-    path = _copy(good_run, tmp_path)
+def test_a_state_that_is_not_utf8_is_one_line(short_run, tmp_path, capsys, command):
+    path = _copy(short_run, tmp_path)
     _damage(path, "state")
     code, out, err = run_cli(capsys, *_COMMANDS[command](path, tmp_path))
     _one_line(code, err, "bad.h5: not a valid sessile trajectory (")
     if command == "check":
-        last = len(json.loads(run_cli(capsys, "info", good_run, "--check", "--json")[1])["frames"]) - 1
+        last = len(json.loads(run_cli(capsys, "info", short_run, "--check", "--json")[1])["frames"]) - 1
         assert f"frame {last}: the state of frame {last} is not UTF-8 JSON" in out
         assert f"frames that can be recovered: 0-{last - 1}" in err
 
 
-def test_info_check_of_an_intact_file(good_run, capsys):
-    code, out, err = run_cli(capsys, "info", good_run, "--check")
+def test_info_check_of_an_intact_file(short_run, capsys):
+    code, out, err = run_cli(capsys, "info", short_run, "--check")
     assert code == 0 and err == "", err
     assert "damaged: none; lineage intact" in out and "what a resume needs" in out
-    code, out, err = run_cli(capsys, "info", good_run, "--check", "--json")
+    code, out, err = run_cli(capsys, "info", short_run, "--check", "--json")
     report = json.loads(out)
     assert code == 0 and report["ok"] and report["resumable"]
     assert report["recoverable"] == list(range(report["n_frames"])) and report["n_frames"] >= 3
@@ -146,10 +134,10 @@ def test_info_check_names_the_damaged_frames_and_the_recoverable_ones(tmp_path, 
 
 
 # --------------------------------------------------------------------------- options
-def test_threads_out_of_range_are_one_line(good_run, tmp_path, capsys):
+def test_threads_out_of_range_are_one_line(short_run, tmp_path, capsys):
     code, _, err = run_cli(capsys, "simulate", "--out", tmp_path / "r.h5", "--steps", "2", "-q", "--threads", "1000")
     _one_line(code, err, "--threads", "got 1000")
-    code, _, err = run_cli(capsys, "simulate", "--resume", _copy(good_run, tmp_path), "--steps", "2", "-q",
+    code, _, err = run_cli(capsys, "simulate", "--resume", _copy(short_run, tmp_path), "--steps", "2", "-q",
                            "--threads", "0")
     _one_line(code, err, "--threads", "got 0")
     cfg = tmp_path / "c.toml"
@@ -159,8 +147,8 @@ def test_threads_out_of_range_are_one_line(good_run, tmp_path, capsys):
     assert not (tmp_path / "r.h5").exists()
 
 
-def test_a_stored_thread_count_beyond_this_machine_is_one_line(good_run, tmp_path, capsys):
-    path = _copy(good_run, tmp_path)
+def test_a_stored_thread_count_beyond_this_machine_is_one_line(short_run, tmp_path, capsys):
+    path = _copy(short_run, tmp_path)
     with h5py.File(path, "r+") as f:
         cfg = json.loads(f.attrs["config_json"])
         cfg["run"]["threads"] = 4096
@@ -169,8 +157,8 @@ def test_a_stored_thread_count_beyond_this_machine_is_one_line(good_run, tmp_pat
     _one_line(code, err, "run.threads (stored; give --threads to change it)", "got 4096")
 
 
-def test_resume_with_negative_steps_is_one_line(good_run, tmp_path, capsys):
-    code, _, err = run_cli(capsys, "simulate", "--resume", _copy(good_run, tmp_path), "--steps", "-5", "-q")
+def test_resume_with_negative_steps_is_one_line(short_run, tmp_path, capsys):
+    code, _, err = run_cli(capsys, "simulate", "--resume", _copy(short_run, tmp_path), "--steps", "-5", "-q")
     _one_line(code, err, "-5")
 
 
@@ -193,19 +181,19 @@ def test_largest_seed_runs_and_larger_ones_are_one_line(tmp_path, capsys):
     ["import", "cellprofiler", "{k12}"],
     ["export", "{h5}", "--format", "csv"],
 ])
-def test_empty_out_is_one_line(good_run, tmp_path, capsys, args):
+def test_empty_out_is_one_line(short_run, tmp_path, capsys, args):
     from sessile.io.experimental import example_k12_path
 
     csv = tmp_path / "c.csv"
     pd.DataFrame({"x": [0.0, 3.0], "y": [0.0, 0.0], "length": [2.0, 2.0], "angle": [0.0, 0.0]}).to_csv(csv,
                                                                                                        index=False)
-    subs = {"{csv}": str(csv), "{k12}": str(example_k12_path()), "{h5}": str(good_run)}
+    subs = {"{csv}": str(csv), "{k12}": str(example_k12_path()), "{h5}": str(short_run)}
     code, _, err = run_cli(capsys, *[subs.get(a, a) for a in args], "--out", "")
     _one_line(code, err, "--out")
 
 
-def test_render_to_an_unknown_format_is_one_line(good_run, tmp_path, capsys):
-    code, _, err = run_cli(capsys, "render", good_run, "--out", tmp_path / "r.xyz")
+def test_render_to_an_unknown_format_is_one_line(short_run, tmp_path, capsys):
+    code, _, err = run_cli(capsys, "render", short_run, "--out", tmp_path / "r.xyz")
     _one_line(code, err, "r.xyz", "unknown image format")
 
 
@@ -248,8 +236,8 @@ main(args)
     ("sessile.commands.analyze", ["info", "{h5}"]),  # while it imports the commands
     ("sessile.simulation", ["simulate", "--out", "{out}", "--steps", "2", "-q"]),  # a command's own import
 ])
-def test_ctrl_c_while_modules_import_is_one_line_and_status_130(good_run, tmp_path, target, args):
-    subs = {"{h5}": str(good_run), "{out}": str(tmp_path / "r.h5")}
+def test_ctrl_c_while_modules_import_is_one_line_and_status_130(short_run, tmp_path, target, args):
+    subs = {"{h5}": str(short_run), "{out}": str(tmp_path / "r.h5")}
     res = subprocess.run([sys.executable, "-c", CTRL_C, target, *[subs.get(a, a) for a in args]],
                          capture_output=True, text=True, timeout=120, preexec_fn=_default_sigint)
     assert res.returncode == 130, (res.returncode, res.stderr)
@@ -268,9 +256,9 @@ def test_load_config_turns_a_binary_or_latin1_file_into_one_line(tmp_path, conte
     assert "\n" not in str(info.value)
 
 
-def test_load_config_of_an_hdf5_file_given_by_mistake(good_run):
+def test_load_config_of_an_hdf5_file_given_by_mistake(short_run):
     with pytest.raises(ConfigError, match="not a UTF-8 text"):
-        load_config(good_run)
+        load_config(short_run)
 
 
 @pytest.mark.parametrize("toml, field", [
@@ -420,8 +408,8 @@ def test_in_process_cli_warnings_reach_the_captured_stderr(tmp_path, capsys):
 
 @pytest.mark.parametrize("stored, fragment", [({"run": {"dt": -1}}, "config_json: run.dt"),
                                               ([1, 2], "config_json: (top level)")])
-def test_resume_of_a_stored_config_that_is_json_but_not_a_config(good_run, tmp_path, capsys, stored, fragment):
-    path = _copy(good_run, tmp_path)
+def test_resume_of_a_stored_config_that_is_json_but_not_a_config(short_run, tmp_path, capsys, stored, fragment):
+    path = _copy(short_run, tmp_path)
     with h5py.File(path, "r+") as f:
         f.attrs["config_json"] = json.dumps(stored)
     code, _, err = run_cli(capsys, "simulate", "--resume", path, "--steps", "2", "-q")
@@ -429,10 +417,10 @@ def test_resume_of_a_stored_config_that_is_json_but_not_a_config(good_run, tmp_p
 
 
 @pytest.mark.parametrize("command", ["info", "check", "export", "resume", "analyze"])
-def test_a_truncated_trajectory_is_one_line_everywhere(good_run, tmp_path, capsys, command):
+def test_a_truncated_trajectory_is_one_line_everywhere(short_run, tmp_path, capsys, command):
     import os
 
-    path = _copy(good_run, tmp_path)
+    path = _copy(short_run, tmp_path)
     os.truncate(path, os.path.getsize(path) // 2)
     code, _, err = run_cli(capsys, *_COMMANDS[command](path, tmp_path))
     _one_line(code, err, "bad.h5: not a valid sessile trajectory (cannot open the HDF5 file")

@@ -1,0 +1,245 @@
+"""Pressure-limited growth (docs/model.md, "Pressure-limited growth"): the laws, the contact
+pressure of every CPU backend against an O(N^2) reference, an analytic pair, resume with a law,
+and a channel whose growth stalls."""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from sessile import Colony, load_config
+from sessile.config import ConfigError
+from sessile.engine.cpu.backend import CPUBackend
+from sessile.engine.cpu3d.backend import CPU3DBackend
+from sessile.io.trajectory import Trajectory
+from sessile.physics import contact
+from sessile.physics.growth import PRESSURE_LAWS, growth_factor, pressure_factor
+from sessile.simulation import Simulation, TrajectoryOutput
+
+sys.path.insert(0, str(Path(__file__).parent))
+from reference.naive_pressure import pressures, rod_area, static_pair_force  # noqa: E402
+
+PHYS = dict(diameter=1.0, density=1.0, stiffness=2e6, damping_normal=155.0, damping_tangential=471.0,
+            friction_cell=0.824, friction_wall=0.8, drag=2.79)
+
+
+def _law(name, p_stall=100.0, hill_n=2.0):
+    return (float(PRESSURE_LAWS[name]), float(p_stall), float(hill_n))
+
+
+def _colony(x, u, length, v=None, w=None):
+    n, dim = x.shape
+    return Colony(x=x, u=u, length=length, id=np.arange(n), parent=np.full(n, -1), l_split=np.full(n, 1e9),
+                  birth_time=np.zeros(n), v=np.zeros((n, dim)) if v is None else v,
+                  omega=np.zeros((n, 1 if dim == 2 else 3)) if w is None else w)
+
+
+def _cpu(law, threads=2):
+    return CPUBackend(SimpleNamespace(**PHYS, growth_law=law), skin=0.8, threads=threads)
+
+
+def _loaded(backend, colony):
+    s = backend.allocate(max(colony.n, 2))
+    backend.load(s, colony)
+    backend.rebuild(s, sort=False)
+    return s
+
+
+@pytest.mark.parametrize("name, x, expected", [
+    ("none", 3.0, 1.0), ("linear", 0.25, 0.75), ("linear", 1.5, 0.0), ("linear", -2.0, 1.0),
+    ("exponential", 0.5, math.exp(-0.5)), ("exponential", -1.0, 1.0),
+    ("hill", 1.0, 0.5), ("hill", 2.0, 1.0 / 5.0), ("hill", 0.0, 1.0),
+])
+def test_the_laws_take_their_documented_values(name, x, expected):
+    law = _law(name, p_stall=40.0)
+    assert pressure_factor(40.0 * x, law) == pytest.approx(expected, rel=1e-15)
+    assert growth_factor(1.002, 40.0 * x, law) == pytest.approx(1.0 + 0.002 * expected, rel=1e-15)
+
+
+def test_without_a_law_the_growth_factor_is_the_step_factor_itself():
+    assert growth_factor(1.0013862943611199, 1e9, _law("none")) == 1.0013862943611199
+
+
+def test_two_overlapping_rods_have_the_analytic_pressure_and_growth():
+    """Parallel rods side by side at rest, centres d - delta apart: F = k delta^(3/2) along the
+    separation, W = F (d - delta) for both, p = W / (2 A); one step grows each by
+    1 + alpha h (1 - p / p_stall) exactly."""
+    delta, length = 0.02, 4.0
+    x = np.array([[0.0, 0.0], [0.0, 1.0 - delta]])
+    u = np.array([[1.0, 0.0], [1.0, 0.0]])
+    k = PHYS["stiffness"]
+    p_expected = k * delta ** 1.5 * (1.0 - delta) / (2.0 * ((length - 1.0) + math.pi / 4.0))
+    p_stall = 1.6 * p_expected
+    b = _cpu(_law("linear", p_stall), threads=1)
+    s = _loaded(b, _colony(x, u, np.full(2, length)))
+    b.compute_forces(s)
+    p = b.snapshot(s, ["pressure"])["pressure"]
+    np.testing.assert_allclose(p, p_expected, rtol=1e-12)
+    h, alpha = 1e-6, 2 * math.log(2)
+    b.step(s, h, 1.0 + alpha * h)
+    grown = b.snapshot(s, ["length"])["length"]
+    np.testing.assert_allclose(grown, length * (1.0 + alpha * h * (1.0 - p_expected / p_stall)), rtol=1e-15)
+    # the same pair with the law off: no pressure computed, free growth
+    b0 = _cpu(_law("none"), threads=1)
+    s0 = _loaded(b0, _colony(x, u, np.full(2, length)))
+    b0.compute_forces(s0)
+    assert not b0.snapshot(s0, ["pressure"])["pressure"].any()
+    assert s0.extra["force_buffer"].shape[2] == 3 and s.extra["force_buffer"].shape[2] == 4
+
+
+def _dense_2d(rng, n, box):
+    """n random rods in a box, overlapping but with axes at least 0.3 d apart (crossing axes have
+    no contact normal)."""
+    from reference.naive_engine import segment_distance_endpoints_2d
+
+    x, u, length = [], [], []
+    while len(x) < n:
+        xi, th, li = rng.uniform(0, box, 2), rng.uniform(0, 2 * np.pi), rng.uniform(1.0, 5.0)
+        ui = np.array([np.cos(th), np.sin(th)])
+        if all(segment_distance_endpoints_2d(xi, ui, 0.5 * (li - 1), xj, uj, 0.5 * (lj - 1)) > 0.3
+               for xj, uj, lj in zip(x, u, length)):
+            x.append(xi)
+            u.append(ui)
+            length.append(li)
+    return np.array(x), np.array(u), np.array(length)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_2d_pressure_at_rest_matches_an_independent_numpy_reference(threads):
+    rng = np.random.default_rng(5)
+    x, u, length = _dense_2d(rng, 150, 14.0)
+    b = _cpu(_law("hill"), threads=threads)
+    s = _loaded(b, _colony(x, u, length))
+    b.compute_forces(s)
+    got = b.snapshot(s, ["pressure"])["pressure"]
+    half = 0.5 * (length - 1.0)
+    ref = pressures(x, u, length, 1.0, lambda i, j: static_pair_force(x[i], u[i], half[i], x[j], u[j], half[j],
+                                                                       1.0, PHYS["stiffness"]))
+    assert (ref > 0).sum() > 100  # a dense pile: most rods are pressed
+    np.testing.assert_allclose(got, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+
+
+def test_2d_pressure_of_moving_rods_includes_the_whole_pair_force():
+    """With velocities the damping and the tangential force enter F_ij; the reference sums the
+    plain-Python pair law (sessile.physics.contact) over every pair, without list or chunks."""
+    rng = np.random.default_rng(8)
+    x, u, length = _dense_2d(rng, 120, 12.0)
+    v = rng.normal(0, 0.5, (120, 2))
+    w = rng.normal(0, 0.5, (120, 1))
+    b = _cpu(_law("exponential"), threads=2)
+    s = _loaded(b, _colony(x, u, length, v, w))
+    b.compute_forces(s)
+    r = s.rods
+    half, mass = r.half[:120].copy(), r.mass[:120].copy()
+
+    def pair(i, j):
+        fx, fy, *_ = contact.pair_force_2d(i, j, x, u, half, v, w[:, 0], mass, b.law)
+        return np.array([fx, fy])
+
+    ref = pressures(x, u, length, 1.0, pair)
+    np.testing.assert_allclose(b.snapshot(s, ["pressure"])["pressure"], ref, rtol=1e-9,
+                               atol=1e-12 * np.abs(ref).max())
+
+
+def test_3d_pressure_at_rest_matches_an_independent_numpy_reference():
+    rng = np.random.default_rng(3)
+    n = 120
+    x = np.column_stack([rng.uniform(0, 8, n), rng.uniform(0, 8, n), rng.uniform(0.3, 2.0, n)])
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    length = rng.uniform(1.0, 4.5, n)
+    b = CPU3DBackend(SimpleNamespace(**PHYS, growth_law=_law("linear")), skin=0.5, threads=2, gravity=0.0,
+                     walls=None)
+    s = b.allocate(n)
+    b.load(s, _colony(x, u, length))
+    b.rebuild(s)
+    b.compute_forces(s)
+    snap = b.snapshot(s, ["x", "u", "length", "pressure"])
+    xs, us, ls = snap["x"], snap["u"], snap["length"]  # the rebuild re-sorted the slots
+    hs = 0.5 * (ls - 1.0)
+    ref = pressures(xs, us, ls, 1.0, lambda i, j: static_pair_force(xs[i], us[i], hs[i], xs[j], us[j], hs[j],
+                                                                    1.0, PHYS["stiffness"]))
+    assert (ref > 0).sum() > 60
+    np.testing.assert_allclose(snap["pressure"], ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+
+
+def test_the_area_of_the_reference_is_the_engines():
+    from sessile.physics.bodies import area, volume
+    from reference.naive_pressure import rod_volume
+
+    assert area(3.7, 1.0) == pytest.approx(rod_area(3.7, 1.0), rel=1e-15)
+    assert volume(3.7, 0.8) == pytest.approx(rod_volume(3.7, 0.8), rel=1e-15)
+
+
+@pytest.mark.parametrize("overrides, field", [
+    ({"p_stall": 0.0}, "growth.p_stall"), ({"p_stall": -3.0}, "growth.p_stall"),
+    ({"pressure_law": "sigmoid"}, "growth.pressure_law"), ({"hill_n": 0}, "growth.hill_n"),
+])
+def test_bad_growth_law_fields_are_one_line_errors(overrides, field):
+    with pytest.raises(ConfigError) as err:
+        load_config(None, {"growth": overrides})
+    msg = str(err.value)
+    assert field in msg and "\n" not in msg
+
+
+@pytest.mark.parametrize("preset", ["default", "thesis"])
+def test_both_presets_grow_without_a_law(preset):
+    cfg = load_config(preset=preset)
+    assert cfg.growth.pressure_law == "none"
+    assert cfg.engine_physics().growth_law[0] == 0.0
+
+
+def _run(cfg, path, steps):
+    sim = Simulation(cfg)
+    sim.attach(TrajectoryOutput(path, interval=0.05))
+    sim.run(steps=steps, progress=False)
+    return sim
+
+
+@pytest.mark.parametrize("dims", [2, 3])
+def test_resume_with_a_pressure_law_is_exact(tmp_path, dims):
+    over = {"run": {"seed": 2, "threads": 2}, "growth": {"pressure_law": "linear", "p_stall": 300.0}}
+    if dims == 3:
+        over.update(run={"seed": 2, "threads": 2, "dimensions": 3}, walls={"kind": "substrate"})
+    cfg = load_config(None, over)
+    full = _run(cfg, tmp_path / "full.h5", 2200)
+    _run(cfg, tmp_path / "part.h5", 1111)
+    with Trajectory(tmp_path / "part.h5") as t:
+        assert "pressure" in t.extra_names
+    resumed = Simulation.from_trajectory(tmp_path / "part.h5")
+    resumed.run(steps=2200 - 1111, progress=False)
+    a = full.backend.snapshot(full.state)
+    b = resumed.backend.snapshot(resumed.state)
+    assert full.n >= 10 and np.abs(a["pressure"]).max() > 0.0
+    for name in a:
+        assert np.array_equal(a[name], b[name]), name
+
+
+def test_a_closed_channel_stalls_instead_of_blowing_up():
+    """A channel without open ends, with the linear law: the cells in its middle stop growing
+    (f(p) = 0 where p >= p_stall), the median pressure and the largest overlap level off, and
+    the colony grows ever more slowly (its growing cells are the ones near the two fronts).
+    Measured (seed 1): N 23 -> 106, median p 129 -> 379, overlap 0.0045 -> 0.0108 d."""
+    p_stall = 300.0
+    cfg = load_config(None, {"run": {"seed": 1, "threads": 2}, "walls": {"kind": "channel", "width": 3.0},
+                             "growth": {"pressure_law": "linear", "p_stall": p_stall}})
+    sim = Simulation(cfg)
+    alpha = cfg.growth.rate
+    record = []
+    for _ in range(12):
+        n0, t0 = sim.n, sim.t
+        sim.run(steps=700, progress=False)
+        snap = sim.backend.snapshot(sim.state, ["pressure"])
+        record.append((sim.n, math.log(sim.n / n0) / (sim.t - t0), float(np.median(snap["pressure"])),
+                       float(np.mean(snap["pressure"] >= p_stall)), sim.stepper.last_overlap))
+    n, rate, pmed, stalled, overlap = map(np.array, zip(*record))
+    assert n[-1] > 60
+    assert rate[-1] < 0.5 * alpha  # exponential growth would keep rate = alpha
+    assert stalled[-1] > 0.3  # a stalled core
+    # levelled off: the median cell sits near the stall pressure, the overlaps far below run.max_overlap
+    assert 0.7 * p_stall < pmed[-4:].min() and pmed[-4:].max() < 1.6 * p_stall
+    assert overlap[-4:].max() < 0.05 and overlap[-4:].max() < 1.3 * overlap[-4:].min()
