@@ -4,7 +4,6 @@ the analytic posterior of a linear-Gaussian model, the outputs and their resume,
 statistics (a scaled colony, a label-mask import), bad input, and a recovery test over
 ten colonies grown at known parameters."""
 import json
-import math
 import shutil
 
 import numpy as np
@@ -18,7 +17,8 @@ from reference.capsule_raster import rasterise
 from sessile.calibrate import inference
 from sessile.calibrate.inference import (from_unit, hartlap_inflation, infer, pooled_covariance, to_unit,
                                          weighted_quantile)
-from sessile.calibrate.search import FitParameter, calibrate, candidate_config, plan, plan_line
+from sessile.calibrate.search import (FitParameter, calibrate, candidate_config, plan, plan_line,
+                                     select_statistics)
 from sessile.calibrate.statistics import colony_statistics, statistic_names
 from sessile.colony import Colony
 from sessile.config import Config
@@ -178,6 +178,32 @@ def test_no_posterior_from_too_few_trials_or_one_seed():
 # ---------------------------------------------------------------------------------------------
 # the budget, the outputs, the predictive check, the holdout, resume
 
+def test_statistics_selection_by_name_and_pattern():
+    names = statistic_names()
+    assert select_statistics(names, None) == names
+    assert select_statistics(names, "contacts_mean,heaviside_*_mean_size") == [
+        "contacts_mean", "heaviside_0.8_mean_size", "heaviside_0.9_mean_size", "heaviside_0.96_mean_size"]
+    assert select_statistics(names, ["linear_0.9_cell_size", "length_mean"]) == ["length_mean",
+                                                                                 "linear_0.9_cell_size"]
+    for bad in ("lenght_mean", "", "*_median"):
+        with pytest.raises(InputError, match="--statistics"):
+            select_statistics(names, bad)
+
+
+def test_selected_statistics_make_the_distance(tmp_path, colonies):
+    from sessile.calibrate.statistics import distance
+
+    a, _ = colonies["a"]
+    res = calibrate([a], "drag", tmp_path / "fit", budget=4, seeds=2, workers=2, progress=False,
+                    ranges=["drag=1:10"], statistics="length_*")
+    assert res.names == ["length_mean", "length_std", "length_q10", "length_q50", "length_q90"]
+    real = res.reals[0][2]
+    for t in res.trials:
+        ens = [s["results"][str(res.reals[0][1])]["stats"] for s in t["seeds_results"]]
+        assert len(ens[0]) == 22  # every statistic is stored
+        assert t["distance"] == pytest.approx(distance([ens], [real], res.names))
+
+
 def test_budget_plan_and_its_first_line():
     assert plan(600, 3) == (180, 60)
     assert plan(60, 3) == (20, 0)  # budget // 10 = 6 < 10 predictive: none
@@ -230,6 +256,13 @@ def test_intervals_predictive_check_and_holdout_written_and_resumed(tmp_path, ca
     code, stdout, err = run_cli(capsys, *args)
     assert code == 0, err
     assert "0 simulated now, 15 trials reused" in stdout
+    pd.testing.assert_frame_equal(pd.read_csv(out / "intervals.csv"), iv)
+    # a run killed during the predictive check (3 draws not stored) resumes with those 3 only
+    for p in sorted((out / "predictive").glob("*.json"))[:3]:
+        p.unlink()
+    code, stdout, err = run_cli(capsys, *args)
+    assert code == 0, err
+    assert "3 simulated now, 15 trials reused" in stdout
     pd.testing.assert_frame_equal(pd.read_csv(out / "intervals.csv"), iv)
     pd.testing.assert_frame_equal(pd.read_csv(out / "ppc.csv"), ppc)
 
@@ -292,6 +325,7 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, colonies):
         ([a, "--fit", "split_min", "--range", "split_min=6.5:7", "--budget", "4", "--seeds", "2"],
          ["--range", "no valid configuration", "growth.split_min=6.5:7", "split_mean"]),
         ([a, *base, "--predictive", "5"], ["--predictive: 5"]),
+        ([a, *base, "--statistics", "contacts_mean,domains"], ["--statistics", "'domains'"]),
     ]
     for i, (args, fragments) in enumerate(cases):
         out = tmp_path / f"o{i}"
@@ -304,7 +338,7 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, colonies):
 # ---------------------------------------------------------------------------------------------
 # recovery: the truth inside the 90 % interval
 
-@pytest.mark.slow  # about 60-90 s on 2 workers
+@pytest.mark.slow  # 40 s on 2 workers of a lightly loaded 2-core machine; ~170 s measured under heavy load
 def test_truth_inside_the_90_percent_interval_in_8_of_10_colonies(tmp_path):
     """Ten colonies of 100 cells grown at drag 3, split_mean 4.6 (default model, seeds
     1000..1009, none a calibration seed), each calibrated on drag and split_mean with 40

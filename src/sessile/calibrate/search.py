@@ -74,7 +74,7 @@ from .statistics import DEFAULT_CTS, HIST_BINS, colony_statistics, distance, sta
 
 __all__ = [
     "FitParameter", "DEFAULT_RANGES", "SPLIT_MIN_FLOOR", "parse_fit", "candidate_config", "trial_key", "plan",
-    "plan_line", "check_prior",
+    "plan_line", "check_prior", "select_statistics",
     "simulate_statistics", "TrialStore", "record_shape_problem", "record_problem", "Calibration", "calibrate",
     "read_real",
 ]
@@ -685,6 +685,24 @@ def check_prior(base: Config, params) -> None:
                      f"at the centre: {first})")
 
 
+def select_statistics(names: list[str], patterns) -> list[str]:
+    """The statistics of ``names`` matched by ``patterns`` (names or fnmatch patterns such as
+    ``linear_*_mean_size``; a list or comma-separated text; None: all), in ``names``' order.
+    A pattern that matches nothing raises :class:`InputError`."""
+    from fnmatch import fnmatchcase
+
+    if patterns is None:
+        return list(names)
+    items = [p.strip() for p in (patterns.split(",") if isinstance(patterns, str) else patterns)]
+    items = [p for p in items if p]
+    if not items:
+        raise InputError("--statistics: empty; give statistic names or patterns, e.g. contacts_mean,*_mean_size")
+    for p in items:
+        if not any(fnmatchcase(n, p) for n in names):
+            raise InputError(f"--statistics: {p!r} matches none of the statistics ({', '.join(names)})")
+    return [n for n in names if any(fnmatchcase(n, p) for p in items)]
+
+
 def _same_colony(path_a, path_b, stats_a, stats_b) -> bool:
     with contextlib.suppress(OSError):
         if Path(path_a).resolve() == Path(path_b).resolve() or os.path.samefile(path_a, path_b):
@@ -696,7 +714,7 @@ def calibrate(reals, fit, out_dir, *, base: Config | None = None, budget: int = 
               workers: int | None = None, scheduler: str | None = None, sampler_seed: int = 0,
               cts=DEFAULT_CTS, linear_repeats: int = 1, progress: bool | None = None,
               write: bool = True, ranges=(), level: float = 0.9, predictive: int | None = None,
-              holdout=(), announce=None) -> Calibration:
+              holdout=(), announce=None, statistics=None) -> Calibration:
     """Fit ``fit`` (a list of :class:`FitParameter`, or ``--fit`` text) to the real colony
     files ``reals`` and write the outputs under ``out_dir`` (module docstring).
 
@@ -705,8 +723,11 @@ def calibrate(reals, fit, out_dir, *, base: Config | None = None, budget: int = 
     the ``budget``'s simulations spent on posterior-predictive draws (:func:`plan`);
     ``holdout`` colony files are set against the predictive distribution, not fitted.
     ``announce`` (a callable taking one line) is told the plan (:func:`plan_line`) once
-    the input is checked. Returns a :class:`Calibration`; bad input raises
-    :class:`InputError` before anything is written under ``out_dir``.
+    the input is checked. ``statistics`` (names or fnmatch patterns, or comma-separated
+    text; default all) selects the statistics of the distance and the inference; every
+    trial stores all of them, so a folder can be re-read with another selection.
+    Returns a :class:`Calibration`; bad input raises :class:`InputError` before anything
+    is written under ``out_dir``.
     """
     import optuna
     from tqdm import tqdm
@@ -732,7 +753,7 @@ def calibrate(reals, fit, out_dir, *, base: Config | None = None, budget: int = 
     out = check_out_dir(out_dir)
     settings = {"cts": list(cts), "linear_repeats": int(linear_repeats),
                 "contact_distance": float(base.analysis.contact_distance)}
-    names = statistic_names(cts)
+    names = select_statistics(statistic_names(cts), statistics)
     real_data = []
     for path in reals:
         label, col = read_real(path)
@@ -761,6 +782,11 @@ def calibrate(reals, fit, out_dir, *, base: Config | None = None, budget: int = 
     with contextlib.ExitStack() as stack:
         # the executor opens first: a bad --workers or --scheduler is refused before the folder is touched
         ex = stack.enter_context(open_executor(workers, scheduler))
+        from threadpoolctl import threadpool_limits
+
+        # the driver's matrices (TPE, the emulator) are small: BLAS threads would only contend
+        # with the workers for the cores
+        stack.enter_context(threadpool_limits(1))
         out.mkdir(parents=True, exist_ok=True)
         if not (out / MARKER).is_file():
             with atomic_path(out / MARKER) as tmp:

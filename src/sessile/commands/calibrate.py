@@ -34,6 +34,9 @@ def register(app: typer.Typer) -> None:
                                                  "when >= 10, else 0)"),
         holdout: Optional[List[Path]] = typer.Option(None, "--holdout", help="a colony file not fitted, set "
                                                      "against the predictive distribution (repeatable)"),
+        statistics: Optional[str] = typer.Option(None, "--statistics", help="statistics of the distance and the "
+                                                 "intervals: names or patterns, e.g. contacts_mean,*_mean_size "
+                                                 "(default: all)"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no summary"),
     ) -> None:
         """Fit model parameters to real colonies (optuna TPE on seed-normalised summary statistics), with
@@ -49,7 +52,7 @@ def register(app: typer.Typer) -> None:
         result = run(real, fit, out, base=base, budget=budget, seeds=seeds, workers=workers, scheduler=scheduler,
                      sampler_seed=sampler_seed, cts=parse_ct(ct), progress=False if quiet else None,
                      ranges=range_ or (), level=level, predictive=predictive, holdout=holdout or (),
-                     announce=None if quiet else typer.echo)
+                     announce=None if quiet else typer.echo, statistics=statistics)
         if not quiet:
             typer.echo(summary_text(result))
             extra = ", intervals.csv, sensitivity.csv, corner.png" if result.posterior is not None else ""
