@@ -34,20 +34,12 @@ import numpy as np
 
 from sessile import Colony, load_config
 from sessile.engine.cpu.backend import CPUBackend
+from sessile.seeding import draw_split
 from sessile.engine.cpu3d.backend import CPU3DBackend, substrate_walls, warm_up
 from sessile.physics import bodies
 from sessile.simulation import Simulation
 
 STABILITY_TARGET = 1.5
-
-
-def _draw_split(rng, growth, k):
-    out = rng.normal(growth.split_mean, growth.split_std, k)
-    bad = (out < growth.split_min) | (out > growth.split_max)
-    while bad.any():
-        out[bad] = rng.normal(growth.split_mean, growth.split_std, int(bad.sum()))
-        bad = (out < growth.split_min) | (out > growth.split_max)
-    return out
 
 
 def lift(colony: Colony, stiffness: float) -> Colony:
@@ -86,7 +78,7 @@ def _timed_steps(backend, state, cfg, steps, rng, next_id, substeps=1):
         if len(mothers):
             k = len(mothers)
             backend.divide(state, mothers, rng.uniform(g.fraction_min, g.fraction_max, k),
-                           _draw_split(rng, g, 2 * k), np.arange(next_id, next_id + 2 * k), step * dt)
+                           draw_split(g, rng, 2 * k), np.arange(next_id, next_id + 2 * k), step * dt)
             next_id += 2 * k
     wall = time.perf_counter() - t0
     return particle_steps / wall, wall
@@ -133,7 +125,7 @@ def grow_on_substrate(target: int, threads: int, seed: int = 0, max_time: float 
     # centres 4 d apart: the axes (half-length 1) stay >= 2 d apart for any orientation
     colony = Colony(x=[[-2.0, 0.0, z], [2.0, 0.0, z]],
                     u=np.column_stack([np.cos(theta), np.sin(theta), np.zeros(2)]), length=[3.0, 3.0],
-                    id=[0, 1], parent=[-1, -1], l_split=_draw_split(rng, g, 2), birth_time=[0.0, 0.0])
+                    id=[0, 1], parent=[-1, -1], l_split=draw_split(g, rng, 2), birth_time=[0.0, 0.0])
     backend = backend_3d(cfg, threads)
     state = backend.allocate(64)
     backend.load(state, colony)
@@ -162,7 +154,7 @@ def grow_on_substrate(target: int, threads: int, seed: int = 0, max_time: float 
         if len(mothers):
             k = len(mothers)
             backend.divide(state, mothers, rng.uniform(g.fraction_min, g.fraction_max, k),
-                           _draw_split(rng, g, 2 * k), np.arange(next_id, next_id + 2 * k), t)
+                           draw_split(g, rng, 2 * k), np.arange(next_id, next_id + 2 * k), t)
             next_id += 2 * k
         if steps % 50 == 0:
             a = backend.snapshot(state, ("x", "u", "length"), copy=False)

@@ -18,37 +18,8 @@ from cli_helpers import assert_one_line_error, run_cli
 from sessile.config import MAX_SEED, Config
 from sessile.errors import InputError
 from sessile.study.spec import MAX_GENERATION, STUDY_RUN_FIELDS, load_study
+from study_files import TINY
 
-TINY = """
-[model]
-preset = "thesis"
-[model.physics]
-drag = 2.0
-[ensemble]
-colonies = 2
-seed = 3
-until_generation = 6.0
-[frames]
-generations = [5.0, 6.0]
-nmi_generation = 6.0
-snapshots = [6.0]
-series_from = 5.0
-series_step = 0.5
-[sweep]
-mappings = ["heaviside", "linear"]
-ct = [0.2, 0.96]
-repeats = 2
-resamples = 2
-resample_ct = [0.96]
-consensus_ct = 0.2
-[series]
-mappings = ["heaviside", "linear"]
-ct = [0.96]
-repeats = 1
-[[real]]
-file = "bundled:k12"
-frame = 88
-"""
 BASE = tomllib.loads(TINY)
 
 
