@@ -38,8 +38,7 @@ from sessile.seeding import draw_split
 from sessile.engine.cpu3d.backend import CPU3DBackend, substrate_walls, warm_up
 from sessile.physics import bodies
 from sessile.simulation import Simulation
-
-STABILITY_TARGET = 1.5
+from sessile.stepper import STABILITY_TARGET
 
 
 def lift(colony: Colony, stiffness: float) -> Colony:

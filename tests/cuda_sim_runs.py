@@ -193,7 +193,8 @@ def check_nevermiss(out: Path) -> None:
 def check_resume(out: Path) -> None:
     """Run A: 2k steps straight; run B: k steps written to a trajectory, resumed from its last
     frame, k more. Both on the CUDA backend."""
-    from sessile.simulation import Simulation, TrajectoryOutput
+    from sessile.simulation import Simulation
+    from sessile.writers import TrajectoryOutput
 
     k = 30
     colony = dividing_colony(seed=2)

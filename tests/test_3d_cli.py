@@ -138,7 +138,8 @@ def test_3d_seed_file_of_2d_colony_is_refused(tmp_path, capsys):
 CHILD = r"""
 import sys
 from sessile.config import load_config
-from sessile.simulation import Simulation, TrajectoryOutput
+from sessile.simulation import Simulation
+from sessile.writers import TrajectoryOutput
 sim = Simulation(load_config(sys.argv[1]))
 sim.attach(TrajectoryOutput(sys.argv[2], interval=0.02))
 sim.run(steps=10**7, progress=False)
@@ -189,7 +190,7 @@ def test_killed_3d_run_leaves_readable_frames_that_resume_exactly(tmp_path):
 def run3d(tmp_path_factory):
     """A 3D trajectory of ~30 cells on a substrate (seed 3), one cell lifted out of the first layer
     in the last frame (via a seed file would change the growth; the lift is written by hand)."""
-    from sessile.simulation import TrajectoryOutput
+    from sessile.writers import TrajectoryOutput
 
     tmp = tmp_path_factory.mktemp("run3d")
     cfg = _config(tmp)
@@ -353,7 +354,7 @@ def test_3d_auto_substeps_and_blow_up_detection(tmp_path):
     them and the run goes on; one sub-step blows up, which stops the run with every good frame
     kept. ("auto" also survives dt >= 5e-3 through its floor: tests/test_simulation.py.)"""
     from sessile.errors import BlowUpError
-    from sessile.simulation import TrajectoryOutput
+    from sessile.writers import TrajectoryOutput
 
     cfg = _config(tmp_path)
     auto = Simulation(load_config(cfg, {"run": {"dt": 4e-3, "seed": 1}}))

@@ -18,9 +18,10 @@ from sessile.engine.cpu3d.backend import CPU3DBackend, channel_walls, walls_from
 from sessile.errors import InputError
 from sessile.io.trajectory import Trajectory, write_colony
 from sessile.physics.contact3d import WALL_CYLINDER_INSIDE, WALL_PLANE, wall_overlaps_3d
-from sessile.simulation import Simulation, TrajectoryOutput
+from sessile.simulation import Simulation
 
 #: the fitted default physics (config.py), with mu_cw = 0.8
+from sessile.writers import TrajectoryOutput
 FITTED = dict(diameter=1.0, density=1.0, stiffness=2e6, damping_normal=155.0, damping_tangential=471.0,
               friction_cell=0.824, friction_wall=0.8, drag=2.79)
 

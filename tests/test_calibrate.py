@@ -13,7 +13,8 @@ from sessile.calibrate.search import DEFAULT_RANGES, calibrate, candidate_config
 from sessile.calibrate.statistics import colony_statistics, distance, statistic_names
 from sessile.config import ConfigError, load_config, preset_config
 from sessile.errors import InputError
-from sessile.simulation import Simulation, TrajectoryOutput
+from sessile.simulation import Simulation
+from sessile.writers import TrajectoryOutput
 
 TRUTH = {"physics.drag": 3.0, "growth.split_mean": 4.6}
 

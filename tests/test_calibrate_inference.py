@@ -23,7 +23,8 @@ from sessile.calibrate.statistics import colony_statistics, statistic_names
 from sessile.colony import Colony
 from sessile.config import Config
 from sessile.errors import InputError
-from sessile.simulation import Simulation, TrajectoryOutput
+from sessile.simulation import Simulation
+from sessile.writers import TrajectoryOutput
 
 TRUTH = {"physics.drag": 3.0, "growth.split_mean": 4.6}
 RANGES = ["drag=0.3:30", "split_mean=3.5:6"]

@@ -11,7 +11,8 @@ from io_helpers import FrameRecorder, assert_exits_at_the_open_ends, assert_same
 from sessile import load_config
 from sessile.errors import InputError
 from sessile.io.trajectory import Trajectory
-from sessile.simulation import Simulation, TrajectoryOutput
+from sessile.simulation import Simulation
+from sessile.writers import TrajectoryOutput
 
 CHANNEL = {"kind": "channel", "width": 5.0, "length": 24.0}
 

@@ -18,7 +18,8 @@ from sessile.engine.cpu3d.backend import CPU3DBackend
 from sessile.io.trajectory import Trajectory
 from sessile.physics import contact
 from sessile.physics.growth import PRESSURE_LAWS, growth_factor, pressure_factor
-from sessile.simulation import Simulation, TrajectoryOutput
+from sessile.simulation import Simulation
+from sessile.writers import TrajectoryOutput
 
 sys.path.insert(0, str(Path(__file__).parent))
 from reference.naive_pressure import pressures, rod_area, static_pair_force  # noqa: E402

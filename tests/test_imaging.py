@@ -41,7 +41,8 @@ from capsule_raster import rasterise  # noqa: E402
 def grown(tmp_path_factory):
     """A simulated 2D colony of 300 cells, as a trajectory file (default parameters)."""
     from sessile import load_config
-    from sessile.simulation import Simulation, TrajectoryOutput
+    from sessile.simulation import Simulation
+    from sessile.writers import TrajectoryOutput
 
     path = tmp_path_factory.mktemp("imaging") / "run.h5"
     sim = Simulation(load_config())

@@ -163,7 +163,7 @@ def test_the_speed_bound_of_an_overdamped_run_is_its_response_to_the_largest_ove
 
 
 def test_a_resumed_overdamped_run_equals_a_straight_one_bit_for_bit(tmp_path):
-    from sessile.simulation import TrajectoryOutput
+    from sessile.writers import TrajectoryOutput
 
     cfg = load_config(preset="thesis", overrides={
         "physics": {"dynamics": "overdamped", "stiffness": 2e4, "friction_length": 1.0},

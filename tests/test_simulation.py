@@ -10,7 +10,8 @@ import pytest
 
 from sessile import load_config
 from sessile.io.trajectory import Trajectory
-from sessile.simulation import Simulation, TrajectoryOutput
+from sessile.simulation import Simulation
+from sessile.writers import TrajectoryOutput
 
 THREADS = min(2, os.cpu_count() or 1)
 CONFIG = {"run": {"seed": 3, "threads": THREADS, "frame_interval": 0.05}}

@@ -310,6 +310,24 @@ _EDITS = {
     ]), min_size=0, max_size=3),
 }
 
+# the optional sections: valid and refused values of each, and absent (no key)
+_EDITS["temporal"] = st.fixed_dictionaries({}, optional={
+    "omega": st.sampled_from([[0.0, 0.0075], [0.01], [], [-1.0], [0.0, 1e300]]),
+    "ct": st.sampled_from([0.96, 0.5, 1.5, -0.1]),
+    "mapping": st.sampled_from(["linear", "signum", "nope"]),
+    "from_generation": _GEN,
+    "until_generation": _GEN,
+    "step": st.sampled_from([0.5, 1.0, 0.0, 0.3]),
+    "threshold": st.sampled_from([0.3, 1.0, 0.0, 1.5]),
+})
+_EDITS["imaging"] = st.fixed_dictionaries({}, optional={
+    "method": st.sampled_from(["classical", "omnipose", "watershed"]),
+    "modality": st.sampled_from(["phase", "fluorescence", "xray"]),
+    "pixel_size_um": st.sampled_from([0.065, 0.13, 0.5, 0.0, -1.0]),
+    "oversample": st.sampled_from([1, 2, 0, 9]),
+    "seed": st.sampled_from([0, MAX_SEED, -1]),
+})
+
 
 def _check_accepted(spec, tmp_path):
     """What the tasks will do with an accepted study, short of growing: the graph is built,

@@ -83,12 +83,37 @@ class _StderrHandler(logging.StreamHandler):
         pass
 
 
+class _OncePerCommand(logging.Filter):
+    """Passes a record logged with ``extra={"once": True}`` (a note about the input, such as
+    "g(r): no cell lies more than m d inside the colony edge") only the first time its logger,
+    level and message template occur in a command; a command that measures several colonies
+    (``sessile roundtrip``: the truth and the segmented one) shows it once."""
+
+    def __init__(self):
+        super().__init__()
+        self.seen: set = set()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if getattr(record, "once", False):
+            key = (record.name, record.levelno, str(record.msg))
+            if key in self.seen:
+                return False
+            self.seen.add(key)
+        return True
+
+
 def _setup_logging() -> None:
-    """Library warnings reach the terminal as one line each, prefixed like errors."""
+    """Library warnings reach the terminal as one line each, prefixed like errors (a note
+    marked ``once``: once per command)."""
     root = logging.getLogger("sessile")
+    for h in root.handlers:
+        for f in h.filters:
+            if isinstance(f, _OncePerCommand):
+                f.seen.clear()
     if not any(isinstance(h, _StderrHandler) for h in root.handlers):
         handler = _StderrHandler()
         handler.setFormatter(logging.Formatter("sessile: %(levelname)s: %(message)s"))
+        handler.addFilter(_OncePerCommand())
         root.addHandler(handler)
         root.setLevel(logging.WARNING)
         # the one line that says which backend run.backend = 'auto' chose (logged at INFO, once

@@ -10,15 +10,23 @@ A command that handles its own interruption (``sessile simulate`` writes its las
 prints "the file is intact ...") calls :func:`interrupt_reported` before it exits with status
 130, so that the command line's entry point (:func:`sessile.cli.main`) does not add a second
 "sessile: interrupted" line.
+
+Ctrl-C at a terminal sends SIGINT to the whole process group, worker processes included.
+Only the parent handles it (it stops the pool and prints the one line): a worker is started
+with SIGINT blocked (:func:`sigint_blocked` around the start; a child inherits the signal
+mask through fork and exec, so the signal cannot reach it even while its interpreter starts)
+and keeps it blocked and ignored (:func:`ignore_sigint`, from the worker's initializer).
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
+import threading
 
 __all__ = ["interrupt_reported", "clear_interrupt_report", "was_interrupt_reported",
-           "interrupted_while_importing", "guard_startup", "startup_sigint"]
+           "interrupted_while_importing", "guard_startup", "startup_sigint", "sigint_blocked", "ignore_sigint"]
 
 _reported = False
 
@@ -61,3 +69,43 @@ def clear_interrupt_report() -> None:
 def was_interrupt_reported() -> bool:
     """True once :func:`interrupt_reported` was called since the last clear."""
     return _reported
+
+
+@contextlib.contextmanager
+def sigint_blocked(*, spawn: bool = False):
+    """Block SIGINT in the calling thread while the ``with`` body runs, then restore the mask.
+
+    A process forked or spawned, or a thread started, inside the body inherits the block, so a
+    Ctrl-C sent to the process group while it starts never reaches it. A SIGINT that arrives
+    meanwhile stays pending for this process and is handled as usual once the body ends (or
+    at once by another thread of this process that does not block it).
+
+    ``spawn``: the body starts processes with the ``spawn`` (or ``forkserver``) method. Their
+    first start launches multiprocessing's resource tracker, which unblocks SIGINT in the
+    calling thread once it is launched (it blocks the signal only around its own start), so it
+    is launched here, before the block."""
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+        yield
+        return
+    if spawn:
+        from multiprocessing import resource_tracker
+
+        resource_tracker.ensure_running()
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def ignore_sigint() -> None:
+    """In a worker process: ignore SIGINT (in the main thread) and block it in the calling
+    thread, so that the parent alone handles a Ctrl-C sent to the whole process group.
+
+    The block stays as well: a task may install its own SIGINT handler (a simulation that
+    stops cleanly on Ctrl-C does), and in a worker that handler must not run, or the task
+    would end early and be stored as finished."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})

@@ -4,7 +4,7 @@ stop conditions, Ctrl-C and resume.
 A script reads as composition::
 
     from sessile import Simulation, load_config
-    from sessile.simulation import TrajectoryOutput
+    from sessile.writers import TrajectoryOutput
 
     sim = Simulation(load_config())                 # fitted default; load_config(preset="thesis") for §2.3
     sim.attach(TrajectoryOutput("run.h5", interval=0.25))
@@ -36,11 +36,10 @@ from .config import Config, clip_value
 from .engine.backend import get_backend
 from .errors import InputError
 from .seeding import draw_split, seed_colony
-from .stepper import STABILITY_TARGET, Stepper
-from .writers import ORIENTATION, ROTATIONS, TrajectoryOutput, Writer, WriterBase, check_writer
+from .stepper import Stepper
+from .writers import ORIENTATION, ROTATIONS, Writer, check_writer
 
-__all__ = ["Simulation", "TrajectoryOutput", "Writer", "WriterBase", "STABILITY_TARGET", "check_threads",
-           "check_mappings", "check_resumed_walls", "stored_config"]
+__all__ = ["Simulation", "check_threads", "check_mappings", "check_resumed_walls", "stored_config"]
 
 log = logging.getLogger(__name__)
 
@@ -521,7 +520,8 @@ class Simulation:
                                         f"{particle_steps / max(elapsed, 1e-9):.3g} p-steps/s", refresh=False)
                     bar.refresh()
                 if self._stop_requested:
-                    log.warning("interrupted at step %d (t = %.4g); writing the last frame", self.step, self.t)
+                    # INFO: the caller reads self.interrupted and says so (the command line in one line)
+                    log.info("interrupted at step %d (t = %.4g); writing the last frame", self.step, self.t)
                     self.interrupted = True
                     break
             if self.writers and last_written != self.step:

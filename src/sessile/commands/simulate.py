@@ -66,7 +66,8 @@ def register(app: typer.Typer) -> None:
         run.dimensions = 3 with [walls] kind = "substrate")."""
         from ..reporting.report import check_analysis_folder
         from ..io.safe import WriterLock, check_output
-        from ..simulation import Simulation, TrajectoryOutput, check_mappings, check_threads, stored_config
+        from ..simulation import Simulation, check_mappings, check_threads, stored_config
+        from ..writers import TrajectoryOutput
 
         if resume is not None:
             if (config is not None or seed is not None or frame_interval is not None or substeps is not None
@@ -134,8 +135,9 @@ def register(app: typer.Typer) -> None:
         if sim.interrupted:
             from ..interrupts import interrupt_reported
 
-            typer.echo(f"sessile: interrupted; the file is intact. Continue with: sessile simulate --resume {path}",
-                       err=True)
+            # the one line about the Ctrl-C (the run logs its own note below WARNING)
+            typer.echo(f"sessile: interrupted at step {sim.step} (t = {sim.t:.4g}); the file is intact. "
+                       f"Continue with: sessile simulate --resume {path}", err=True)
             interrupt_reported()
             raise typer.Exit(130)
         if analyze is not None:

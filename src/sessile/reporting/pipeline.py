@@ -283,11 +283,19 @@ def _run_groups(colony, network, mappings, config, groups, n_workers):
         for name, ct in groups:
             yield _group(name, ct, colony, network, mappings, config, cache)
         return
+    from ..interrupts import ignore_sigint, sigint_blocked
+
     _WORKER.update(colony=colony, network=network, mappings=mappings, config=config, cache={})
+    pool = None
     try:
-        with multiprocessing.get_context("fork").Pool(n_workers) as pool:
-            yield from pool.imap(_worker_group, groups, chunksize=1)
+        # forked with SIGINT blocked and then ignored: a Ctrl-C sent to the process group
+        # reaches this process alone, which terminates the pool (no worker tracebacks)
+        with sigint_blocked():
+            pool = multiprocessing.get_context("fork").Pool(n_workers, initializer=ignore_sigint)
+        yield from pool.imap(_worker_group, groups, chunksize=1)
     finally:
+        if pool is not None:
+            pool.terminate()
         _WORKER.clear()
 
 

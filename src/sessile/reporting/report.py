@@ -228,9 +228,24 @@ PARALLEL_FIGURES = 4
 
 
 def _fork(work) -> int:
-    """Run ``work()`` in a forked child process; returns its pid (exit status 0 on success)."""
-    pid = os.fork()
-    if pid == 0:  # pragma: no cover - the child's coverage is not collected
+    """Run ``work()`` in a forked child process; returns its pid (exit status 0 on success).
+
+    The child is forked with SIGINT blocked and ignores it: a Ctrl-C sent to the process
+    group is this process's alone, which kills the child (:meth:`figures`)."""
+    from ..interrupts import ignore_sigint, sigint_blocked
+
+    pid = -1
+    try:
+        with sigint_blocked():
+            pid = os.fork()
+            if pid == 0:  # pragma: no cover - the child's coverage is not collected
+                ignore_sigint()
+    except BaseException:  # a Ctrl-C held back by the block, raised (in this process) as it ends
+        if pid > 0:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        raise
+    if pid == 0:  # pragma: no cover
         code = 1
         try:
             work()

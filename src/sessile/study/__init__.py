@@ -112,7 +112,7 @@ class Study:
             damage = _products_problem(out, products_key, pdf)
             if damage is None:
                 try:
-                    self.results, self.consensus = read_tables(out)
+                    self.results, self.consensus = read_tables(out, self.spec.optional_tables())
                     self.results["claims"] = _read_claims(out / "claims.csv")
                     result.products_cached = True
                 except InputError as exc:  # stamps hold but the content does not: rebuild all the same
@@ -125,13 +125,14 @@ class Study:
                 write_tables(out, tables, consensus)
                 # claims and figures are drawn from the tables as written, so that --redraw,
                 # which reads them back, gives the same claims.csv byte for byte
-                self.results, self.consensus = read_tables(out)
+                self.results, self.consensus = read_tables(out, self.spec.optional_tables())
                 result.timings["aggregate"] = time.perf_counter() - t0
                 figures = self._products(out, result, pdf=pdf)
                 result.timings["wall"] = time.perf_counter() - wall
                 atomic_write_text(out / "timings.json", json.dumps(result.timings, indent=1))
                 _write_marker(out, {"key": products_key, "version": __version__, "failed": outcome.failed,
-                                    "pdf": pdf, "study": _digest(self.spec.to_toml())}, figures)
+                                    "pdf": pdf, "study": _digest(self.spec.to_toml())}, figures,
+                              self.spec.optional_tables())
         result.timings["wall"] = time.perf_counter() - wall
         result.paths = {"report": out / "report.html", "claims": out / "claims.csv", "tables": out / "tables",
                         "figures": out / "figures"}
@@ -158,12 +159,12 @@ class Study:
                 raise InputError(f"{out / 'products.json'}: does not match {out / 'study.toml'} (the study file "
                                  f"was edited after the run); {_RUN_AGAIN}")
             files = marker.get("files") or {}
-            for rel in (*table_files(), "timings.json"):
+            for rel in (*table_files(self.spec.optional_tables()), "timings.json"):
                 if rel in files:
                     problem = stamp_problem(out / rel, files[rel])
                     if problem is not None:
                         raise InputError(f"{out / rel}: {problem} since the study wrote it; {_RUN_AGAIN}")
-            self.results, self.consensus = read_tables(out)
+            self.results, self.consensus = read_tables(out, self.spec.optional_tables())
             timings = _read_timings(out / "timings.json")
             trajectories, reals = self._colony_files(out)
             for kind, paths in (("grow", trajectories), ("real", reals)):
@@ -174,7 +175,7 @@ class Study:
             result = StudyRun()
             result.timings.update(timings)
             figures = self._products(out, result, pdf=pdf)
-            _write_marker(out, {**marker, "pdf": pdf}, figures)
+            _write_marker(out, {**marker, "pdf": pdf}, figures, self.spec.optional_tables())
         return result
 
     def _products(self, out: Path, result: StudyRun, *, pdf: bool) -> list[Path]:
@@ -248,10 +249,10 @@ def _digest(text: str) -> str:
     return hashlib.blake2b(text.encode("utf-8"), digest_size=16).hexdigest()
 
 
-def _write_marker(out: Path, marker: dict, figures) -> None:
+def _write_marker(out: Path, marker: dict, figures, optional: tuple = ()) -> None:
     """``products.json``, written last: the products' key and the size and hash of every
     product file (tables, consensus, timings, claims, figures, report)."""
-    rels = [*table_files(), "timings.json", "claims.csv", "report.html",
+    rels = [*table_files(optional), "timings.json", "claims.csv", "report.html",
             *(str(Path(p).relative_to(out)) for p in figures)]
     files = {rel: file_stamp(out / rel) for rel in rels if (out / rel).is_file()}
     atomic_write_text(out / "products.json", json.dumps({**marker, "files": files}, indent=1))

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from .store import Store
-from .tables import EXTRA_TABLES, TABLES, read_tables, write_tables
+from .tables import EXTRA_TABLES, TABLES, TEMPORAL_TABLES, read_tables, write_tables
 
 __all__ = ["collect_tables", "write_tables", "read_tables", "EXTRA_TABLES"]
 
@@ -17,8 +17,10 @@ log = logging.getLogger(__name__)
 
 
 def collect_tables(nodes: dict, outcome, store: Store) -> tuple[dict[str, pd.DataFrame], dict[str, np.ndarray]]:
-    """The study's tables and consensus matrices from the records and payloads of ``outcome``."""
-    parts: dict[str, list] = {name: [] for name in TABLES + EXTRA_TABLES}
+    """The study's tables and consensus matrices from the records and payloads of ``outcome``
+    (the temporal tables only when the graph has temporal nodes)."""
+    temporal = TEMPORAL_TABLES if any(node.kind == "temporal" for node in nodes.values()) else ()
+    parts: dict[str, list] = {name: [] for name in TABLES + EXTRA_TABLES + temporal}
     consensus: dict[str, np.ndarray] = {}
     colonies, growth = [], []
     seen: set = set()

@@ -31,7 +31,7 @@ from scipy import stats
 from ..analysis.measures.correlation import pearson_correlation
 
 __all__ = ["CLAIM_COLUMNS", "THESIS_CT", "normalise_tables", "ISOTROPIC_S_R", "S_R_TOLERANCE", "PEARSON_THRESHOLD",
-           "ALPHA", "evaluate_claims", "MissingData", "required_table", "simulated_rows", "at_nearest_generation", "nearest_ct"]
+           "ALPHA", "REPORTED", "evaluate_claims", "temporal_closed_lifetimes", "MissingData", "required_table", "simulated_rows", "at_nearest_generation", "nearest_ct"]
 
 log = logging.getLogger(__name__)
 
@@ -495,6 +495,67 @@ def claim_exponential_areas(tables, settings, meta) -> dict:
     return _row(claim, expected, res.pvalue, res.pvalue > ALPHA, detail)
 
 
+def temporal_closed_lifetimes(tables: dict) -> pd.DataFrame:
+    """The rows of ``temporal_lifetimes`` whose domain was born and died inside the analysed
+    window (neither left- nor right-censored), with ``birth_generation``, the generation of
+    the first appearance rounded to the half-generation grid (:class:`MissingData` if none)."""
+    life = required_table(tables, "temporal_lifetimes", ("lifetime", "generation_first", "left_censored",
+                                                         "right_censored"))
+    censored = life["left_censored"].astype(str).str.lower().eq("true") | \
+        life["right_censored"].astype(str).str.lower().eq("true")
+    closed = life[~censored].copy()
+    if closed.empty:
+        raise MissingData("no temporal domain was born and died inside the analysed window")
+    closed["birth_generation"] = np.round(closed["generation_first"].astype(float) * 2.0) / 2.0
+    return closed
+
+
+#: How the ``expected`` column of a reported row begins: the temporal rows measure something
+#: the thesis does not state, with no parameter fitted to them; ``holds`` says whether the
+#: statement in the claim is true of the data, by the rule that follows.
+REPORTED = "reported, not tuned:"
+
+
+def _temporal_text(settings) -> str:
+    t = settings.get("temporal") or {}
+    return f"{t.get('mapping', 'linear')} c_t = {float(t.get('ct', 0.96)):g}"
+
+
+def claim_lifetime_grows(tables, settings, meta) -> dict:
+    """Reported: the Spearman rho between a closed domain's birth generation and its lifetime
+    [generations], over every colony's domains born and dead inside the window; holds if
+    rho > 0. Domains born late have less window left, which biases rho downward."""
+    claim = f"[reported] mean domain lifetime grows with generation (temporal, {_temporal_text(settings)}), Spearman rho"
+    expected = f"{REPORTED} rho > 0"
+    meta.update(claim=claim, expected=expected)
+    closed = temporal_closed_lifetimes(tables)
+    if closed["birth_generation"].nunique() < 2:
+        raise MissingData("closed domains were born at one generation only")
+    rho = stats.spearmanr(closed["birth_generation"].astype(float), closed["lifetime"].astype(float)).statistic
+    means = closed.groupby("birth_generation")["lifetime"].mean()
+    detail = (f"{len(closed)} domains born and dead inside the window, {closed['colony'].nunique()} colonies; mean "
+              "lifetime by birth generation: " + ", ".join(f"g {g:g}: {_fmt(v)}" for g, v in means.items()))
+    return _row(claim, expected, rho, rho > 0, detail)
+
+
+def claim_persistence_grows(tables, settings, meta) -> dict:
+    """Reported: the Spearman rho between omega and the ensemble-mean persistence of the omega
+    sweep; holds if rho > 0 (a stronger coupling keeps more cells in their domain)."""
+    claim = f"[reported] persistence grows with omega (temporal, {_temporal_text(settings)}), Spearman rho"
+    expected = f"{REPORTED} rho > 0"
+    meta.update(claim=claim, expected=expected)
+    sweep = required_table(tables, "temporal_sweep", ("colony", "omega", "persistence", "recommended"))
+    ens = sweep.groupby("omega")["persistence"].mean()
+    if len(ens) < 2:
+        raise MissingData("the omega sweep has one omega")
+    rho = stats.spearmanr(ens.index.to_numpy(float), ens.to_numpy(float)).statistic
+    chosen = sweep.loc[sweep["recommended"].astype(str).str.lower().eq("true"), "omega"].astype(float)
+    detail = (f"{sweep['colony'].nunique()} colonies; mean persistence " +
+              ", ".join(f"ω {w:g}: {_fmt(v)}" for w, v in ens.items()) +
+              f"; recommended ω per colony: {', '.join(f'{w:g}' for w in chosen) or 'none'}")
+    return _row(claim, expected, rho, rho > 0, detail)
+
+
 def _claims(settings) -> list[tuple[str, Callable]]:
     real = list(settings.get("real") or [])
     out = [
@@ -519,6 +580,9 @@ def _claims(settings) -> list[tuple[str, Callable]]:
                     "KS p", _ks_claim(label)))
     out.append((f"domain areas are exponentially distributed, linear c_t = 0.96 (You et al. 2018), KS p",
                 claim_exponential_areas))
+    if settings.get("temporal"):
+        out += [("[reported] mean domain lifetime grows with generation (temporal)", claim_lifetime_grows),
+                ("[reported] persistence grows with omega (temporal)", claim_persistence_grows)]
     return out
 
 
@@ -530,7 +594,9 @@ def evaluate_claims(tables: dict[str, pd.DataFrame], settings: dict) -> pd.DataF
     tables : {name: DataFrame} as in :mod:`sessile.study.tables` (missing tables allowed).
     settings : the study's settings: ``nmi_generation`` (9; also the generation of the
         silhouette claim, as in Figs 5.10 and 5.11), ``representative_ct`` (0.96), ``real``
-        (labels of the real colonies; one KS row each); other keys are ignored.
+        (labels of the real colonies; one KS row each), ``temporal`` (only with a
+        ``[temporal]`` section: the reported rows, whose ``expected`` begins with
+        :data:`REPORTED`); other keys are ignored.
 
     Returns
     -------

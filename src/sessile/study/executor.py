@@ -17,17 +17,26 @@ function, and :func:`concurrent.futures.as_completed` over the futures.
 
 Use :func:`open_executor`, a context manager that picks one of the two from the
 command-line options and shuts it down on exit.
+
+**Ctrl-C.** The terminal sends SIGINT to the whole process group. The workers never see it:
+each is started with SIGINT blocked (:func:`sessile.interrupts.sigint_blocked`; the local
+pool's processes through :class:`_QuietSpawnContext`, a LocalCluster's through the threads
+that dask starts them from) and keeps it blocked and ignored. The driver alone gets the
+KeyboardInterrupt; :func:`open_executor` then stops the workers at once (the running tasks
+are lost, as a killed task is; results are written atomically) instead of waiting for them.
 """
 from __future__ import annotations
 
 import contextlib
 import logging
+import multiprocessing.context
 import os
 import re
 from concurrent.futures import Executor, ProcessPoolExecutor
 
 from ..config import clip_value
 from ..errors import InputError
+from ..interrupts import ignore_sigint, sigint_blocked
 
 __all__ = ["default_workers", "local_executor", "dask_executor", "open_executor", "worker_init",
            "check_scheduler", "probe_scheduler"]
@@ -51,17 +60,32 @@ def _exit_with_parent(parent: int) -> None:
     os._exit(0)  # the driver was killed (kill -9): do not run on as an orphan
 
 
-def worker_init(watch_parent: bool = False) -> None:
-    """Limit a worker to one numba thread (the workers already use every core).
+def worker_init(watch_parent: bool = False, leave_ctrl_c: bool = True) -> None:
+    """Limit a worker to one numba thread (the workers already use every core), and leave
+    Ctrl-C to the driver (SIGINT ignored and blocked; the module docstring says why).
 
     ``watch_parent``: exit when the parent process dies, so that a driver killed with
     SIGKILL leaves no orphan workers (a task being written then is lost, as a killed
     task should be; results are written atomically, so nothing half-written remains).
+    ``leave_ctrl_c``: False for the workers of a remote dask cluster, which are not in our
+    process group and keep their own SIGINT handling.
     """
+    import threading
+
+    if leave_ctrl_c:
+        ignore_sigint()  # the driver handles Ctrl-C and stops the workers (module docstring)
+    try:
+        from tqdm import tqdm
+
+        # every tqdm bar, a disabled one too, takes a lock that tqdm makes a multiprocessing
+        # RLock (a named semaphore) on first use; a worker stopped by the driver cannot free
+        # it, and the resource tracker then warns of "leaked semaphore objects". A worker
+        # draws no bars for other processes, so a thread lock is enough.
+        tqdm.set_lock(threading.RLock())
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        pass
     os.environ["NUMBA_NUM_THREADS"] = "1"
     if watch_parent:
-        import threading
-
         threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
     try:
         import numba
@@ -89,13 +113,47 @@ def _check_workers(workers) -> int:
     return workers
 
 
+class _QuietSpawnProcess(multiprocessing.context.SpawnProcess):
+    """A spawned process started with SIGINT blocked: a Ctrl-C sent to the process group
+    while its interpreter starts (before any initializer runs) cannot interrupt it."""
+
+    def start(self):
+        with sigint_blocked(spawn=True):
+            super().start()
+
+
+class _QuietSpawnContext(multiprocessing.context.SpawnContext):
+    """The ``spawn`` start method, with processes started by :class:`_QuietSpawnProcess`."""
+
+    Process = _QuietSpawnProcess
+
+
 def local_executor(workers: int | None = None) -> Executor:
-    """A process pool of ``workers`` processes (default one per core), one numba thread each."""
+    """A process pool of ``workers`` processes (default one per core), one numba thread each,
+    that leave Ctrl-C to this process (the module docstring)."""
+    n = _check_workers(workers)
+    return ProcessPoolExecutor(max_workers=n, mp_context=_QuietSpawnContext(),
+                               initializer=worker_init, initargs=(True,))
+
+
+def _stop_local(ex: ProcessPoolExecutor) -> None:
+    """Stop a process pool now: cancel the queued tasks and terminate the running workers
+    (``ProcessPoolExecutor`` has no public way to do so before Python 3.14)."""
     import multiprocessing
 
-    n = _check_workers(workers)
-    return ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=worker_init, initargs=(True,))
+    processes = list((getattr(ex, "_processes", None) or {}).values())
+    # a worker whose start a Ctrl-C ended (raised as the start's SIGINT block ends) is running
+    # but not yet listed by the pool
+    processes += [p for p in multiprocessing.active_children()
+                  if isinstance(p, _QuietSpawnProcess) and p not in processes]
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in processes:
+        with contextlib.suppress(Exception):
+            p.join(5)
+    ex.shutdown(wait=True)
 
 
 class _DaskExecutor:
@@ -115,11 +173,23 @@ class _DaskExecutor:
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         try:
-            self._executor.shutdown(wait=wait)
+            if cancel_futures:  # the tasks still queued or running are dropped, not waited for
+                self.client.cancel(list(getattr(self._executor, "_futures", ())), force=True)
+            self._executor.shutdown(wait=wait and not cancel_futures)
         finally:
             self.client.close()
             if self.cluster is not None:
                 self.cluster.close()
+
+    def abort(self) -> None:
+        """Stop now (Ctrl-C): drop the queued and running tasks and close the cluster. The
+        shutdown chatter of a LocalCluster we started (tasks cancelled, the scheduler gone)
+        is not shown; a remote cluster's workers, which outlive us, keep their logging."""
+        if self.cluster is not None:
+            with contextlib.suppress(Exception):
+                self.client.run(_quiet_dask_logs)
+            _quiet_dask_logs()
+        self.shutdown(wait=False, cancel_futures=True)
 
     def __enter__(self):
         return self
@@ -127,6 +197,15 @@ class _DaskExecutor:
     def __exit__(self, *exc):
         self.shutdown()
         return False
+
+
+def _quiet_dask_logs() -> None:
+    """Show no more of dask's (and its tornado loop's) log records in this process: a
+    LocalCluster worker that is about to be closed, or the driver that closes it. dask's
+    logging config gives some of its loggers their own level, so each is set."""
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] in ("distributed", "tornado")]
+    for name in ("distributed", "tornado", *names):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 #: One DNS label of a host name (RFC 1123): letters, digits and inner hyphens, 1-63 characters.
@@ -208,16 +287,29 @@ def dask_executor(address: str, workers: int | None = None, *, timeout: float = 
     check_scheduler(address)
     if address == "local":
         n = _check_workers(workers)
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
-        client = Client(cluster)
-        client.run(worker_init)
+        # dask starts the worker processes from its event-loop thread, which LocalCluster
+        # starts here: with SIGINT blocked, that thread and every process it starts inherit
+        # the block, so a Ctrl-C reaches this process alone. One arriving meanwhile is
+        # raised once the cluster is up, and the cluster is then closed cleanly.
+        cluster = client = None
+        try:
+            with sigint_blocked(spawn=True):
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+                client = Client(cluster)
+                client.run(worker_init)
+        except BaseException:  # a Ctrl-C held back by the block is raised as it ends
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+            raise
         return _DaskExecutor(client, cluster)
     probe_scheduler(address, timeout)
     try:
         client = Client(address, timeout=timeout)
     except (OSError, TimeoutError) as exc:
         raise InputError(f"--scheduler: no dask scheduler answers at {address} ({type(exc).__name__})") from None
-    client.run(worker_init)
+    client.run(worker_init, leave_ctrl_c=False)
     return _DaskExecutor(client)
 
 
@@ -231,5 +323,11 @@ def open_executor(workers: int | None = None, scheduler: str | None = None):
     ex = local_executor(workers) if scheduler is None else dask_executor(scheduler, workers)
     try:
         yield ex
-    finally:
+    except KeyboardInterrupt:  # Ctrl-C: stop the workers now rather than wait for their tasks
+        _stop_local(ex) if scheduler is None else ex.abort()
+        raise
+    except BaseException:
+        ex.shutdown(wait=True, cancel_futures=True) if scheduler is None else ex.shutdown()
+        raise
+    else:
         ex.shutdown(wait=True, cancel_futures=True) if scheduler is None else ex.shutdown()

@@ -30,12 +30,13 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from .claims import temporal_closed_lifetimes
 from .claims import (
     ISOTROPIC_S_R, MissingData, at_nearest_generation, ensemble_series, matched_domain_sizes, nearest_ct,
     normalise_tables, required_table, simulated_rows,
 )
 
-__all__ = ["FIGURES", "CAPTIONS", "PNG_DPI", "draw_figures", "figure_paths"]
+__all__ = ["FIGURES", "TEMPORAL_FIGURES", "CAPTIONS", "PNG_DPI", "draw_figures", "figure_paths"]
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +53,13 @@ _MAPPING_COLOURS = {"heaviside": "C0", "signum": "C1", "linear": "C2", "sigmoid"
 
 #: One caption per figure: the thesis's caption, paraphrased, and what is computed here.
 CAPTIONS = {
+    "temporal_omega_sweep": "Temporal domains ([temporal]): persistence (fraction of cells that keep their domain "
+                            "between consecutive frames) and mean static normalised quality against the coupling "
+                            "ω. Thin lines: colonies; thick: ensemble mean; dotted: the ω each colony's events "
+                            "and lifetimes use (highest persistence within 1% of the quality at the smallest ω).",
+    "temporal_lifetimes": "Temporal domains ([temporal]): lifetimes [generations] of the domains born and dead "
+                          "inside the analysed window, by the generation of their birth (box: quartiles; "
+                          "line: mean). Reported, not tuned; domains born late have less window left to live.",
     "fig5_01_colonies": "Fig 5.1. Growth of an unconstrained colony: simulated colony 0 at the sweep generations, "
                         "each cell drawn to scale and coloured by its orientation θ mod π.",
     "fig5_02_growth_synchrony": "Fig 5.2. Growth synchrony: relative difference (N − N_cont)/N_cont between the cell "
@@ -879,6 +887,56 @@ FIGURES: tuple[tuple[str, Callable[[_Context], Figure]], ...] = (
 )
 
 
+# --------------------------------------------------------------------------- temporal
+def fig_temporal_omega_sweep(ctx: _Context) -> Figure:
+    """Persistence and mean static quality against omega, per colony and ensemble mean."""
+    sweep = ctx.table("temporal_sweep", ("colony", "omega", "persistence", "quality", "recommended"))
+    fig = _figure(8.0, 3.4)
+    axes = fig.subplots(1, 2)
+    for ax, column, label in ((axes[0], "persistence", "persistence"),
+                              (axes[1], "quality", "mean static quality Q / Σ|J|")):
+        for _, rows in sweep.groupby("colony"):
+            ax.plot(rows["omega"], rows[column], color="0.65", lw=0.7, marker=".", ms=3)
+        ens = sweep.groupby("omega")[column].mean()
+        ax.plot(ens.index, ens.to_numpy(), color="C0", lw=1.8, marker="o", ms=4, label="ensemble mean")
+        for w in sweep.loc[sweep["recommended"].astype(bool), "omega"].unique():
+            ax.axvline(float(w), color="C3", lw=0.8, ls=":")
+        ax.set_xlabel("coupling ω")
+        ax.set_ylabel(label)
+    axes[0].legend(fontsize=8)
+    t = ctx.settings.get("temporal") or {}
+    fig.suptitle(f"{sweep['colony'].nunique()} colonies, {t.get('mapping', '')} c_t = {t.get('ct', '')}",
+                 fontsize=10)
+    return fig
+
+
+def fig_temporal_lifetimes(ctx: _Context) -> Figure:
+    """Lifetime distributions of the closed domains per birth generation."""
+    closed = temporal_closed_lifetimes(ctx.tables)
+    gens = sorted(closed["birth_generation"].unique())
+    data = [closed.loc[closed["birth_generation"] == g, "lifetime"].astype(float).to_numpy() for g in gens]
+    fig = _figure(5.4, 3.6)
+    ax = fig.add_subplot()
+    ax.boxplot(data, positions=gens, widths=0.3, showfliers=True, manage_ticks=False)
+    ax.plot(gens, [d.mean() for d in data], color="C3", marker="o", ms=4, lw=1.2, label="mean")
+    ax.set_xlabel("generation of birth g")
+    ax.set_ylabel("domain lifetime [generations]")
+    ax.legend(fontsize=8)
+    ax.set_title(f"{len(closed)} domains of {closed['colony'].nunique()} colonies", fontsize=10)
+    return fig
+
+
+#: Figures of the optional ``[temporal]`` section (drawn only when the settings hold it).
+TEMPORAL_FIGURES: tuple[tuple[str, Callable[[_Context], Figure]], ...] = (
+    ("temporal_omega_sweep", fig_temporal_omega_sweep),
+    ("temporal_lifetimes", fig_temporal_lifetimes),
+)
+
+
+def _figures_of(settings: dict | None) -> tuple:
+    return FIGURES + (TEMPORAL_FIGURES if (settings or {}).get("temporal") else ())
+
+
 def build_figure(stem: str, draw: Callable[[_Context], Figure], ctx: _Context) -> tuple[Figure, str | None]:
     """The Figure of ``stem`` (not yet rendered) and, when it is a "no data" figure, why."""
     try:
@@ -892,11 +950,12 @@ def build_figure(stem: str, draw: Callable[[_Context], Figure], ctx: _Context) -
         return _no_data_figure(stem, note), note
 
 
-def figure_paths(out_dir, pdf: bool = True) -> list[Path]:
-    """The files :func:`draw_figures` writes, in order (PNG, then PDF, per figure)."""
+def figure_paths(out_dir, pdf: bool = True, settings: dict | None = None) -> list[Path]:
+    """The files :func:`draw_figures` writes, in order (PNG, then PDF, per figure); with
+    ``settings`` holding ``temporal``, the :data:`TEMPORAL_FIGURES` too."""
     folder = Path(out_dir) / "figures"
     exts = (".png", ".pdf") if pdf else (".png",)
-    return [folder / f"{stem}{ext}" for stem, _ in FIGURES for ext in exts]
+    return [folder / f"{stem}{ext}" for stem, _ in _figures_of(settings) for ext in exts]
 
 
 def draw_figures(tables: dict, out_dir, settings: dict, *, trajectories: dict | None = None,
@@ -910,7 +969,8 @@ def draw_figures(tables: dict, out_dir, settings: dict, *, trajectories: dict | 
         and ``.pdf``, stems as in :data:`FIGURES` (``fig5_01_colonies`` ... ``fig5_16_...``).
     settings : ``sweep_generations`` (Fig 5.1), ``nmi_generation`` (Figs 5.6b, 5.8, 5.10,
         5.11), ``representative_ct`` (5.14-5.16), ``consensus_ct`` (5.9), ``mappings``,
-        ``real`` (labels, 5.15-5.16).
+        ``real`` (labels, 5.15-5.16); ``temporal`` (only with a ``[temporal]`` section: the
+        :data:`TEMPORAL_FIGURES` are drawn too).
     trajectories : {simulated colony index: HDF5 trajectory path} (colony 0: Figs 5.1, 5.7).
     real_colonies : {real label: one-frame HDF5 path} (Fig 5.15a).
     consensus : {"<mapping>_g<generation>_ct<ct>": 2D array} (Fig 5.9).
@@ -923,7 +983,7 @@ def draw_figures(tables: dict, out_dir, settings: dict, *, trajectories: dict | 
     ctx = _Context(tables=normalise_tables(tables), settings=dict(settings or {}), trajectories=dict(trajectories or {}),
                    real_colonies=dict(real_colonies or {}), consensus=dict(consensus or {}))
     paths = []
-    for stem, draw in FIGURES:
+    for stem, draw in _figures_of(ctx.settings):
         start = time.perf_counter()
         fig, _ = build_figure(stem, draw, ctx)
         png = folder / f"{stem}.png"

@@ -3,7 +3,12 @@
 Nodes (one per task of the issue): ``grow[s]`` grows colony s; ``series[s,g]`` and
 ``sweep[s,g]`` analyse the frame of generation g of colony s; ``real[r]`` imports and
 analyses real colony r; ``match[s,r]`` analyses the frame of colony s closest in N to
-real colony r. A node's parameters are made from the records of the nodes it depends
+real colony r; with a ``[temporal]`` section, ``temporal[s]`` follows the domains of
+colony s through the frames of the temporal generations. With an ``[imaging]`` section the
+analyse and temporal nodes get ``params["imaging"]`` and analyse the imaged colony
+(:func:`sessile.study.tasks.image_colonies`); without the optional sections no node and no
+parameter differs from a study that predates them, so every key stays the same. A node's
+parameters are made from the records of the nodes it depends
 on (for example the frame index from the grown trajectory), and its key is the hash of
 those parameters (:func:`sessile.study.store.task_key`): a node whose key is stored is
 not run again, a node whose inputs or settings changed gets a new key and runs.
@@ -29,7 +34,7 @@ from typing import Callable
 
 from .spec import BUNDLED_K12, StudySpec
 from .store import Store, task_key
-from .tasks import C2_RMAX, file_digest, run_analyse, run_grow, run_real
+from .tasks import C2_RMAX, file_digest, run_analyse, run_grow, run_real, run_temporal
 
 __all__ = ["Node", "build_graph", "run_graph", "run_task", "GraphOutcome"]
 
@@ -86,6 +91,8 @@ def build_graph(spec: StudySpec) -> dict[str, Node]:
     drawn_ct = sorted({min(se.ct, key=lambda c, m=m: abs(c - m)) for m in MEMBERSHIP_CT})
     sweep_ct = sorted(set(sw.ct) | {sw.consensus_ct} | set(sw.resample_ct))
     nodes: dict[str, Node] = {}
+    # only a study with the section has the key in its parameters (module docstring)
+    imaging = {"imaging": spec.imaging.task_params()} if spec.imaging is not None else {}
 
     for s in range(spec.ensemble.colonies):
         run = cfg.run.model_copy(update={"seed": spec.ensemble.seed + s})
@@ -95,7 +102,7 @@ def build_graph(spec: StudySpec) -> dict[str, Node]:
         def analyse_params(recs, s=s, g=None, opts=None):
             grow = recs[f"grow[{s}]"]
             return {"grow": grow["key"], "colony": s, "frame": _frame_near(grow, g), "rate": rate,
-                    "common": common, "opts": opts}
+                    "common": common, "opts": opts, **imaging}
 
         for g in spec.series_generations:
             opts = {"analysis": "series", "mappings": se.mappings, "ct": se.ct, "repeats": se.repeats,
@@ -113,6 +120,20 @@ def build_graph(spec: StudySpec) -> dict[str, Node]:
             name = f"sweep[{s},{g:g}]"
             nodes[name] = Node(name, "analyse", (f"grow[{s}]",),
                                lambda recs, s=s, g=g, o=opts: analyse_params(recs, s, g, o), run_analyse)
+        if spec.temporal is not None:
+            t = spec.temporal
+
+            def temporal_params(recs, s=s):
+                grow = recs[f"grow[{s}]"]
+                frames = list(dict.fromkeys(_frame_near(grow, g) for g in spec.temporal_generations))
+                if len(frames) < 2:
+                    raise ValueError(f"colony {s} has {len(frames)} frame(s) at the temporal generations; "
+                                     "the temporal analysis needs at least two")
+                return {"grow": grow["key"], "colony": s, "frames": frames, "rate": rate,
+                        "contact_distance": a.contact_distance, "mapping": t.mapping, "ct": t.ct,
+                        "omega": list(t.omega), "threshold": t.threshold, "seed": a.seed, **imaging}
+            nodes[f"temporal[{s}]"] = Node(f"temporal[{s}]", "temporal", (f"grow[{s}]",), temporal_params,
+                                           run_temporal)
 
     # Figs 5.15-5.16 compare linear domains; the real colonies get every sweep mapping
     match_opts = {"analysis": "match", "mappings": ["linear"], "ct": sw.ct, "repeats": sw.repeats,
@@ -138,7 +159,7 @@ def build_graph(spec: StudySpec) -> dict[str, Node]:
                 grow, real = recs[f"grow[{s}]"], recs[f"real[{label}]"]
                 best = min(grow["frames"], key=lambda f: (abs(f["N"] - real["N"]), f["frame"]))
                 return {"grow": grow["key"], "colony": s, "frame": int(best["frame"]), "rate": rate,
-                        "common": common, "opts": match_opts}
+                        "common": common, "opts": match_opts, **imaging}
             name = f"match[{s},{label}]"
             nodes[name] = Node(name, "analyse", (f"grow[{s}]", f"real[{label}]"), match_params, run_analyse)
     return nodes

@@ -68,6 +68,12 @@ def _claims_html(claims: pd.DataFrame | None) -> str:
     if claims is None or len(claims) == 0:
         return "<p>No claims were evaluated.</p>"
     n_hold = int(claims["holds"].astype(bool).sum())
+    from .claims import REPORTED
+
+    n_reported = int(claims["expected"].astype(str).str.startswith(REPORTED).sum()) if "expected" in claims else 0
+    # reported rows (the optional sections') are no thesis claims: say how many are counted
+    reported = (f" Of the {len(claims)}, {n_reported} are reported, not tuned (their <i>expected</i> says so): "
+                "measured, with no parameter fitted to them." if n_reported else "")
     rows = []
     for _, c in claims.iterrows():
         holds = bool(c.get("holds", False))
@@ -76,7 +82,7 @@ def _claims_html(claims: pd.DataFrame | None) -> str:
                     f'<td class="verdict">{"holds" if holds else "does not hold"}</td>'
                     f'<td class="text small">{_e(c.get("detail", ""))}</td></tr>')
     return (f"<p>{n_hold} of {len(claims)} claims hold. <code>holds</code> is computed from the tables by the "
-            "rule in <i>expected</i>; a claim without data does not hold, and <i>detail</i> says why.</p>"
+            f"rule in <i>expected</i>; a claim without data does not hold, and <i>detail</i> says why.{reported}</p>"
             '<table><tr><th class="text">claim</th><th>value</th><th class="text">expected</th><th>holds</th>'
             f'<th class="text">detail</th></tr>{"".join(rows)}</table>')
 

@@ -18,7 +18,15 @@ A study names
 - ``[[real]]``: the real colonies to compare with (default: the bundled K-12 colony,
   frames 88 and 89);
 - ``[analysis]``: contact distance, optimiser, bulk margin and base seed shared by all
-  analyses.
+  analyses;
+- ``[temporal]`` (optional): temporal domains of every colony over a run of its frames
+  (:mod:`sessile.analysis.temporal`): one mapping and c_t, the omega sweep, the events and
+  the domain lifetimes;
+- ``[imaging]`` (optional): every simulated frame is rendered as a micrograph, segmented and
+  imported back (:mod:`sessile.imaging`, :mod:`sessile.io.masks`) before it is analysed.
+
+A study without ``[temporal]`` or ``[imaging]`` is the study it was before these sections
+existed: the same tasks with the same keys, the same tables and claims.
 
 Generations are g = t alpha / ln 2 (MODEL-NOTES); trajectory frames are written every
 half generation, so every generation in the file must be a multiple of 0.5, from 0 to
@@ -47,7 +55,7 @@ from ..config import (MAX_SEED, AnalysisConfig, Config, ConfigError, ConfigSecti
 from ..errors import InputError
 
 __all__ = ["StudySpec", "ModelSpec", "EnsembleSpec", "FramesSpec", "SweepSpec", "SeriesSpec", "RealSpec",
-           "StudyAnalysisSpec", "QUICK", "load_study", "default_study_toml", "FRAME_STEP", "BUNDLED_K12",
+           "StudyAnalysisSpec", "TemporalSpec", "ImagingSpec", "QUICK", "load_study", "default_study_toml", "FRAME_STEP", "BUNDLED_K12",
            "MAX_CT_VALUES", "MAX_GENERATION", "STUDY_RUN_FIELDS", "auto_importer"]
 
 #: Generations between trajectory frames (Figs 5.2 and 5.3 need every half generation).
@@ -291,6 +299,127 @@ class StudyAnalysisSpec(ConfigSection):
         return v
 
 
+#: Most omega values in one temporal sweep (each is one multilayer optimisation per colony).
+MAX_OMEGA_VALUES = 50
+
+
+class TemporalSpec(ConfigSection):
+    """Temporal domains of every colony (:mod:`sessile.analysis.temporal`): the frames from
+    ``from_generation`` to ``until_generation`` every ``step`` generations become the layers
+    of one supra-graph; each omega of ``omega`` is optimised, and the one that
+    :func:`~sessile.analysis.temporal.recommend_omega` picks gives the events and lifetimes."""
+
+    mapping: str = Field("linear", description="contact-angle mapping of the layers")
+    ct: float = Field(0.96, ge=0, le=1, description="threshold contact angle of the layers")
+    omega: list[float] = Field([0.0, 0.0025, 0.0075, 0.02, 0.05],
+                               description="inter-layer couplings swept (units of the edge weights J, >= 0)")
+    from_generation: float | None = Field(None, description="first frame [generations]; default frames.series_from")
+    until_generation: float | None = Field(None, description="last frame [generations]; default the end of the run")
+    step: float | None = Field(None, description="generations between frames; default frames.series_step")
+    threshold: float = Field(0.3, gt=0, le=1, description="Jaccard threshold of a domain match between frames")
+
+    @field_validator("mapping")
+    @classmethod
+    def _map(cls, v):
+        return _check_mappings([v])[0]
+
+    @field_validator("omega")
+    @classmethod
+    def _omegas(cls, v):
+        if not v:
+            raise ValueError("give at least one omega")
+        if len(v) > MAX_OMEGA_VALUES:
+            raise ValueError(f"{len(v)} omega values; at most {MAX_OMEGA_VALUES}")
+        for w in v:
+            if not math.isfinite(w) or w < 0:
+                raise ValueError(f"omega {w!r} is not a finite number >= 0")
+        return sorted(dict.fromkeys(float(w) for w in v))
+
+    @field_validator("from_generation", "until_generation", "step")
+    @classmethod
+    def _gens(cls, v, info):
+        if v is None:
+            return v
+        g = _half_generation(float(v))
+        if info.field_name == "step" and g <= 0:
+            raise ValueError(f"{v:g} rounds to 0 generations; give a multiple of {FRAME_STEP} of at least {FRAME_STEP}")
+        return g
+
+
+#: ``[imaging]`` fields that are :class:`sessile.imaging.render.ImagingParams` fields, with the
+#: ``sessile synth`` option that names each in ImagingParams' messages.
+IMAGING_OPTIONS = {"modality": "--modality", "wavelength_um": "--wavelength", "na": "--na",
+                   "pixel_size_um": "--pixel-size", "diameter_um": "--diameter-um", "oversample": "--oversample",
+                   "psf": "--psf", "psf_radius_um": "--psf-radius", "ring_radius": "--ring-radius",
+                   "ring_width": "--ring-width", "ring_transmission": "--ring-transmission",
+                   "index_difference": "--index-difference", "photons": "--photons",
+                   "fluorescence_background": "--fluorescence-background", "gain": "--gain",
+                   "read_noise": "--read-noise", "offset": "--offset",
+                   "background_gradient": "--background-gradient"}
+
+
+class ImagingSpec(ConfigSection):
+    """Synthetic microscopy of the simulated colonies (:mod:`sessile.imaging`): every frame a
+    task analyses is rendered (optics and camera as ``sessile synth``, defaults a 100x/1.45
+    phase-contrast objective on 1 um cells), segmented with ``method`` and imported as label
+    masks at d = diameter_um / pixel_size_um px. The fields other than method and seed are
+    :class:`~sessile.imaging.render.ImagingParams` fields, with its defaults."""
+
+    method: str = Field("classical", description="segmentation: classical, omnipose or cellpose")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="base seed of the camera noise")
+    modality: str = Field("phase", description="phase or fluorescence")
+    wavelength_um: float = Field(0.65, description="wavelength [um]")
+    na: float = Field(1.45, description="numerical aperture")
+    pixel_size_um: float = Field(0.065, description="pixel size in the object plane [um]")
+    diameter_um: float = Field(1.0, description="cell diameter [um]")
+    oversample: int = Field(2, description="super-resolution factor of the rendering")
+    psf: str = Field("airy", description="fluorescence PSF: airy or gaussian")
+    psf_radius_um: float = Field(2.0, description="PSF kernel radius [um]")
+    ring_radius: float = Field(0.6, description="phase ring outer radius (fraction of the pupil)")
+    ring_width: float = Field(0.15, description="phase ring width (fraction of the pupil)")
+    ring_transmission: float = Field(1.0, description="phase ring amplitude transmission")
+    index_difference: float = Field(0.05, description="refractive index of cytoplasm minus medium")
+    photons: float = Field(1000.0, description="expected photons per pixel (background or cell)")
+    fluorescence_background: float = Field(0.1, description="fluorescence background (fraction of a cell)")
+    gain: float = Field(1.0, description="counts per photon")
+    read_noise: float = Field(3.0, description="read noise [counts rms]")
+    offset: float = Field(100.0, description="camera offset [counts]")
+    background_gradient: float = Field(0.0, description="linear illumination gradient across the image (fraction)")
+
+    @field_validator("method")
+    @classmethod
+    def _method(cls, v):
+        from ..imaging.segment import check_method
+
+        try:
+            return check_method(v)
+        except InputError as exc:
+            raise ValueError(str(exc).removeprefix("--method: ").replace("--method ", "")) from None
+
+    def optics(self) -> dict:
+        """The ImagingParams fields, as a plain dict (the tasks' ``params["imaging"]["optics"]``)."""
+        return {k: getattr(self, k) for k in IMAGING_OPTIONS}
+
+    def imaging_params(self):
+        """The :class:`~sessile.imaging.render.ImagingParams` (ValueError naming the field as
+        ``imaging.<field>``; :class:`StudySpec` checks it at load)."""
+        from ..imaging.render import ImagingParams
+
+        try:
+            return ImagingParams(**self.optics())
+        except InputError as exc:
+            text = str(exc)
+            for field_name, option in sorted(IMAGING_OPTIONS.items(), key=lambda kv: -len(kv[1])):
+                if text.startswith(option + ":"):
+                    text = f"imaging.{field_name}{text[len(option):]}"
+                    break
+            raise ValueError(text) from None
+
+    def task_params(self) -> dict:
+        """What an analysis task is given to image its colony (part of the task's key)."""
+        return {"optics": self.optics(), "method": self.method, "seed": self.seed}
+
+
 class StudySpec(ConfigSection):
     """A whole chapter-5 study."""
 
@@ -301,6 +430,8 @@ class StudySpec(ConfigSection):
     series: SeriesSpec = SeriesSpec()
     real: list[RealSpec] = Field(default_factory=lambda: [RealSpec(frame=88), RealSpec(frame=89)])
     analysis: StudyAnalysisSpec = StudyAnalysisSpec()
+    temporal: TemporalSpec | None = None
+    imaging: ImagingSpec | None = None
     _base_dir: Path | None = PrivateAttr(None)
 
     @model_validator(mode="after")
@@ -319,6 +450,10 @@ class StudySpec(ConfigSection):
             if s not in self.frames.generations and s not in self.series_generations:
                 raise ValueError(f"frames.snapshots: generation {s:g} is neither a sweep generation nor "
                                  "in the time series")
+        if self.temporal is not None:
+            self._check_temporal(top)
+        if self.imaging is not None:
+            self.imaging.imaging_params()
         labels: dict = {}
         for i, r in enumerate(self.real):
             label = r.resolved_label()
@@ -336,7 +471,40 @@ class StudySpec(ConfigSection):
                              f"{self.analysis.seed + most - 1}, beyond {MAX_SEED} (64-bit seeds)")
         return self
 
+    def _check_temporal(self, top: float) -> None:
+        first, last = self.temporal_range
+        for name, g in (("temporal.from_generation", first), ("temporal.until_generation", last)):
+            if g > top + 1e-9:
+                raise ValueError(f"{name}: generation {g:g} is beyond the run (ensemble.until_generation = {top:g})")
+        if len(self.temporal_generations) < 2:
+            raise ValueError(f"temporal: from_generation = {first:g} to until_generation = {last:g} every "
+                             f"{self.temporal_step:g} gives {len(self.temporal_generations)} frame(s); the temporal "
+                             "analysis needs at least two")
+
     # -------------------------------------------------------------- derived
+    @property
+    def temporal_step(self) -> float:
+        t = self.temporal
+        return self.frames.series_step if t is None or t.step is None else t.step
+
+    @property
+    def temporal_range(self) -> tuple[float, float]:
+        """(first, last) generation of the temporal frames."""
+        t = self.temporal
+        first = self.frames.series_from if t is None or t.from_generation is None else t.from_generation
+        last = self.until_generation if t is None or t.until_generation is None else t.until_generation
+        return first, last
+
+    @property
+    def temporal_generations(self) -> list[float]:
+        """Generations of the frames of the temporal analysis (empty without ``[temporal]``)."""
+        if self.temporal is None:
+            return []
+        first, last = self.temporal_range
+        step = self.temporal_step
+        n = int(math.floor((last - first) / step + 1e-9)) + 1
+        return [round(first + k * step, 10) for k in range(max(n, 0))]
+
     @property
     def until_generation(self) -> float:
         if self.ensemble.until_generation is not None:
@@ -380,7 +548,9 @@ class StudySpec(ConfigSection):
           file, or the random seeds inside the walls, drawn for every colony);
         - the AnalysisConfig of every kind of analysis task;
         - every ``[[real]]`` file read by the importer it names, at its frame, with its
-          diameter_px (:func:`sessile.study.tasks.run_real`'s import).
+          diameter_px (:func:`sessile.study.tasks.run_real`'s import);
+        - with ``[imaging]``, that its modality can image the model's dimensions (a 3D
+          colony only in phase contrast, which images the top layer).
         """
         from .. import preflight
 
@@ -400,6 +570,9 @@ class StudySpec(ConfigSection):
                 where = "model" if s == 0 else f"model (colony {s}, run.seed = {colony.run.seed})"
                 raise InputError(f"{where}: {str(exc).removeprefix('config: ')}") from None
         self._check_margin(cfg, start.n)
+        if self.imaging is not None and cfg.run.dimensions == 3 and self.imaging.modality != "phase":
+            raise InputError(f"imaging.modality: {self.imaging.modality!r} cannot project a 3D colony "
+                             "(model run.dimensions = 3); use 'phase', which images the top layer")
         from .tasks import analysis_config
 
         common = self.common()
@@ -506,7 +679,27 @@ class StudySpec(ConfigSection):
             "real": [r.resolved_label() for r in self.real],
             "colonies": self.ensemble.colonies,
             "until_generation": self.until_generation,
+            **self._optional_settings(),
         }
+
+    def optional_tables(self) -> tuple:
+        """Names of the tables the optional sections add (:mod:`sessile.study.tables`)."""
+        from .tables import TEMPORAL_TABLES
+
+        return TEMPORAL_TABLES if self.temporal is not None else ()
+
+    def _optional_settings(self) -> dict:
+        """Settings of the optional sections, present only with their section (so that a study
+        without them hands the figures, claims and report the same settings as before)."""
+        out = {}
+        if self.temporal is not None:
+            t = self.temporal
+            out["temporal"] = {"mapping": t.mapping, "ct": t.ct, "omega": list(t.omega), "threshold": t.threshold,
+                               "generations": self.temporal_generations}
+        if self.imaging is not None:
+            out["imaging"] = {"method": self.imaging.method, "modality": self.imaging.modality,
+                              "pixel_size_um": self.imaging.pixel_size_um, "diameter_um": self.imaging.diameter_um}
+        return out
 
     def to_toml(self) -> str:
         def clean(d):

@@ -73,6 +73,21 @@ memberships
     mapping, ct, id, domain (best-quality repeat) — for colony 0 at the snapshot
     generations.
 
+temporal_sweep, temporal_frames, temporal_events, temporal_lifetimes
+    Only with a ``[temporal]`` section (:data:`TEMPORAL_TABLES`), one set per simulated
+    colony, from :mod:`sessile.analysis.temporal` at the section's mapping and c_t.
+    ``temporal_sweep``: colony, mapping, ct, omega, persistence (mean fraction of cells that
+    keep their domain between consecutive frames), quality (mean static normalised quality),
+    quality_loss, domains_per_frame, domains, mean_lifetime [generations] of the domains born
+    and dead inside the window, recommended (the omega the others were made with).
+    ``temporal_frames``: colony, mapping, ct, omega, frame, generation, t, n_cells, n_domains,
+    quality, persistence (to the frame before; empty for the first). ``temporal_events``:
+    colony, mapping, ct, omega and the columns of
+    :data:`sessile.analysis.temporal_events.EVENT_COLUMNS`, with the generation of ``frame``.
+    ``temporal_lifetimes``: colony, mapping, ct, omega, the columns of
+    :data:`~sessile.analysis.temporal_events.LIFETIME_COLUMNS` (``lifetime`` in generations,
+    t_first and t_last in sqrt(d/g)), generation_first, generation_last.
+
 Non-tabular data: ``DIR/tables/consensus.npz`` holds the RCM-ordered consensus matrices
 (Fig 5.9) as dense arrays averaged down to at most 400 x 400, under keys
 ``"<mapping>_g<generation>_ct<ct>"``.
@@ -94,7 +109,8 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
-__all__ = ["TABLES", "EXTRA_TABLES", "FRAME_COLUMNS", "PARTITION_KEYS", "FRAME_KEYS", "COLUMNS", "write_tables",
+__all__ = ["TABLES", "EXTRA_TABLES", "TEMPORAL_TABLES",
+           "FRAME_COLUMNS", "PARTITION_KEYS", "FRAME_KEYS", "COLUMNS", "write_tables",
            "read_tables", "read_table", "read_consensus", "table_files"]
 
 #: Columns that identify an analysed frame.
@@ -117,6 +133,11 @@ TABLES = ("colonies", "growth", "frames", "partitions", "repeats", "profiles", "
 #: Tables of the colonies themselves: the real colonies and the frames matched to them.
 EXTRA_TABLES = ("reals", "matches")
 
+#: Tables of the optional ``[temporal]`` section (written only by a study that has it).
+TEMPORAL_TABLES = ("temporal_sweep", "temporal_frames", "temporal_events", "temporal_lifetimes")
+
+_TEMPORAL_KEYS = ("colony", "mapping", "ct")
+
 #: The columns each table must hold when it has rows (it may hold more).
 COLUMNS = {
     "colonies": ("colony", "seed", "key", "frames", "N_final", "t_final"),
@@ -133,6 +154,15 @@ COLUMNS = {
     "memberships": ("colony", "frame", "generation", "mapping", "ct", "id", "domain"),
     "reals": ("real", "N", "key"),
     "matches": ("real", "colony", "frame", "N_real", "N_sim"),
+    "temporal_sweep": _TEMPORAL_KEYS + ("omega", "persistence", "quality", "quality_loss", "domains_per_frame",
+                                        "domains", "mean_lifetime", "recommended"),
+    "temporal_frames": _TEMPORAL_KEYS + ("omega", "frame", "generation", "t", "n_cells", "n_domains", "quality",
+                                         "persistence"),
+    "temporal_events": _TEMPORAL_KEYS + ("omega", "event", "frame", "generation", "domain", "size_before",
+                                         "size_after"),
+    "temporal_lifetimes": _TEMPORAL_KEYS + ("omega", "domain", "first_frame", "last_frame", "n_frames", "lifetime",
+                                            "origin", "end", "left_censored", "right_censored", "generation_first",
+                                            "generation_last"),
 }
 
 #: Where the consensus matrices are kept, relative to the study folder.
@@ -141,9 +171,10 @@ CONSENSUS_FILE = "tables/consensus.npz"
 _AGAIN = "run the study again (without --redraw) to rebuild it"
 
 
-def table_files() -> list[str]:
-    """The files of :func:`write_tables`, relative to the study folder."""
-    return [f"tables/{name}.csv" for name in TABLES + EXTRA_TABLES] + [CONSENSUS_FILE]
+def table_files(optional: tuple = ()) -> list[str]:
+    """The files of :func:`write_tables`, relative to the study folder; ``optional``: the
+    tables of the study's optional sections (:data:`TEMPORAL_TABLES`)."""
+    return [f"tables/{name}.csv" for name in TABLES + EXTRA_TABLES + tuple(optional)] + [CONSENSUS_FILE]
 
 
 def write_tables(out_dir, tables: dict, consensus: dict) -> list[Path]:
@@ -243,13 +274,14 @@ def read_consensus(path) -> dict:
     return out
 
 
-def read_tables(out_dir) -> tuple[dict, dict]:
+def read_tables(out_dir, optional: tuple = ()) -> tuple[dict, dict]:
     """({name: DataFrame}, {key: consensus matrix}) of the study folder ``out_dir``, every
-    file checked by :func:`read_table` and :func:`read_consensus`."""
+    file checked by :func:`read_table` and :func:`read_consensus`; ``optional``: the tables
+    of the study's optional sections, read and checked as the others."""
     from ..errors import InputError
 
     folder = Path(out_dir) / "tables"
     if not folder.is_dir():
         raise InputError(f"{folder}: missing; run the study first")
-    tables = {name: read_table(folder / f"{name}.csv", name) for name in TABLES + EXTRA_TABLES}
+    tables = {name: read_table(folder / f"{name}.csv", name) for name in TABLES + EXTRA_TABLES + tuple(optional)}
     return tables, read_consensus(Path(out_dir) / CONSENSUS_FILE)

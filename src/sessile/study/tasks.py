@@ -1,5 +1,12 @@
 """The study's task functions, run in the workers: grow a colony, analyse a frame,
-import and analyse a real colony.
+import and analyse a real colony, follow a colony's domains through its frames
+(``[temporal]``).
+
+With an ``[imaging]`` section the simulated frames an analysis or temporal task reads are
+first seen through a microscope (:func:`image_colonies`): rendered, segmented and imported
+back as label masks; the task then analyses the imported colony. Real colonies are already
+imaged (CellProfiler tables, label masks, or a sessile file of their import) and are
+analysed as imported.
 
 Each is a top-level function ``run_<kind>(root, key, params) -> record`` (picklable for
 a process pool and for dask) that writes its payload atomically into the
@@ -27,8 +34,8 @@ from ..colony import Colony
 from ..config import AnalysisConfig, Config
 from .store import Store, atomic_path
 
-__all__ = ["run_grow", "run_analyse", "run_real", "analyse_snapshot", "downsample_consensus",
-           "file_digest", "bundled_k12", "CONSENSUS_SIZE"]
+__all__ = ["run_grow", "run_analyse", "run_real", "run_temporal", "analyse_snapshot", "downsample_consensus",
+           "file_digest", "bundled_k12", "image_colonies", "image_seed", "temporal_tables", "CONSENSUS_SIZE"]
 
 #: Consensus matrices are stored averaged down to at most this many rows and columns.
 CONSENSUS_SIZE = 400
@@ -66,7 +73,8 @@ def run_grow(root: str, key: str, params: dict) -> dict:
     """Grow colony ``params["colony"]`` with ``params["config"]`` (JSON of a Config whose
     run.until_time and run.frame_interval the study set) into ``tasks/grow/<key>.h5``."""
     from ..io.trajectory import Trajectory
-    from ..simulation import Simulation, TrajectoryOutput
+    from ..simulation import Simulation
+    from ..writers import TrajectoryOutput
 
     store = Store(root)
     cfg = Config.from_json(params["config"])
@@ -306,21 +314,140 @@ def _profile(keys: dict, quantity: str, r, value, count) -> pd.DataFrame:
                          "count": np.asarray(count, float)})
 
 
+# ----------------------------------------------------------------------------- imaging
+def image_seed(base: int, colony: int, frame: int) -> int:
+    """Seed of the camera noise of frame ``frame`` of colony ``colony`` (numpy SeedSequence of
+    the three, so that every frame of every colony has its own noise)."""
+    return int(np.random.SeedSequence([int(base), int(colony), int(frame)]).generate_state(1, np.uint64)[0])
+
+
+def image_colonies(colonies: list, imaging: dict, seeds) -> tuple[list, pd.DataFrame]:
+    """The colonies as a microscope and a segmenter see them, and the lineage of the import.
+
+    ``colonies``: T simulated snapshots (lengths in d); ``imaging``: ``{"optics": ImagingParams
+    fields, "method": segmentation method}``; ``seeds``: T camera-noise seeds. All frames are
+    rendered in one image frame (:func:`sessile.imaging.render.image_geometry`), so that a
+    time-lapse's masks overlap from frame to frame; each is segmented
+    (:func:`sessile.imaging.segment.segment_image`), and the (T, Y, X) label stack goes through
+    :func:`sessile.io.masks.import_masks` at d = diameter_um / pixel_size_um px, which measures
+    the cells as rods and tracks them. Returns (T imported Colony, each with its simulated
+    time t [sqrt(d/g)] and step; a DataFrame ``id, parent`` of the import's lineage)."""
+    import dataclasses
+    import tempfile
+
+    from ..imaging.render import ImagingParams, image_geometry, render_frame, write_tiff
+    from ..imaging.segment import segment_image
+    from ..io.masks import import_masks
+
+    params = ImagingParams(**imaging["optics"])
+    d_px = params.diameter_px
+    origin, shape = image_geometry(colonies, d_px)
+    masks = []
+    for colony, seed in zip(colonies, seeds):
+        frame = render_frame(colony, params, seed=int(seed), origin=origin, shape=shape)
+        masks.append(segment_image(frame.image, d_px, method=imaging["method"], modality=params.modality))
+    stack = np.stack(masks).astype(np.uint32)
+    with tempfile.TemporaryDirectory(prefix="sessile-imaging-") as tmp:
+        path = Path(tmp) / "masks.tif"
+        write_tiff(path, stack)
+        imported = import_masks(path, diameter_px=d_px)
+    out = [dataclasses.replace(c, t=float(src.t), step=int(src.step))
+           for c, src in zip(imported.timelapse.colonies, colonies)]
+    rows = imported.timelapse.lineage
+    lineage = pd.DataFrame({"id": np.concatenate([np.asarray(r[0], np.int64) for r in rows]),
+                            "parent": np.concatenate([np.asarray(r[1], np.int64) for r in rows])})
+    return out, lineage
+
+
 def run_analyse(root: str, key: str, params: dict) -> dict:
-    """Analyse frame ``params["frame"]`` of the colony grown by task ``params["grow"]``."""
+    """Analyse frame ``params["frame"]`` of the colony grown by task ``params["grow"]`` (its
+    micrograph's segmentation when ``params["imaging"]`` is given)."""
     from ..io.trajectory import read_colony
 
     store = Store(root)
     start = time.perf_counter()
     path = store.payload_path("grow", params["grow"], ".h5")
     colony = read_colony(path, params["frame"])
+    imaging = params.get("imaging")
+    if imaging is not None:
+        n_sim = colony.n
+        (colony,), _ = image_colonies([colony], imaging,
+                                      [image_seed(imaging["seed"], params["colony"], params["frame"])])
     meta = {"source": "sim", "colony": params["colony"], "frame": params["frame"], "rate": params["rate"]}
     payload = analyse_snapshot(colony, meta, params["common"], params["opts"])
     store.write_pickle("analyse", key, payload)
     record = {"kind": "analyse", "key": key, "colony": params["colony"], "frame": params["frame"],
               "analysis": params["opts"]["analysis"], "N": colony.n,
               "seconds": time.perf_counter() - start, "timings": payload["timings"]}
+    if imaging is not None:
+        record["N_simulated"] = n_sim
     store.write_record("analyse", key, record)
+    return record
+
+
+# ----------------------------------------------------------------------------- temporal
+def temporal_tables(result, sweep: pd.DataFrame, colony, rate: float, threshold: float) -> dict:
+    """The study's temporal table rows (:mod:`sessile.study.tables`) of one colony.
+
+    ``result``: the :class:`~sessile.analysis.temporal.TemporalDomains` at the chosen omega;
+    ``sweep``: :func:`~sessile.analysis.temporal.omega_sweep`'s table; ``rate``: alpha, which
+    turns times t [sqrt(d/g)] into generations g = t alpha / ln 2.
+    """
+    from ..reporting.temporal import frames_table
+
+    data = result.data
+    per_gen = rate / math.log(2)
+    gen_of = dict(zip(data.frames.tolist(), (data.times * per_gen).tolist()))
+    head = {"colony": colony, "mapping": data.mapping, "ct": data.ct}
+    sw = sweep.copy()
+    sw["mean_lifetime"] = sw["mean_lifetime"] * per_gen  # [generations]
+    sw["recommended"] = sw["omega"].to_numpy(float) == result.omega
+    fr = frames_table(result)
+    fr.insert(1, "generation", fr["t"] * per_gen)
+    ev = result.events(threshold).copy()
+    ev.insert(2, "generation", ev["frame"].map(gen_of).astype(float))
+    life = result.lifetimes(threshold).copy()
+    life["generation_first"] = life["t_first"] * per_gen
+    life["generation_last"] = life["t_last"] * per_gen
+    life["lifetime"] = life["lifetime"] * per_gen  # [generations]
+    omega = {"omega": result.omega}
+    return {"temporal_sweep": _with_keys(sw, head), "temporal_frames": _with_keys(fr, {**head, **omega}),
+            "temporal_events": _with_keys(ev, {**head, **omega}),
+            "temporal_lifetimes": _with_keys(life, {**head, **omega})}
+
+
+def run_temporal(root: str, key: str, params: dict) -> dict:
+    """Temporal domains of frames ``params["frames"]`` of the colony grown by task
+    ``params["grow"]`` (their micrographs' segmentations, tracked, with ``params["imaging"]``):
+    the omega sweep over ``params["omega"]``, then the recommended omega's (a single omega:
+    that one) events and lifetimes at the Jaccard ``params["threshold"]``."""
+    from ..analysis.temporal import omega_sweep, prepare_frames, recommend_omega, temporal_domains
+    from ..io.trajectory import Trajectory
+    from ..reporting.pipeline import build_mappings
+
+    store = Store(root)
+    start = time.perf_counter()
+    frames = [int(f) for f in params["frames"]]
+    with Trajectory(store.payload_path("grow", params["grow"], ".h5")) as traj:
+        colonies = [traj.frame(k) for k in frames]
+        lineage = traj.lineage()
+    imaging = params.get("imaging")
+    if imaging is not None:
+        colonies, lineage = image_colonies(colonies, imaging,
+                                           [image_seed(imaging["seed"], params["colony"], f) for f in frames])
+    cfg = AnalysisConfig(mappings=[params["mapping"]], ct=[params["ct"]], contact_distance=params["contact_distance"])
+    mapping = next(iter(build_mappings(cfg).values()))
+    data = prepare_frames(colonies, frames=frames, lineage=lineage, mapping=mapping, ct=params["ct"],
+                          contact_distance=params["contact_distance"])
+    omegas = list(params["omega"])
+    sweep = omega_sweep(data, omegas, seed=params["seed"], threshold=params["threshold"])
+    chosen = recommend_omega(sweep) if len(omegas) > 1 else float(omegas[0])
+    result = temporal_domains(data, omega=chosen, seed=params["seed"])
+    tables = temporal_tables(result, sweep, params["colony"], params["rate"], params["threshold"])
+    store.write_pickle("temporal", key, {"tables": tables, "consensus": {}})
+    record = {"kind": "temporal", "key": key, "colony": params["colony"], "frames": frames, "omega": chosen,
+              "N": [int(n) for n in data.sizes], "seconds": time.perf_counter() - start}
+    store.write_record("temporal", key, record)
     return record
 
 

@@ -61,7 +61,7 @@ def polar_pair_correlation(colony: Colony, bins=None, margin: float | None = Non
     if bulk_idx.size:
         count, total = shell_pairs(colony, bulk_idx, edges, True)
     else:
-        log.warning("C2(r): no cell lies more than %.3g d inside the colony edge", m)
+        log.warning("C2(r): no cell lies more than %.3g d inside the colony edge", m, extra={"once": True})
     with np.errstate(invalid="ignore", divide="ignore"):
         c2 = np.where(count > 0, total / np.maximum(count, 1), np.nan)
     r = 0.5 * (edges[1:] + edges[:-1])

@@ -62,7 +62,9 @@ def radial_distribution(colony: Colony, bins=None, margin: float | None = None) 
     bulk = circle.radius - np.hypot(x[:, 0] - circle.x, x[:, 1] - circle.y) > m
     nb = int(bulk.sum())
     if nb == 0:
-        log.warning("g(r): no cell lies more than %.3g d inside the colony edge (R = %.3g d)", m, circle.radius)
+        # once: the note is about the input, and a command may measure several colonies like it
+        log.warning("g(r): no cell lies more than %.3g d inside the colony edge (R = %.3g d)", m, circle.radius,
+                    extra={"once": True})
         g = np.full(len(edges) - 1, np.nan)
     else:
         counts, _ = shell_pairs(colony, np.flatnonzero(bulk), edges, False)
