@@ -24,6 +24,9 @@ from sessile.imaging.render import (
     ImagingParams, airy_intensity, airy_psf, block_mean, camera_noise, convolve_downsample, gaussian_psf,
     phase_contrast_psf, rasterise_capsules, render_frame,
 )
+from sessile.imaging.render import (
+    LAYER_THICKNESS_D, _projected, defocus_layers, defocus_psf, defocus_radius_um, psf_kernel,
+)
 from sessile.imaging.roundtrip import (
     angle_error_deg, detection_scores, edge_scores, geometry_errors, match_labels, run_roundtrip,
 )
@@ -180,8 +183,8 @@ def test_3d_top_layer_hides_the_cell_below():
     cy = int(round((frame.origin[1] - 0.0) * d))
     assert frame.labels[cy, cx] == 1  # the crossing belongs to the upper cell
     assert frame.labels[cy + int(2 * d), cx] == 2  # the lower cell's free end
-    with pytest.raises(InputError, match="fluorescence cannot project a 3D colony"):
-        render_frame(colony, ImagingParams(modality="fluorescence"))
+    fluo = render_frame(colony, ImagingParams(modality="fluorescence"), with_image=False)
+    assert np.array_equal(fluo.labels, frame.labels)  # the masks are the top layer in both modalities
 
 
 # --------------------------------------------------------------------------- camera
@@ -340,8 +343,9 @@ def _colony_3d(tmp_path) -> Path:
 
 def test_bad_input_one_line_exit_2(grown, tmp_path, capsys):
     c3 = _colony_3d(tmp_path)
-    code, _, err = run_cli(capsys, "synth", c3, "--out", tmp_path / "a", "--modality", "fluorescence")
-    assert_one_line_error(code, err, "--modality", "3D colony")
+    code, _, err = run_cli(capsys, "synth", c3, "--out", tmp_path / "a", "--modality", "fluorescence",
+                           "--focus-um", "-1")
+    assert_one_line_error(code, err, "--focus-um", "-1")
     code, _, err = run_cli(capsys, "synth", grown, "--out", tmp_path / "b", "--pixel-size", "0.5")
     assert_one_line_error(code, err, "--pixel-size", "0.5", "at least 3 px")
     code, _, err = run_cli(capsys, "synth", grown, "--out", tmp_path / "b", "--modality", "brightfield")
@@ -383,3 +387,107 @@ def test_imaging_params_refuse_bad_values():
         ImagingParams(background_gradient=1.5)
     with pytest.raises(InputError, match="--psf"):
         ImagingParams(psf="lorentz")
+
+
+# --------------------------------------------------------------------------- 3D fluorescence
+def _stacked(n_side=3, z=(0.5,)):
+    """``_rods`` (2D) and the same rods lying flat in 3D, given the heights ``z`` [d] in turn."""
+    flat = _rods(n_side)
+    heights = np.resize(np.asarray(z, dtype=float), flat.n)
+    u = np.column_stack([flat.u, np.zeros(flat.n)])
+    return flat, Colony(x=np.column_stack([flat.x, heights]), u=u, length=flat.length)
+
+
+def test_defocus_psf_sums_to_one_and_widens_as_geometric_defocus():
+    lam, na, n, pixel = 0.65, 1.45, 1.515, 0.03
+    # the disc's radius: |dz| NA / sqrt(n^2 - NA^2), the marginal ray's tan(asin(NA / n))
+    assert defocus_radius_um(-0.8, na) == pytest.approx(0.8 * na / np.sqrt(n * n - na * na), rel=1e-12)
+    with pytest.raises(InputError, match="--na: 1.6"):
+        defocus_radius_um(0.5, 1.6)
+    assert np.array_equal(defocus_psf(pixel, lam, na, 0.0, 1.0), airy_psf(pixel, lam, na, 1.0))
+    widths = []
+    for dz in (0.0, 0.1, 0.25, -0.25, 0.5, 1.0):
+        for shape, maker in (("gaussian", gaussian_psf), ("airy", airy_psf)):
+            k = defocus_psf(pixel, lam, na, dz, 1.0, shape)
+            assert k.sum() == pytest.approx(1.0, abs=1e-12) and k.min() >= 0
+            assert np.allclose(k, k[::-1, :]) and np.allclose(k, k.T)
+            c = (np.arange(k.shape[0]) - k.shape[0] // 2) * pixel
+            var = float((k.sum(axis=0) * c ** 2).sum())
+            k0 = maker(pixel, lam, na, 1.0)
+            c0 = (np.arange(k0.shape[0]) - k0.shape[0] // 2) * pixel
+            var0 = float((k0.sum(axis=0) * c0 ** 2).sum())
+            r = float(defocus_radius_um(dz, na))
+            # variances add under convolution; a uniform disc of radius R has R^2 / 4 per axis
+            assert var == pytest.approx(var0 + r * r / 4, rel=0.02, abs=2 * pixel ** 2), (shape, dz)
+            if shape == "gaussian":
+                widths.append((abs(dz), var))
+    widths.sort()
+    assert all(b[1] >= a[1] - 1e-12 for a, b in zip(widths, widths[1:]))
+    assert widths[-1][1] > 10 * widths[0][1]
+
+
+def test_defocused_layer_equals_direct_convolution_with_the_defocus_psf():
+    """The render applies the disc by its analytic transfer function; the reference convolves
+    the layer's density with the real-space kernel of defocus_psf (scipy.signal.fftconvolve)."""
+    params = ImagingParams(modality="fluorescence", psf="gaussian")
+    _, colony = _stacked(2, z=(0.5,))  # dz = 0.5 um: a disc of 1.66 um, 25 px
+    shape, origin = (220, 260), (-6.0, 8.0)
+    (dz, cells, image), = defocus_layers(colony, params, origin, shape, focus_um=0.0, separate=True)
+    assert dz == pytest.approx(0.5) and len(cells) == colony.n
+    centre, axis, half, _, _ = _projected(colony, origin, params.diameter_px)
+    thick, _ = rasterise_capsules(centre, axis, half, 0.5 * params.diameter_px, shape)
+    kernel = defocus_psf(params.pixel_size_um, params.wavelength_um, params.na, dz, params.psf_radius_um, "gaussian")
+    ref = fftconvolve(thick.astype(np.float64) * params.pixel_size_um, kernel, mode="same")
+    assert np.abs(image - ref).max() <= 5e-3 * ref.max()
+    # the defocus kernel conserves the light: the image integrates the cells' volume [um px^2]
+    assert image.sum() == pytest.approx(thick.sum() * params.pixel_size_um, rel=1e-3)
+
+
+def test_in_focus_layer_equals_the_2d_render_and_light_is_conserved_across_layers():
+    params = ImagingParams(modality="fluorescence", read_noise=0.0)
+    flat, colony = _stacked(3, z=(0.5, 1.5, 0.5 + 3 * LAYER_THICKNESS_D))
+    shape, origin = (330, 420), (-8.0, 12.0)
+    layers = defocus_layers(colony, params, origin, shape, separate=True)
+    assert [round(dz / LAYER_THICKNESS_D) for dz, _, _ in layers] == [0, 3, 4]
+    focused = layers[0][2]
+    cells = layers[0][1]
+    centre, axis, half, _, _ = _projected(flat, origin, params.diameter_px)
+    s = params.oversample
+    thick, _ = rasterise_capsules(centre[cells], axis[cells], half[cells], 0.5 * params.diameter_px, shape, scale=s)
+    ref = convolve_downsample(thick * np.float32(params.pixel_size_um), psf_kernel(params), s)
+    assert np.abs(focused - ref).max() <= 1e-4 * ref.max()
+    # each layer holds the same number of identical-size rods, so the same light, however blurred
+    totals = np.array([img.sum() / len(c) for _, c, img in layers])
+    assert totals == pytest.approx(totals[0], rel=2e-3)
+    peaks = [img.max() for _, _, img in layers]
+    assert peaks[0] > peaks[1] > peaks[2]  # the farther from focus, the more spread
+    total = defocus_layers(colony, params, origin, shape)
+    assert np.allclose(total, sum(img for _, _, img in layers), atol=1e-5 * total.max())
+
+
+def test_3d_colony_in_the_focal_plane_renders_as_the_2d_colony():
+    params = ImagingParams(modality="fluorescence")
+    flat, colony = _stacked(4, z=(0.5,))
+    a, b = render_frame(flat, params, seed=5), render_frame(colony, params, seed=5)
+    assert np.array_equal(a.image, b.image) and np.array_equal(a.labels, b.labels)
+    c = render_frame(colony, params, seed=5)
+    assert np.array_equal(b.image, c.image)  # deterministic per seed
+    # moving the focal plane d up defocuses the same colony: dimmer peaks, the same light
+    sharp = ImagingParams(modality="fluorescence", read_noise=0.0, photons=1e4)
+    blurred, focused = render_frame(colony, sharp, seed=5, focus_um=1.5), render_frame(colony, sharp, seed=5)
+    assert np.array_equal(blurred.labels, focused.labels)
+    assert blurred.image.max() < 0.8 * focused.image.max()
+    assert blurred.image.astype(float).sum() == pytest.approx(focused.image.astype(float).sum(), rel=0.01)
+    with pytest.raises(InputError, match="--focus-um"):
+        render_frame(colony, sharp, focus_um=float("nan"))
+
+
+def test_cli_synth_3d_fluorescence(tmp_path, capsys):
+    c3 = _colony_3d(tmp_path)
+    out = tmp_path / "f"
+    code, text, err = run_cli(capsys, "synth", c3, "--out", out, "--modality", "fluorescence", "--focus-um", "0.8")
+    assert code == 0, err
+    record = json.loads((out / "synth.json").read_text())
+    assert record["focus_um"] == 0.8 and record["dim"] == 3 and record["modality"] == "fluorescence"
+    image = tifffile.imread(out / "image.tif")
+    assert image.dtype == np.uint16 and image.shape == tifffile.imread(out / "masks.tif").shape

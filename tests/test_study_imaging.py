@@ -133,7 +133,6 @@ def test_missing_segmentation_extra_and_3d_fluorescence_are_refused(tmp_path):
     three_d = BASE.replace("[model.physics]", "[model.run]\ndimensions = 3\n[model.walls]\nkind = 'substrate'\n"
                                               "[model.physics]")
     path.write_text(three_d + "[imaging]\nmodality = 'fluorescence'\n")
-    with pytest.raises(InputError, match="imaging.modality: 'fluorescence' cannot project a 3D colony"):
-        load_study(path)
+    assert load_study(path).imaging.modality == "fluorescence"  # a sum over z with defocus
     path.write_text(three_d + "[imaging]\nmodality = 'phase'\n")
     assert load_study(path).imaging.modality == "phase"

@@ -214,13 +214,86 @@ def _lifetimes(gens, lifetimes) -> dict:
 
 @pytest.mark.parametrize("lifetimes, rho", [([0.25, 0.5, 1.0, 1.5, 2.0, 9.0], 1.0),
                                             ([2.0, 1.5, 1.0, 0.5, 0.25, 9.0], -1.0)])
-def test_lifetime_claim_is_the_rank_correlation_of_closed_domains(lifetimes, rho):
-    # birth generations 4, 4.5, 5, 5.5, 6 (rounded to the half grid) and a censored sixth domain,
-    # left out: a strictly monotone relation has Spearman rho = +-1 exactly
+def test_lifetime_claim_ranks_the_median_of_each_birth_generation(lifetimes, rho):
+    # birth generations 4, 4.5, 5, 5.5, 6 (rounded to the half grid), one exact lifetime each
+    # (the median), and a censored sixth domain alone at 6.5 whose median is not estimable:
+    # a strictly monotone relation has Spearman rho = +-1 exactly
     tables = _lifetimes([4.0, 4.49, 5.0, 5.51, 6.0, 6.5], lifetimes)
     row = claim_lifetime_grows(tables, {"temporal": {"mapping": "linear", "ct": 0.96}}, {})
     assert row["value"] == pytest.approx(rho) and row["holds"] == (rho > 0)
-    assert row["expected"].startswith(REPORTED) and "5 domains" in row["detail"]
+    assert row["expected"].startswith(REPORTED) and "6 domains born inside the window (1 outlived it" in row["detail"]
+    assert "g 6.5: > 9" in row["detail"]
+
+
+#: Planted domains: (birth, death) generation, observed through the window [3.5, 6]. Those
+#: born at 4, 4.5 and 5 have true median lifetimes 0.5, 0.75 and 0.9; the long-lived ones
+#: outlive the window. Three domains born at 3 die at 5.9: present in the first frame, their
+#: birth is unknown, and counted as born at 3.5 (median 2.4) they would make rho -0.2.
+PLANTED_WINDOW = (3.5, 6.0)
+PLANTED = ([(3.0, 5.9)] * 3
+           + [(4.0, 4.0 + x) for x in (0.25, 0.5, 0.5, 1.0, 3.0)]
+           + [(4.5, 4.5 + x) for x in (0.5, 0.75, 0.75, 2.0, 2.0)]
+           + [(5.0, 5.0 + x) for x in (0.25, 0.25, 0.9, 3.0, 3.0)])
+
+
+def _planted_lifetimes() -> dict:
+    w0, w1 = PLANTED_WINDOW
+    birth, death = np.array(PLANTED).T
+    first, last = np.maximum(birth, w0), np.minimum(death, w1)
+    return {"temporal_lifetimes": pd.DataFrame({
+        "colony": ["0"] * len(PLANTED), "generation_first": first, "generation_last": last, "lifetime": last - first,
+        "left_censored": birth <= w0, "right_censored": death >= w1})}
+
+
+def test_planted_lifetimes_recover_their_medians_despite_censoring():
+    from sessile.study.claims import temporal_median_lifetimes, temporal_survival
+
+    tables = _planted_lifetimes()
+    born, survival = temporal_survival(tables)
+    assert len(born) == 15 and int((~born["observed"]).sum()) == 5
+    medians = temporal_median_lifetimes(survival)
+    np.testing.assert_allclose(medians.to_numpy(), [0.5, 0.75, 0.9], rtol=1e-12)
+    assert medians.index.tolist() == [4.0, 4.5, 5.0]
+    # generation 5 by hand: 2 of 5 die at 0.25 (S = 3/5), 1 of 3 at 0.9 (S = 2/5), 2 censored at 1
+    g5 = survival[survival["birth_generation"] == 5.0]
+    np.testing.assert_allclose(g5["survival"], [0.6, 0.4, 0.4], rtol=1e-12)
+    assert g5["censored"].tolist() == [0, 0, 2]
+    row = claim_lifetime_grows(tables, {"temporal": {"mapping": "linear", "ct": 0.96}}, {})
+    assert row["value"] == pytest.approx(1.0) and row["holds"]
+    assert "g 4: 0.5, g 4.5: 0.75, g 5: 0.9" in row["detail"]
+    unknown_birth = tables["temporal_lifetimes"].assign(left_censored=False)
+    row = claim_lifetime_grows({"temporal_lifetimes": unknown_birth}, {}, {})
+    assert row["value"] == pytest.approx(-0.2)
+    # the domains born and dead inside the window alone rank generation 5 lowest
+    closed = born[born["observed"]]
+    assert closed.groupby("birth_generation")["lifetime"].median().idxmin() == 5.0
+
+
+def test_lifetimes_figure_draws_one_kaplan_meier_curve_per_birth_generation():
+    from sessile.study.figures import _Context, fig_temporal_lifetimes
+
+    ax = fig_temporal_lifetimes(_Context(tables=_planted_lifetimes(), settings={})).axes[0]
+    curves = [line for line in ax.lines if not line.get_label().startswith("_")]
+    assert [line.get_label() for line in curves] == ["g = 4 (5)", "g = 4.5 (5)", "g = 5 (5)"]
+    x, y = curves[2].get_data()
+    np.testing.assert_allclose(x, [0.0, 0.25, 0.9, 1.0])
+    np.testing.assert_allclose(y, [1.0, 0.6, 0.4, 0.4])
+    dots = [line.get_xdata()[0] for line in ax.lines if line.get_marker() == "o"]
+    np.testing.assert_allclose(dots, [0.5, 0.75, 0.9])
+    crosses = [line for line in ax.lines if line.get_marker() == "+"]
+    assert sum(len(line.get_xdata()) for line in crosses) == 3  # censoring times: 2.0 (g 4), 1.5, 1.0
+
+
+def test_lifetime_claim_without_estimable_medians_is_missing_data():
+    from sessile.study.claims import MissingData
+
+    tables = _planted_lifetimes()
+    tables["temporal_lifetimes"]["right_censored"] = True
+    with pytest.raises(MissingData, match="fewer than two birth generations"):
+        claim_lifetime_grows(tables, {}, {})
+    tables["temporal_lifetimes"]["left_censored"] = True
+    with pytest.raises(MissingData, match="no temporal domain was born"):
+        claim_lifetime_grows(tables, {}, {})
 
 
 def test_persistence_claim_ranks_the_ensemble_mean_against_omega():

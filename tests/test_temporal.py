@@ -232,6 +232,53 @@ def test_planted_merge_and_split_are_found_at_their_frames(planted):
     assert new["first_frame"] == SPLIT_FRAME and new["lifetime"] == pytest.approx(0.1 * (N_FRAMES - 1 - SPLIT_FRAME))
 
 
+def test_kaplan_meier_against_a_hand_computed_case():
+    from sessile.analysis.temporal_events import kaplan_meier, median_lifetime
+
+    # lifetimes 0, 1, 2, 3, 5 exact and 2, 4 lower bounds; by hand, S = prod (1 - d/n):
+    # t=0: 6/7; t=1: 6/7 * 5/6 = 5/7; t=2 (one death, and the lower bound 2 still at risk):
+    # 5/7 * 4/5 = 4/7; t=3: 4/7 * 2/3 = 8/21; t=4: no death, 8/21; t=5: 0
+    table = kaplan_meier([5, 2, 4, 0, 3, 2, 1], np.array([True, True, False, True, True, False, True]))
+    assert table["lifetime"].tolist() == [0, 1, 2, 3, 4, 5]
+    assert table["at_risk"].tolist() == [7, 6, 5, 3, 2, 1]
+    assert table["deaths"].tolist() == [1, 1, 1, 1, 0, 1] and table["censored"].tolist() == [0, 0, 1, 0, 1, 0]
+    np.testing.assert_allclose(table["survival"], [6 / 7, 5 / 7, 4 / 7, 8 / 21, 8 / 21, 0.0], rtol=1e-12)
+    assert median_lifetime(table) == 3.0  # the first t with S(t) <= 1/2
+    # without censoring the product-limit estimate is the empirical survival function
+    x = np.random.default_rng(1).exponential(size=40)
+    km = kaplan_meier(x, np.ones(40, dtype=bool))
+    np.testing.assert_allclose(km["survival"], 1 - np.arange(1, 41) / 40, atol=1e-12)
+    assert median_lifetime(km) == pytest.approx(np.sort(x)[19])
+    # only lower bounds: nothing died, S stays 1 and the median is not estimable
+    only = kaplan_meier([1.0, 2.0], np.array([False, False]))
+    assert only["survival"].tolist() == [1.0, 1.0] and math.isnan(median_lifetime(only))
+    assert kaplan_meier([], []).empty
+    with pytest.raises(InputError, match="lifetime.*-1"):
+        kaplan_meier([1.0, -1.0], np.array([True, True]))
+    with pytest.raises(InputError, match="observed.*2 flags"):
+        kaplan_meier([1.0, 2.0], np.array([True]))
+
+
+def test_planted_lifetimes_carry_their_censoring_into_the_survival_table(planted):
+    """In the planted trajectory only the split-off part of D is born inside the window, and
+    it is still alive at the last frame: one lower bound, nothing dies, S = 1."""
+    from sessile.analysis.temporal_events import censoring_flags, lifetime_survival
+
+    life = tm.temporal_domains(planted, omega=0.5, mapping="signum", ct=0.9, seed=0).lifetimes()
+    left, right = censoring_flags(life)
+    assert left.tolist() == (life["first_frame"] == 0).tolist()
+    assert right.tolist() == (life["last_frame"] == N_FRAMES - 1).tolist()
+    assert int(left.sum()) == 4 and int((left & right).sum()) == 3  # A, C, D span the window; B merges away
+    survival = lifetime_survival(life)
+    assert survival.to_dict("list") == {"lifetime": [pytest.approx(0.1 * (N_FRAMES - 1 - SPLIT_FRAME))],
+                                        "at_risk": [1], "deaths": [0], "censored": [1], "survival": [1.0]}
+    # the same table read back from CSV, where the flags are strings
+    as_text = life.astype({"left_censored": str, "right_censored": str})
+    assert [a.tolist() for a in censoring_flags(as_text)] == [left.tolist(), right.tolist()]
+    with pytest.raises(InputError, match="lifetimes.right_censored.*'maybe'"):
+        censoring_flags(as_text.assign(right_censored="maybe"))
+
+
 def test_omega_sweep_and_recommendation(planted):
     data = tm.prepare_frames(planted, mapping="signum", ct=0.9)
     sweep = tm.omega_sweep(data, [0.0, 0.5, 1e3])
@@ -311,6 +358,9 @@ def test_cli_writes_the_tables_and_figures(tmp_path, capsys, planted_file):
     events = pd.read_csv(out / "events.csv")
     assert {("merge", MERGE_FRAME), ("split", SPLIT_FRAME)} <= set(zip(events["event"], events["frame"]))
     assert (out / "lifetimes.csv").exists() and (out / "frames.csv").exists()
+    survival = pd.read_csv(out / "survival.csv")
+    assert list(survival.columns) == ["lifetime", "at_risk", "deaths", "censored", "survival"]
+    assert survival["survival"].between(0, 1).all()
     assert (out / "figures" / "alluvial.png").exists()
     from sessile.viz.temporal import ffmpeg_available
 
@@ -344,10 +394,86 @@ def test_movie_goes_through_ffmpeg_writer(tmp_path, planted, monkeypatch):
             grabbed.append(self.fig.axes[0].get_title())
 
     monkeypatch.setattr(animation, "FFMpegWriter", FakeWriter)
+    monkeypatch.setattr("sessile.viz.temporal.ffmpeg_available", lambda: True)
     res = tm.temporal_domains(planted[:3], omega=0.5, mapping="signum", ct=0.9)
     paths = write_colony_movie(res, planted[:3], tmp_path, movie=True)
     assert paths == [tmp_path / "colony.mp4"] and paths[0].exists()
     assert grabbed == [f"frame {k}, t = {0.1 * k:.3g}" for k in range(3)]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["colony.mp4"]  # the temporary name is gone
+    # an encoding that fails half-way leaves neither a truncated movie nor the temporary file
+    FakeWriter.grab_frame = lambda self: (_ for _ in ()).throw(RuntimeError("ffmpeg died"))
+    with pytest.raises(RuntimeError, match="ffmpeg died"):
+        write_colony_movie(res, planted[:3], tmp_path / "failed", movie=True)
+    assert list((tmp_path / "failed").iterdir()) == []
+
+
+def test_png_frames_without_ffmpeg(tmp_path, planted, monkeypatch):
+    """Without ffmpeg the colony over time is one PNG per analysed frame; asking for the MP4
+    then is a one-line error that names ffmpeg."""
+    from sessile.viz.temporal import write_colony_movie
+
+    monkeypatch.setattr("sessile.viz.temporal.ffmpeg_available", lambda: False)
+    res = tm.temporal_domains(planted[:3], omega=0.5, mapping="signum", ct=0.9)
+    paths = write_colony_movie(res, planted[:3], tmp_path)
+    assert [p.name for p in paths] == [f"frame_{k:05d}.png" for k in range(3)]
+    assert all(p.parent == tmp_path / "colony_frames" and p.stat().st_size > 1000 for p in paths)
+    assert not (tmp_path / "colony.mp4").exists()
+    with pytest.raises(InputError, match="movie: an MP4 needs ffmpeg"):
+        write_colony_movie(res, planted[:3], tmp_path / "b", movie=True)
+    with pytest.raises(InputError, match="fps.*0"):
+        write_colony_movie(res, planted[:3], tmp_path / "c", fps=0)
+
+
+def test_3d_frames_keep_each_cell_in_its_domain_colour():
+    """plot_colony draws 3D cells far to near; each capsule must still get its own domain's
+    colour (a stand-in result gives the labels)."""
+    from types import SimpleNamespace
+
+    from matplotlib.figure import Figure
+    from sessile.viz.temporal import _draw_frame
+
+    z = np.array([2.0, 0.5, 1.0, 0.5])
+    colony = Colony(x=np.column_stack([np.arange(4.0) * 3, np.zeros(4), z]), u=np.tile([1.0, 0.0, 0.0], (4, 1)),
+                    length=np.full(4, 2.0), id=np.arange(4))
+    labels = np.array([0, 1, 2, 3])
+    result = SimpleNamespace(frame_labels=lambda t: labels, data=SimpleNamespace(frames=np.array([0]),
+                                                                                times=np.array([0.0])))
+    colours = np.array([[1.0, 0, 0, 1], [0, 1.0, 0, 1], [0, 0, 1.0, 1], [1.0, 1.0, 0, 1]])
+    ax = Figure().add_subplot()
+    _draw_frame(ax, result, colony, 0, colours, (np.array([-2.0, -2.0]), np.array([12.0, 2.0])))
+    coll = ax.collections[-1]
+    drawn_x = np.array([p.vertices[:, 0].mean() for p in coll.get_paths()])
+    drawn_cell = np.rint(drawn_x / 3).astype(int)  # which cell each capsule is, by its x
+    assert drawn_cell.tolist() == [1, 3, 2, 0]  # far (low z) first, ties in order
+    np.testing.assert_array_equal(coll.get_facecolor(), colours[labels[drawn_cell]])
+
+
+def test_real_ffmpeg_movie_has_every_frame_in_its_domain_colours(tmp_path, planted):
+    """The MP4 through the installed ffmpeg: decoded back (ffmpeg, raw RGB), it has one
+    600 x 600 frame per analysed frame, and each domain of the first frame covers part of the
+    picture in its stable colour."""
+    import shutil
+    import subprocess
+
+    from matplotlib import rcParams
+    from sessile.viz.temporal import MOVIE_DPI, MOVIE_FIGSIZE, domain_colours, ffmpeg_available, write_colony_movie
+
+    if not ffmpeg_available():
+        pytest.skip("ffmpeg is not installed")
+    res = tm.temporal_domains(planted, omega=0.5, mapping="signum", ct=0.9)
+    (path,) = write_colony_movie(res, planted, tmp_path, fps=4)
+    assert path == tmp_path / "colony.mp4" and sorted(p.name for p in tmp_path.iterdir()) == ["colony.mp4"]
+    ffmpeg = shutil.which(rcParams["animation.ffmpeg_path"]) or rcParams["animation.ffmpeg_path"]
+    raw = subprocess.run([ffmpeg, "-v", "error", "-i", str(path), "-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
+                         capture_output=True, check=True).stdout
+    w, h = (int(round(v * MOVIE_DPI)) for v in MOVIE_FIGSIZE)
+    assert len(raw) == N_FRAMES * h * w * 3
+    frames = np.frombuffer(raw, dtype=np.uint8).reshape(N_FRAMES, h, w, 3).astype(float)
+    colours = domain_colours(res)[:, :3] * 255
+    for d in np.unique(res.frame_labels(0)):
+        near = np.all(np.abs(frames[0] - colours[d]) < 30, axis=-1)
+        assert near.mean() > 0.05, d  # a quarter of the cells, lossy-encoded
+    assert not np.array_equal(frames[0], frames[-1])  # the merge and the split change the picture
 
 
 def test_imported_time_lapse(tmp_path, capsys):

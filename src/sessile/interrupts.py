@@ -26,7 +26,7 @@ import sys
 import threading
 
 __all__ = ["interrupt_reported", "clear_interrupt_report", "was_interrupt_reported",
-           "interrupted_while_importing", "guard_startup", "startup_sigint", "sigint_blocked", "ignore_sigint"]
+           "interrupted_while_importing", "guard_startup", "startup_sigint", "sigint_blocked", "ignore_sigint", "exit_with_parent"]
 
 _reported = False
 
@@ -109,3 +109,20 @@ def ignore_sigint() -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+
+
+def exit_with_parent(poll_s: float = 0.5) -> None:
+    """In a worker process: start a daemon thread that ends this process (``os._exit(0)``)
+    within ``poll_s`` seconds [s] of its parent's death. A worker ignores SIGINT, so one that
+    its driver could not stop (killed with SIGKILL, or gone before it terminated the pool)
+    would otherwise run on as an orphan, holding the terminal's pipes."""
+    import time
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()

@@ -18,6 +18,14 @@ P(b) the matched domains of frame t-1 and S(a) the matched domains of frame t:
 
 A small domain absorbed by a much larger one has a small Jaccard index (|a| / |a ∪ b|) and
 is then recorded as a ``death``; the absorbing domain's row counts it in ``joined``.
+
+**Censoring.** A domain present in the first analysed frame was born before the window
+(``left_censored``), one present in the last is still alive after it (``right_censored``):
+either way its measured lifetime is only a lower bound, and a domain born late has less
+window left to live. :func:`kaplan_meier` is the product-limit estimate of the lifetime
+distribution with right-censored lifetimes entering as lower bounds;
+:func:`lifetime_survival` applies it to the domains born inside the window (a left-censored
+domain's birth, hence the start of its lifetime, is unknown).
 """
 from __future__ import annotations
 
@@ -26,8 +34,9 @@ import pandas as pd
 
 from ..errors import InputError
 
-__all__ = ["DEFAULT_THRESHOLD", "EVENTS", "EVENT_COLUMNS", "LIFETIME_COLUMNS", "jaccard_pairs", "domain_events",
-           "domain_lifetimes"]
+__all__ = ["DEFAULT_THRESHOLD", "EVENTS", "EVENT_COLUMNS", "LIFETIME_COLUMNS", "SURVIVAL_COLUMNS", "jaccard_pairs",
+           "domain_events", "domain_lifetimes", "censoring_flags", "kaplan_meier", "median_lifetime",
+           "lifetime_survival"]
 
 #: Jaccard threshold for a match between domains of consecutive frames.
 DEFAULT_THRESHOLD = 0.3
@@ -39,6 +48,9 @@ EVENT_COLUMNS = ["event", "frame", "frame_before", "domain", "sources", "targets
 
 LIFETIME_COLUMNS = ["domain", "first_frame", "last_frame", "t_first", "t_last", "n_frames", "lifetime",
                     "size_first", "size_max", "size_last", "origin", "end", "left_censored", "right_censored"]
+
+#: Columns of a Kaplan-Meier table (:func:`kaplan_meier`).
+SURVIVAL_COLUMNS = ["lifetime", "at_risk", "deaths", "censored", "survival"]
 
 
 def _check_threshold(threshold) -> float:
@@ -209,3 +221,95 @@ def domain_lifetimes(result, events: pd.DataFrame) -> pd.DataFrame:
                      "origin": origin, "end": end, "left_censored": f0 == 0,
                      "right_censored": f1 == supra.n_frames - 1})
     return pd.DataFrame(rows, columns=LIFETIME_COLUMNS)
+
+
+def censoring_flags(lifetimes: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """(left, right): (n,) bool arrays of the ``left_censored`` and ``right_censored`` columns
+    of a lifetimes table, read as booleans whether they hold bools or, as after a round trip
+    through CSV, the strings "True" / "False"."""
+    out = []
+    for column in ("left_censored", "right_censored"):
+        if column not in lifetimes.columns:
+            raise InputError(f"lifetimes: missing the column {column!r}")
+        values = lifetimes[column]
+        if values.dtype == bool:
+            out.append(values.to_numpy())
+            continue
+        text = values.astype(str).str.strip().str.lower()
+        bad = ~text.isin(["true", "false"])
+        if bad.any():
+            raise InputError(f"lifetimes.{column}: expected True or False, got {values[bad].iloc[0]!r}")
+        out.append(text.eq("true").to_numpy())
+    return out[0], out[1]
+
+
+def kaplan_meier(lifetime, observed) -> pd.DataFrame:
+    """Kaplan-Meier (product-limit) estimate of the survival function S(t) = P(T > t) of
+    lifetimes T of which some are right-censored.
+
+    ``lifetime`` (n,) finite, >= 0, in any unit (sqrt(d/g) or generations); ``observed``
+    (n,) bool: True where the lifetime is exact, False where it is a lower bound (the
+    domain was still alive when observation stopped). One row per distinct lifetime value
+    t_i, ascending, columns :data:`SURVIVAL_COLUMNS`: ``at_risk`` n_i (lifetimes >= t_i),
+    ``deaths`` d_i (exact lifetimes equal to t_i), ``censored`` (lower bounds equal to t_i)
+    and ``survival`` S(t_i) = prod_{t_j <= t_i} (1 - d_j / n_j), evaluated by
+    ``scipy.stats.ecdf`` on ``scipy.stats.CensoredData``. A lower bound equal to a death
+    time counts as at risk at it, the usual convention. No exact lifetime leaves S = 1.
+    """
+    from scipy import stats
+
+    t = np.asarray(lifetime, dtype=float).reshape(-1)
+    obs = np.asarray(observed).reshape(-1)
+    if obs.shape != t.shape:
+        raise InputError(f"observed: expected {t.size} flags, one per lifetime, got {obs.size}")
+    if obs.size and obs.dtype != bool:
+        raise InputError(f"observed: expected booleans, got dtype {obs.dtype}")
+    bad = ~np.isfinite(t) | (t < 0)
+    if bad.any():
+        raise InputError(f"lifetime: expected finite values >= 0, got {t[bad][0]!r}")
+    if t.size == 0:
+        return pd.DataFrame({c: np.zeros(0, dtype=float if c in ("lifetime", "survival") else np.int64)
+                             for c in SURVIVAL_COLUMNS})
+    times, inverse = np.unique(t, return_inverse=True)
+    deaths = np.bincount(inverse, weights=obs, minlength=times.size).astype(np.int64)
+    censored = np.bincount(inverse, weights=~obs, minlength=times.size).astype(np.int64)
+    at_risk = t.size - np.concatenate([[0], np.cumsum(deaths + censored)[:-1]])
+    if obs.any():
+        fit = stats.ecdf(stats.CensoredData(uncensored=t[obs], right=t[~obs]))
+        survival = fit.sf.evaluate(times)
+    else:
+        survival = np.ones(times.size)
+    return pd.DataFrame({"lifetime": times, "at_risk": at_risk, "deaths": deaths, "censored": censored,
+                         "survival": survival}, columns=SURVIVAL_COLUMNS)
+
+
+def median_lifetime(survival: pd.DataFrame) -> float:
+    """The Kaplan-Meier median of a :func:`kaplan_meier` table: the smallest lifetime t with
+    S(t) <= 1/2, in the table's unit; NaN when S stays above 1/2 (more than half the
+    lifetimes outlast the longest one measured, so the median is not estimable)."""
+    reached = np.flatnonzero(survival["survival"].to_numpy(float) <= 0.5)
+    return float(survival["lifetime"].iloc[reached[0]]) if reached.size else float("nan")
+
+
+def lifetime_survival(lifetimes: pd.DataFrame, by: str | None = None) -> pd.DataFrame:
+    """Kaplan-Meier lifetime distribution of the domains born inside the analysed window.
+
+    ``lifetimes``: a :func:`domain_lifetimes` table (or the study's ``temporal_lifetimes``
+    rows). Left-censored domains are left out, since their lifetime started at an unknown
+    time before the window; right-censored ones enter as lower bounds. Returns the
+    :func:`kaplan_meier` table (``lifetime`` in the table's unit); with ``by``, one estimate
+    per value of that column, which comes first.
+    """
+    left, right = censoring_flags(lifetimes)
+    born = lifetimes[~left].reset_index(drop=True).assign(_observed=~right[~left])
+    if by is None:
+        return kaplan_meier(born["lifetime"], born["_observed"].to_numpy(bool))
+    if by not in lifetimes.columns:
+        raise InputError(f"by: the lifetimes table has no column {by!r}")
+    parts = []
+    for value, rows in born.groupby(by, sort=True):
+        table = kaplan_meier(rows["lifetime"], rows["_observed"].to_numpy(bool))
+        table.insert(0, by, value)
+        parts.append(table)
+    return (pd.concat(parts, ignore_index=True) if parts
+            else pd.DataFrame(columns=[by, *SURVIVAL_COLUMNS]))

@@ -11,7 +11,9 @@ __all__ = ["register", "imaging_params", "check_synth_folder"]
 
 # Options shared with ``sessile roundtrip``.
 FRAME = typer.Option(None, "--frame", help="frame to render; negative counts from the end (default: the last)")
-MODALITY = typer.Option("phase", "--modality", help="phase (phase contrast, dark cells) or fluorescence")
+MODALITY = typer.Option("phase", "--modality", help="phase (phase contrast, dark cells) or fluorescence; a 3D "
+                                                     "colony: phase images the top layer, fluorescence sums layers "
+                                                     "d/4 thick over z with defocus blur")
 PIXEL_SIZE = typer.Option(0.065, "--pixel-size", help="camera pixel size in the object plane, in um")
 DIAMETER_UM = typer.Option(1.0, "--diameter-um", help="cell diameter d in um (E. coli: 1.0)")
 SEED = typer.Option(0, "--seed", help="seed of the camera noise (the same seed gives the same image)")
@@ -22,6 +24,8 @@ PSF = typer.Option("airy", "--psf", help="fluorescence PSF: airy or gaussian (ph
 PHOTONS = typer.Option(1000.0, "--photons", help="expected photons per pixel on the background (phase) or at a "
                                                   "cell's thickest point (fluorescence)")
 READ_NOISE = typer.Option(3.0, "--read-noise", help="Gaussian camera read noise, counts rms")
+FOCUS = typer.Option(None, "--focus-um", help="3D fluorescence: height of the focal plane above the substrate, "
+                                             "in um (default: half a cell diameter)")
 GRADIENT = typer.Option(0.0, "--background-gradient", help="illumination varies by this fraction across the image")
 
 
@@ -59,17 +63,22 @@ def register(app: typer.Typer) -> None:
         modality: str = MODALITY, pixel_size: float = PIXEL_SIZE, diameter_um: float = DIAMETER_UM,
         seed: int = SEED, wavelength: float = WAVELENGTH, na: float = NA, oversample: int = OVERSAMPLE,
         psf: str = PSF, photons: float = PHOTONS, read_noise: float = READ_NOISE,
-        background_gradient: float = GRADIENT,
+        background_gradient: float = GRADIENT, focus_um: Optional[float] = FOCUS,
         overwrite: bool = typer.Option(False, "--overwrite", help="replace image.tif, masks.tif and synth.json in --out"),
     ) -> None:
-        """Render a colony frame (or a stack) as a phase-contrast or fluorescence micrograph with its true masks."""
-        from ..imaging.render import SYNTH_FILES, synthesise
+        """Render a colony frame (or a stack) as a phase-contrast or fluorescence micrograph with its true masks.
+
+        A 3D colony: phase contrast images the top layer; fluorescence is a sum over z layers (d/4 thick) of
+        defocus-blurred images (a geometrical defocus disc convolved with the in-focus PSF), focused at
+        --focus-um above the substrate. The masks are the top layer in both."""
+        from ..imaging.render import SYNTH_FILES, focus_height_um, synthesise
 
         params = imaging_params(modality=modality, pixel_size=pixel_size, diameter_um=diameter_um,
                                 wavelength=wavelength, na=na, oversample=oversample, psf=psf, photons=photons,
                                 read_noise=read_noise, background_gradient=background_gradient)
+        focus_height_um(params, focus_um)  # a bad --focus-um is refused before the trajectory is read
         folder = check_synth_folder(out, SYNTH_FILES, overwrite)
-        record = synthesise(input, folder, params, frame=frame, frames=frames, seed=seed)
+        record = synthesise(input, folder, params, frame=frame, frames=frames, seed=seed, focus_um=focus_um)
         n = len(record["frames"])
         what = f"frame {record['frames'][0]}" if n == 1 else f"{n} frames ({record['frames'][0]}..{record['frames'][-1]})"
         rows, cols = record["shape"]

@@ -37,12 +37,27 @@ centred at X = c, Y = r [px]; a cell at (x, y) [d] is at ``X = (x - x0) d_px``,
 ``Y = (y0 - y) d_px``, with ``(x0, y0)`` the image's top-left corner in colony coordinates
 (:attr:`Frame.origin`), so ``sessile import masks`` recovers ``x - x0`` and ``y - y0``.
 
-**3D colonies** (phase contrast only): the top layer is imaged. A cell's projection on the
-image plane is the capsule of its projected axis; the mask and the thickness at each pixel
-are those of the cell whose upper surface (the height of its axis under the pixel plus the
-half-chord) is highest there, so cells hidden under others are not in the mask. The
-half-chord of a tilted cell is taken as that of a horizontal one (exact for cells lying
-flat). A fluorescence image of a 3D colony would need a defocus sum over z and is refused.
+**3D colonies.** The label mask is the top layer: a cell's projection on the image plane
+is the capsule of its projected axis, and a pixel belongs to the cell whose upper surface
+(the height of its axis under the pixel plus the half-chord, taken as a horizontal cell's:
+exact for cells lying flat) is highest there, so cells hidden under others are not in the
+mask. Phase contrast images that top layer's thickness. Fluorescence images every cell, as a
+sum over z with defocus (:func:`defocus_layers`): the cells are sorted into layers
+``LAYER_THICKNESS_D`` (d/4) thick, centred on the focal plane (``focus_um`` above the
+substrate z = 0; default d/2, the mid-plane of the first layer of cells) and on its
+multiples of d/4 above and below; each cell is a thin sheet at its layer's height (its own
+depth and tilt are not resolved). Each layer's density is rendered as a 2D colony's and
+blurred by the defocused PSF of its distance dz from the focal plane: in geometrical optics
+a point dz out of focus spreads into a uniform disc of radius ``R = |dz| tan(asin(NA / n))``
+(n = 1.515, index-matched oil immersion: no spherical aberration; Born & Wolf, *Principles
+of Optics*, sec. 8.8, the geometrical limit of the defocused pupil), and the defocused PSF
+is that disc convolved with the in-focus PSF (:func:`defocus_psf`; it sums to 1 and its
+second moment is ``sigma0^2 + R^2 / 4`` per axis). The disc is applied in the frequency
+domain by its transfer function ``2 J1(2 pi f R) / (2 pi f R)`` (tabulated, interpolated
+to 3e-6). Layers whose disc has a radius over 2 camera pixels are rasterised and transformed at the camera's resolution (their
+detail beyond its Nyquist frequency is blurred away); the in-focus layer at the
+super-resolution of a 2D image, so a 3D colony lying in the focal plane renders exactly as
+the 2D colony.
 """
 from __future__ import annotations
 
@@ -57,7 +72,8 @@ from .raster import rasterise_capsules
 __all__ = [
     "ImagingParams", "Frame", "MODALITIES", "PSF_SHAPES", "MIN_DIAMETER_PX",
     "airy_intensity", "airy_psf", "gaussian_psf", "phase_contrast_psf", "psf_kernel",
-    "rasterise_capsules", "camera_noise", "render_frame", "image_geometry",
+    "rasterise_capsules", "camera_noise", "render_frame", "image_geometry", "defocus_radius_um",
+    "defocus_psf", "defocus_layers", "focus_height_um",
 ]
 
 #: Imaging modes of :func:`render_frame`.
@@ -70,6 +86,12 @@ MIN_DIAMETER_PX = 3.0
 J1_FIRST_ZERO = 3.8317059702075125
 #: Gaussian approximation of the Airy disc: sigma = this x lambda / NA (Zhang et al. 2007).
 GAUSSIAN_SIGMA_FACTOR = 0.21
+#: Thickness of the z layers of a 3D fluorescence image [d].
+LAYER_THICKNESS_D = 0.25
+#: Refractive index of the immersion oil and (index-matched) specimen of the defocus model.
+IMMERSION_INDEX = 1.515
+#: Layers whose defocus disc is wider than this radius [camera px] are rendered at the camera's resolution.
+COARSE_BLUR_PX = 2.0
 
 
 def _positive(option: str, value, *, integer: bool = False, allow_zero: bool = False) -> float:
@@ -105,6 +127,9 @@ class ImagingParams:
         offset [counts].
     background_gradient : the illumination varies linearly by this fraction across the
         image (along the diagonal); 0 = flat.
+
+    The focal plane of a 3D fluorescence image is an argument of :func:`render_frame`
+    (``focus_um``), not an optics field.
     """
 
     modality: str = "phase"
@@ -230,6 +255,55 @@ def psf_kernel(params: ImagingParams, pixel_um: float | None = None) -> np.ndarr
     return shape(p, params.wavelength_um, params.na, params.psf_radius_um)
 
 
+def defocus_radius_um(dz_um, na: float, index: float = IMMERSION_INDEX) -> np.ndarray:
+    """Radius of the geometrical defocus disc, ``|dz| tan(asin(NA / n))`` [um], for a point
+    ``dz_um`` [um] (any shape) from the focal plane, in a medium of refractive index n."""
+    if not na < index:
+        raise InputError(f"--na: {na:g} is not below the immersion index {index:g}, which the defocus "
+                         "model of a 3D fluorescence image needs")
+    return np.abs(np.asarray(dz_um, dtype=np.float64)) * math.tan(math.asin(na / index))
+
+
+def _disc_kernel(pixel_um: float, radius_um: float, sub: int = 8) -> np.ndarray:
+    """(2D+1, 2D+1) uniform disc of radius ``radius_um`` [um] on pixels of ``pixel_um``: the
+    fraction of each pixel inside it (``sub`` x ``sub`` samples a pixel), normalised to sum 1;
+    (1, 1) [[1]] for a disc under half a pixel."""
+    k = int(math.ceil(radius_um / pixel_um + 0.5))
+    if radius_um < 0.5 * pixel_um:
+        return np.ones((1, 1))
+    c = (np.arange(-k * sub, (k + 1) * sub) + 0.5) / sub - 0.5  # sample offsets [px]
+    inside = (np.hypot(c[None, :], c[:, None]) * pixel_um <= radius_um).astype(np.float64)
+    w = 2 * k + 1
+    disc = inside.reshape(w, sub, w, sub).sum(axis=(1, 3))
+    return disc / disc.sum()
+
+
+def defocus_psf(pixel_um: float, wavelength_um: float, na: float, dz_um: float, radius_um: float = 2.0,
+                shape: str = "airy") -> np.ndarray:
+    """Defocused fluorescence PSF on pixels of ``pixel_um`` [um]: the in-focus kernel (``shape``
+    "airy" or "gaussian", cut at ``radius_um``) convolved with the geometrical defocus disc of
+    radius :func:`defocus_radius_um` ``(dz_um)``; (2K+1, 2K+1), K = the in-focus kernel's radius
+    plus the disc's [px], normalised to sum 1. At dz = 0 it is the in-focus kernel."""
+    from scipy.signal import fftconvolve
+
+    focused = (airy_psf if shape == "airy" else gaussian_psf)(pixel_um, wavelength_um, na, radius_um)
+    disc = _disc_kernel(pixel_um, float(defocus_radius_um(dz_um, na)))
+    if disc.shape == (1, 1):
+        return focused
+    k = np.clip(fftconvolve(focused, disc, mode="full"), 0.0, None)
+    return k / k.sum()
+
+
+def _disc_transfer(f_um: np.ndarray, radius_um: float) -> np.ndarray:
+    """Transfer function of the uniform disc of radius ``radius_um`` [um] at spatial frequency
+    ``f_um`` [1/um] (any shape): ``2 J1(2 pi f R) / (2 pi f R)``, 1 at f = 0."""
+    from scipy.special import j1
+
+    x = 2.0 * np.pi * np.asarray(f_um, dtype=np.float64) * radius_um
+    safe = np.where(x == 0, 1.0, x)
+    return np.where(x == 0, 1.0, 2.0 * j1(safe) / safe)
+
+
 # --------------------------------------------------------------------------- camera
 def camera_noise(expected, params: ImagingParams, rng) -> np.ndarray:
     """Counts of a camera for the relative intensity ``expected`` (any shape, >= 0):
@@ -282,29 +356,68 @@ def convolve_downsample(obj: np.ndarray, kernel: np.ndarray, s: int) -> np.ndarr
     the defaults, against 7.7 /um for 0.065 um pixels); with s = 1 it is an ordinary FFT
     convolution. Returns (Y, X) float32.
     """
-    import scipy.fft
-
     obj = np.asarray(obj, dtype=np.float32)
     ny, nx = obj.shape[0] // s, obj.shape[1] // s
     pad = -(-(kernel.shape[0] // 2) // s)
+    grid = _fft_grid(ny, nx, pad)
+    low = _low_band(obj, s, grid, pad)
+    low *= _transfer(kernel, s, grid)
+    return _back(low, grid, pad, ny, nx)
+
+
+def _fft_grid(ny: int, nx: int, pad: int) -> tuple[int, int]:
+    """Even fast FFT sizes of a (ny, nx) camera image padded by ``pad`` px on every side."""
+    import scipy.fft
+
     m_r = scipy.fft.next_fast_len(ny + 2 * pad, real=True)
     m_c = scipy.fft.next_fast_len(nx + 2 * pad, real=True)
-    m_r += m_r % 2
-    m_c += m_c % 2
+    return m_r + m_r % 2, m_c + m_c % 2
+
+
+def _band(m: int) -> np.ndarray:
+    """Integer frequencies of the camera band of an m-point grid, in FFT order."""
+    return np.concatenate([np.arange(m // 2), np.arange(-(m // 2), 0)])
+
+
+def _low_band(obj: np.ndarray, s: int, grid: tuple, pad: int) -> np.ndarray:
+    """The camera band (m_r, m_c / 2 + 1) of the spectrum of the (s Y, s X) object ``obj`` placed
+    ``s pad`` super-resolved pixels from the corner of a (s m_r, s m_c) grid, complex64."""
+    import scipy.fft
+
+    m_r, m_c = grid
+    ny, nx = obj.shape[0] // s, obj.shape[1] // s
     size = (s * m_r, s * m_c)
     padded = np.zeros(size, dtype=np.float32)
     padded[s * pad:s * pad + s * ny, s * pad:s * pad + s * nx] = obj[:s * ny, :s * nx]
     with scipy.fft.set_workers(-1):
         spectrum = scipy.fft.rfft2(padded)
-        del padded
-        rows = np.concatenate([np.arange(m_r // 2), np.arange(-(m_r // 2), 0)])
-        cols = np.arange(m_c // 2 + 1)
-        low = spectrum[np.mod(rows, size[0])][:, cols]
-        del spectrum
-        low *= _kernel_spectrum(kernel, rows, cols, size)
-        low *= _block_factor(rows, s, size[0])[:, None]
-        low *= _block_factor(cols, s, size[1])[None, :]
-        out = scipy.fft.irfft2(low, s=(m_r, m_c)) / np.float32(s * s)
+    del padded
+    if s == 1:
+        return spectrum
+    return spectrum[np.mod(_band(m_r), size[0])][:, :m_c // 2 + 1]
+
+
+def _transfer(kernel: np.ndarray, s: int, grid: tuple) -> np.ndarray:
+    """(m_r, m_c / 2 + 1) complex64 factor of a :func:`_low_band` spectrum on the super-resolved
+    grid of factor s: the transfer functions of ``kernel`` and of the s x s block mean, over s^2
+    (the forward transform has s^2 times the inverse's points), so that the inverse real
+    transform at (m_r, m_c) of their product is the convolved, pixel-averaged image."""
+    m_r, m_c = grid
+    size = (s * m_r, s * m_c)
+    rows, cols = _band(m_r), np.arange(m_c // 2 + 1)
+    t = _kernel_spectrum(kernel, rows, cols, size)
+    t *= _block_factor(rows, s, size[0])[:, None]
+    t *= _block_factor(cols, s, size[1])[None, :]
+    t /= np.float32(s * s)
+    return t
+
+
+def _back(low: np.ndarray, grid: tuple, pad: int, ny: int, nx: int) -> np.ndarray:
+    """(ny, nx) float32 image of a camera-band spectrum of :func:`_low_band` (the padding cut off)."""
+    import scipy.fft
+
+    with scipy.fft.set_workers(-1):
+        out = scipy.fft.irfft2(low, s=grid)
     return np.ascontiguousarray(out[pad:pad + ny, pad:pad + nx], dtype=np.float32)
 
 
@@ -373,14 +486,95 @@ def _projected(colony, origin, d_px: float):
     return centre, axis, half, None, None
 
 
+def focus_height_um(params: ImagingParams, focus_um=None) -> float:
+    """Height of the focal plane above the substrate z = 0 [um]: ``focus_um`` (>= 0), or by
+    default half a cell diameter, the mid-plane of the first layer of cells."""
+    return 0.5 * params.diameter_um if focus_um is None else _positive("--focus-um", focus_um, allow_zero=True)
+
+
+def defocus_layers(colony, params: ImagingParams, origin, shape, *, focus_um=None, separate: bool = False):
+    """Fluorescence of a 3D colony as a sum over z layers with defocus (module docstring).
+
+    Parameters
+    ----------
+    colony : Colony
+        3D (x, u, length in d; z = height above the substrate [d]).
+    params : ImagingParams
+        Optics; ``psf`` shapes the in-focus kernel.
+    origin, shape
+        (x0, y0) [d] and (rows, columns) of the image (:func:`image_geometry`).
+    focus_um : float, optional
+        Height of the focal plane above the substrate [um] (:func:`focus_height_um`).
+    separate : bool
+        True: each layer's image instead of their sum.
+
+    Returns
+    -------
+    (Y, X) float32: the defocus-blurred, pixel-averaged chord through the cells [um] (the
+    fluorophore density of :func:`render_frame`, summed over the layers); or, with
+    ``separate``, a list of (dz [um], cells (M,) int indices, (Y, X) float32 image), one per
+    occupied layer from the lowest up.
+    """
+    d_px = params.diameter_px
+    pixel = params.pixel_size_um
+    centre, axis, half, _, _ = _projected(colony, origin, d_px)
+    radius = 0.5 * colony.diameter * d_px
+    # each cell lies in the layer nearest its centre; layer 0 is centred on the focal plane
+    focus_d = focus_height_um(params, focus_um) / params.diameter_um
+    layer = np.rint((colony.x[:, 2] - focus_d) / LAYER_THICKNESS_D).astype(np.int64)
+    occupied = np.unique(layer)
+    dz_um = occupied * LAYER_THICKNESS_D * params.diameter_um
+    blur_um = defocus_radius_um(dz_um, params.na)
+    ny, nx = int(shape[0]), int(shape[1])
+    # light spread beyond the image must not wrap round: pad by the widest kernel
+    s = params.oversample
+    kernel = psf_kernel(params)
+    pad = -(-(kernel.shape[0] // 2) // s) + int(math.ceil(float(blur_um.max()) / pixel))
+    grid = _fft_grid(ny, nx, pad)
+    fine = _transfer(kernel, s, grid)
+    coarse = fine if s == 1 else _transfer(psf_kernel(params, pixel_um=pixel), 1, grid)
+    f_um = np.hypot((_band(grid[0]) / (grid[0] * pixel))[:, None],
+                    (np.arange(grid[1] // 2 + 1) / (grid[1] * pixel))[None, :]).astype(np.float32)
+    # the disc's transfer depends on f R only: tabulate it once, every 0.01 in 2 pi f R, and
+    # interpolate linearly (error below 0.01^2 / 32 = 3e-6, |d2/dx2 2 J1(x) / x| <= 1/4)
+    step = 0.01
+    x_table = np.arange(int(math.ceil(2.0 * np.pi * float(f_um.max()) * float(blur_um.max()) / step)) + 2) * step
+    g_table = _disc_transfer(x_table / (2.0 * np.pi), 1.0).astype(np.float32)
+    g_slope = np.append(np.diff(g_table), np.float32(0.0))
+    total, layers = None, []
+    for k, dz, blur in zip(occupied, dz_um, blur_um):
+        cells = np.flatnonzero(layer == k)
+        scale = s if blur <= COARSE_BLUR_PX * pixel else 1
+        thick, _ = rasterise_capsules(centre[cells], axis[cells], half[cells], radius, shape, scale=scale)
+        thick *= np.float32(pixel)  # chord [px] -> [um]
+        low = _low_band(thick, scale, grid, pad)
+        del thick
+        low *= fine if scale == s else coarse
+        if blur > 0:
+            u = f_um * np.float32(2.0 * np.pi * blur / step)
+            i = u.astype(np.int32)
+            u -= i
+            u *= g_slope[i]
+            u += g_table[i]
+            low *= u
+        if separate:
+            layers.append((float(dz), cells, _back(low, grid, pad, ny, nx)))
+        elif total is None:
+            total = low
+        else:
+            total += low
+    return layers if separate else _back(total, grid, pad, ny, nx)
+
+
 def render_frame(colony, params: ImagingParams | None = None, *, seed: int = 0, origin=None, shape=None,
-                 with_image: bool = True) -> Frame:
+                 with_image: bool = True, focus_um=None) -> Frame:
     """Render one colony (lengths in d) as a micrograph with its ground-truth labels.
 
     Parameters
     ----------
     colony : Colony
-        2D, or 3D with ``params.modality == "phase"`` (the top layer; module docstring).
+        2D, or 3D: phase contrast images the top layer, fluorescence the sum over z with
+        defocus (module docstring).
     params : ImagingParams
         Optics and camera (default: 100x phase contrast).
     seed : int
@@ -389,15 +583,15 @@ def render_frame(colony, params: ImagingParams | None = None, *, seed: int = 0, 
         (x0, y0) [d] and (rows, columns) of the image; default :func:`image_geometry`.
     with_image : bool
         False: the labels only (no optics, no noise).
+    focus_um : float, optional
+        3D fluorescence: height of the focal plane above the substrate [um] (default d/2).
 
     Returns
     -------
     Frame
     """
     params = ImagingParams() if params is None else params
-    if colony.dim == 3 and params.modality != "phase":
-        raise InputError(f"--modality: {params.modality} cannot project a 3D colony (it needs a defocus sum "
-                         "over z); use --modality phase, which images the top layer")
+    focus = focus_height_um(params, focus_um)
     if colony.n == 0:
         raise InputError("colony: no cells to image")
     colony.validate_finite()
@@ -415,16 +609,20 @@ def render_frame(colony, params: ImagingParams | None = None, *, seed: int = 0, 
     if not with_image:
         return Frame(image=None, labels=labels, origin=tuple(origin), visible=visible)
     s = params.oversample
-    thick, _ = rasterise_capsules(centre, axis, half, radius, shape, scale=s, z_px=z, slope=slope)
-    thick *= np.float32(params.pixel_size_um)  # chord [px] -> [um]
-    kernel = psf_kernel(params)
-    if params.modality == "phase":
-        phase = thick * np.float32(2.0 * np.pi * params.index_difference / params.wavelength_um)
-        blurred = convolve_downsample(phase, kernel, s)
-        rel = (1.0 - blurred / np.float32(params.ring_transmission)) ** 2
-    else:
-        blurred = convolve_downsample(thick, kernel, s)
+    if params.modality == "fluorescence" and colony.dim == 3:
+        blurred = defocus_layers(colony, params, origin, shape, focus_um=focus)
         rel = params.fluorescence_background + blurred / np.float32(params.diameter_um)
+    else:
+        thick, _ = rasterise_capsules(centre, axis, half, radius, shape, scale=s, z_px=z, slope=slope)
+        thick *= np.float32(params.pixel_size_um)  # chord [px] -> [um]
+        kernel = psf_kernel(params)
+        if params.modality == "phase":
+            phase = thick * np.float32(2.0 * np.pi * params.index_difference / params.wavelength_um)
+            blurred = convolve_downsample(phase, kernel, s)
+            rel = (1.0 - blurred / np.float32(params.ring_transmission)) ** 2
+        else:
+            blurred = convolve_downsample(thick, kernel, s)
+            rel = params.fluorescence_background + blurred / np.float32(params.diameter_um)
     if params.background_gradient:
         rows, cols = shape
         ramp = (np.arange(rows)[:, None] / max(rows - 1, 1) + np.arange(cols)[None, :] / max(cols - 1, 1)) / 2.0
@@ -482,12 +680,13 @@ def write_tiff(path, data: np.ndarray, description: dict | None = None) -> None:
 
 
 def synthesise(path, out_dir, params: ImagingParams | None = None, *, frame: int | None = None,
-               frames: str | None = None, seed: int = 0) -> dict:
+               frames: str | None = None, seed: int = 0, focus_um=None) -> dict:
     """Render frames of the trajectory ``path`` into ``out_dir``: ``image.tif`` (uint16),
     ``masks.tif`` (ground-truth labels, cell index + 1) and ``synth.json`` (every parameter,
     ``diameter_px``, the seed, the frames and the image's origin [d]); a stack of several
     frames when ``frames`` selects several. Frame k of a stack is seeded with (seed, k).
-    Returns the synth.json record."""
+    ``focus_um``: the focal plane of a 3D fluorescence image [um] above the substrate
+    (default d/2; recorded as ``focus_um``). Returns the synth.json record."""
     import json
     from pathlib import Path
 
@@ -497,20 +696,19 @@ def synthesise(path, out_dir, params: ImagingParams | None = None, *, frame: int
 
     params = ImagingParams() if params is None else params
     seed = _seed(seed)
+    focus = focus_height_um(params, focus_um)
     with Trajectory(path) as traj:
         idx = frame_list(traj.n_frames, frame, frames)
         colonies = [traj.frame(k) for k in idx]
-    if colonies[0].dim == 3 and params.modality != "phase":
-        raise InputError(f"--modality: {params.modality} cannot project a 3D colony (it needs a defocus sum "
-                         "over z); use --modality phase, which images the top layer")
     origin, shape = image_geometry(colonies, params.diameter_px)
-    rendered = [render_frame(c, params, seed=seed if len(idx) == 1 else [seed, k], origin=origin, shape=shape)
-                for k, c in enumerate(colonies)]
+    rendered = [render_frame(c, params, seed=seed if len(idx) == 1 else [seed, k], origin=origin, shape=shape,
+                             focus_um=focus) for k, c in enumerate(colonies)]
     record = {
         "sessile_version": __version__, "source": str(path), "frames": idx,
         "t": [c.t for c in colonies], "n_cells": [c.n for c in colonies],
         "n_visible": [int(f.visible.sum()) for f in rendered], "dim": colonies[0].dim,
-        "seed": seed, **params.as_dict(), "origin_d": list(origin), "shape": list(shape),
+        "seed": seed, **params.as_dict(), "focus_um": focus,
+        "origin_d": list(origin), "shape": list(shape),
         "labels": "cell index + 1 in the frame's arrays, 0 = background",
         "coordinates": "pixel (row r, column c) centred at x = x0 + c / diameter_px, y = y0 - r / diameter_px [d]",
     }

@@ -283,7 +283,7 @@ def _run_groups(colony, network, mappings, config, groups, n_workers):
         for name, ct in groups:
             yield _group(name, ct, colony, network, mappings, config, cache)
         return
-    from ..interrupts import ignore_sigint, sigint_blocked
+    from ..interrupts import sigint_blocked
 
     _WORKER.update(colony=colony, network=network, mappings=mappings, config=config, cache={})
     pool = None
@@ -291,12 +291,20 @@ def _run_groups(colony, network, mappings, config, groups, n_workers):
         # forked with SIGINT blocked and then ignored: a Ctrl-C sent to the process group
         # reaches this process alone, which terminates the pool (no worker tracebacks)
         with sigint_blocked():
-            pool = multiprocessing.get_context("fork").Pool(n_workers, initializer=ignore_sigint)
+            pool = multiprocessing.get_context("fork").Pool(n_workers, initializer=_worker_start)
         yield from pool.imap(_worker_group, groups, chunksize=1)
     finally:
         if pool is not None:
             pool.terminate()
         _WORKER.clear()
+
+
+def _worker_start() -> None:
+    """Initializer of a forked analysis worker: leave Ctrl-C to the parent and end with it."""
+    from ..interrupts import exit_with_parent, ignore_sigint
+
+    ignore_sigint()
+    exit_with_parent()
 
 
 def analyze_colony(colony: Colony, config: AnalysisConfig | None = None, *, progress: bool = False,

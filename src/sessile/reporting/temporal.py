@@ -6,7 +6,11 @@
   id shared across frames);
 - ``events.csv``: the events table (:func:`sessile.analysis.temporal_events.domain_events`),
   with an ``event`` column;
-- ``lifetimes.csv``: one row per domain (:func:`sessile.analysis.temporal_events.domain_lifetimes`);
+- ``lifetimes.csv``: one row per domain (:func:`sessile.analysis.temporal_events.domain_lifetimes`),
+  with its ``left_censored`` / ``right_censored`` flags;
+- ``survival.csv``: the Kaplan-Meier lifetime distribution of the domains born inside the
+  window, right-censored lifetimes as lower bounds
+  (:func:`sessile.analysis.temporal_events.lifetime_survival`; ``lifetime`` in sqrt(d/g));
 - ``frames.csv``: per analysed frame ``frame, t, n_cells, n_domains, quality, persistence``
   (persistence: from the previous analysed frame; empty in the first);
 - ``omega_sweep.csv`` when a sweep table is given (:func:`sessile.analysis.temporal.omega_sweep`).
@@ -25,7 +29,7 @@ from ..errors import InputError
 __all__ = ["TABLES", "frames_table", "write_temporal_tables"]
 
 #: The files :func:`write_temporal_tables` may write.
-TABLES = ("temporal.csv", "events.csv", "lifetimes.csv", "frames.csv", "omega_sweep.csv")
+TABLES = ("temporal.csv", "events.csv", "lifetimes.csv", "survival.csv", "frames.csv", "omega_sweep.csv")
 
 
 def frames_table(result) -> pd.DataFrame:
@@ -45,8 +49,11 @@ def write_temporal_tables(result, out_dir, *, sweep: pd.DataFrame | None = None,
     if out.exists() and not out.is_dir():
         raise InputError(f"--out: {out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    tables = {"temporal.csv": result.table(), "events.csv": result.events(threshold),
-              "lifetimes.csv": result.lifetimes(threshold), "frames.csv": frames_table(result)}
+    from ..analysis.temporal_events import lifetime_survival
+
+    lifetimes = result.lifetimes(threshold)
+    tables = {"temporal.csv": result.table(), "events.csv": result.events(threshold), "lifetimes.csv": lifetimes,
+              "survival.csv": lifetime_survival(lifetimes), "frames.csv": frames_table(result)}
     if sweep is not None:
         tables["omega_sweep.csv"] = sweep
     existing = [name for name in tables if (out / name).exists()]

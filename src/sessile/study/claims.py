@@ -31,7 +31,7 @@ from scipy import stats
 from ..analysis.measures.correlation import pearson_correlation
 
 __all__ = ["CLAIM_COLUMNS", "THESIS_CT", "normalise_tables", "ISOTROPIC_S_R", "S_R_TOLERANCE", "PEARSON_THRESHOLD",
-           "ALPHA", "REPORTED", "evaluate_claims", "temporal_closed_lifetimes", "MissingData", "required_table", "simulated_rows", "at_nearest_generation", "nearest_ct"]
+           "ALPHA", "REPORTED", "evaluate_claims", "temporal_born_lifetimes", "temporal_survival", "MissingData", "required_table", "simulated_rows", "at_nearest_generation", "nearest_ct"]
 
 log = logging.getLogger(__name__)
 
@@ -495,19 +495,41 @@ def claim_exponential_areas(tables, settings, meta) -> dict:
     return _row(claim, expected, res.pvalue, res.pvalue > ALPHA, detail)
 
 
-def temporal_closed_lifetimes(tables: dict) -> pd.DataFrame:
-    """The rows of ``temporal_lifetimes`` whose domain was born and died inside the analysed
-    window (neither left- nor right-censored), with ``birth_generation``, the generation of
-    the first appearance rounded to the half-generation grid (:class:`MissingData` if none)."""
+def temporal_born_lifetimes(tables: dict) -> pd.DataFrame:
+    """The rows of ``temporal_lifetimes`` of the domains born inside the analysed window (not
+    left-censored: the birth of a domain present in the first frame is unknown), with
+    ``birth_generation``, the generation of the first appearance rounded to the
+    half-generation grid, and ``observed`` (False where the domain outlived the window, so
+    its lifetime is a lower bound). :class:`MissingData` if no domain was born inside."""
+    from ..analysis.temporal_events import censoring_flags
+
     life = required_table(tables, "temporal_lifetimes", ("lifetime", "generation_first", "left_censored",
                                                          "right_censored"))
-    censored = life["left_censored"].astype(str).str.lower().eq("true") | \
-        life["right_censored"].astype(str).str.lower().eq("true")
-    closed = life[~censored].copy()
-    if closed.empty:
-        raise MissingData("no temporal domain was born and died inside the analysed window")
-    closed["birth_generation"] = np.round(closed["generation_first"].astype(float) * 2.0) / 2.0
-    return closed
+    left, right = censoring_flags(life)
+    born = life[~left].copy()
+    if born.empty:
+        raise MissingData("no temporal domain was born inside the analysed window")
+    born["birth_generation"] = np.round(born["generation_first"].astype(float) * 2.0) / 2.0
+    born["observed"] = ~right[~left]
+    return born
+
+
+def temporal_survival(tables: dict) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(born, survival): :func:`temporal_born_lifetimes` and its Kaplan-Meier lifetime
+    distribution [generations] per ``birth_generation``
+    (:func:`sessile.analysis.temporal_events.lifetime_survival`)."""
+    from ..analysis.temporal_events import lifetime_survival
+
+    born = temporal_born_lifetimes(tables)
+    return born, lifetime_survival(born, by="birth_generation")
+
+
+def temporal_median_lifetimes(survival: pd.DataFrame) -> pd.Series:
+    """Kaplan-Meier median lifetime [generations] per birth generation (NaN where more than
+    half the domains of a generation outlived the window)."""
+    from ..analysis.temporal_events import median_lifetime
+
+    return survival.groupby("birth_generation").apply(median_lifetime, include_groups=False).astype(float)
 
 
 #: How the ``expected`` column of a reported row begins: the temporal rows measure something
@@ -522,19 +544,27 @@ def _temporal_text(settings) -> str:
 
 
 def claim_lifetime_grows(tables, settings, meta) -> dict:
-    """Reported: the Spearman rho between a closed domain's birth generation and its lifetime
-    [generations], over every colony's domains born and dead inside the window; holds if
-    rho > 0. Domains born late have less window left, which biases rho downward."""
-    claim = f"[reported] mean domain lifetime grows with generation (temporal, {_temporal_text(settings)}), Spearman rho"
-    expected = f"{REPORTED} rho > 0"
+    """Reported: the Spearman rho between the birth generation and the Kaplan-Meier median
+    lifetime [generations] of the domains born at it, over the birth generations (every
+    colony's domains born inside the window pooled); holds if rho > 0. Domains still alive
+    at the last frame enter the estimate as lower bounds (right-censored), so late-born
+    domains are not cut short by the window's end; a generation whose median is not
+    estimable (more than half outlived the window) is listed and left out of rho."""
+    claim = f"[reported] median domain lifetime grows with generation (temporal, {_temporal_text(settings)}), Spearman rho"
+    expected = f"{REPORTED} rho > 0 (Kaplan-Meier median per birth generation)"
     meta.update(claim=claim, expected=expected)
-    closed = temporal_closed_lifetimes(tables)
-    if closed["birth_generation"].nunique() < 2:
-        raise MissingData("closed domains were born at one generation only")
-    rho = stats.spearmanr(closed["birth_generation"].astype(float), closed["lifetime"].astype(float)).statistic
-    means = closed.groupby("birth_generation")["lifetime"].mean()
-    detail = (f"{len(closed)} domains born and dead inside the window, {closed['colony'].nunique()} colonies; mean "
-              "lifetime by birth generation: " + ", ".join(f"g {g:g}: {_fmt(v)}" for g, v in means.items()))
+    born, survival = temporal_survival(tables)
+    medians = temporal_median_lifetimes(survival)
+    finite = medians[np.isfinite(medians.to_numpy())]
+    if len(finite) < 2:
+        raise MissingData("the Kaplan-Meier median lifetime is estimable at fewer than two birth generations")
+    rho = stats.spearmanr(finite.index.to_numpy(float), finite.to_numpy(float)).statistic
+    follow = born.groupby("birth_generation")["lifetime"].max()
+    per_gen = ", ".join(f"g {g:g}: {_fmt(m)}" if np.isfinite(m) else f"g {g:g}: > {_fmt(follow[g])}"
+                        for g, m in medians.items())
+    detail = (f"{len(born)} domains born inside the window ({int((~born['observed']).sum())} outlived it, "
+              f"right-censored), {born['colony'].nunique()} colonies; Kaplan-Meier median lifetime by birth "
+              f"generation: {per_gen}")
     return _row(claim, expected, rho, rho > 0, detail)
 
 
@@ -581,7 +611,7 @@ def _claims(settings) -> list[tuple[str, Callable]]:
     out.append((f"domain areas are exponentially distributed, linear c_t = 0.96 (You et al. 2018), KS p",
                 claim_exponential_areas))
     if settings.get("temporal"):
-        out += [("[reported] mean domain lifetime grows with generation (temporal)", claim_lifetime_grows),
+        out += [("[reported] median domain lifetime grows with generation (temporal)", claim_lifetime_grows),
                 ("[reported] persistence grows with omega (temporal)", claim_persistence_grows)]
     return out
 

@@ -36,7 +36,7 @@ from concurrent.futures import Executor, ProcessPoolExecutor
 
 from ..config import clip_value
 from ..errors import InputError
-from ..interrupts import ignore_sigint, sigint_blocked
+from ..interrupts import exit_with_parent, ignore_sigint, sigint_blocked
 
 __all__ = ["default_workers", "local_executor", "dask_executor", "open_executor", "worker_init",
            "check_scheduler", "probe_scheduler"]
@@ -50,14 +50,6 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not on Linux
         return max(1, os.cpu_count() or 1)
-
-
-def _exit_with_parent(parent: int) -> None:
-    import time
-
-    while os.getppid() == parent:
-        time.sleep(0.5)
-    os._exit(0)  # the driver was killed (kill -9): do not run on as an orphan
 
 
 def worker_init(watch_parent: bool = False, leave_ctrl_c: bool = True) -> None:
@@ -86,7 +78,7 @@ def worker_init(watch_parent: bool = False, leave_ctrl_c: bool = True) -> None:
         pass
     os.environ["NUMBA_NUM_THREADS"] = "1"
     if watch_parent:
-        threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
+        exit_with_parent()  # the driver was killed (kill -9): do not run on as an orphan
     try:
         import numba
         from numba.core import config as numba_config

@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from .claims import temporal_closed_lifetimes
+from .claims import temporal_median_lifetimes, temporal_survival
 from .claims import (
     ISOTROPIC_S_R, MissingData, at_nearest_generation, ensemble_series, matched_domain_sizes, nearest_ct,
     normalise_tables, required_table, simulated_rows,
@@ -57,9 +57,10 @@ CAPTIONS = {
                             "between consecutive frames) and mean static normalised quality against the coupling "
                             "ω. Thin lines: colonies; thick: ensemble mean; dotted: the ω each colony's events "
                             "and lifetimes use (highest persistence within 1% of the quality at the smallest ω).",
-    "temporal_lifetimes": "Temporal domains ([temporal]): lifetimes [generations] of the domains born and dead "
-                          "inside the analysed window, by the generation of their birth (box: quartiles; "
-                          "line: mean). Reported, not tuned; domains born late have less window left to live.",
+    "temporal_lifetimes": "Temporal domains ([temporal]): Kaplan-Meier survival S(τ) = P(lifetime > τ) of the "
+                          "domains born inside the analysed window, one curve per generation of birth "
+                          "(crosses: domains still alive at the last frame, right-censored; dots: the median, "
+                          "where S falls to 1/2). Reported, not tuned.",
     "fig5_01_colonies": "Fig 5.1. Growth of an unconstrained colony: simulated colony 0 at the sweep generations, "
                         "each cell drawn to scale and coloured by its orientation θ mod π.",
     "fig5_02_growth_synchrony": "Fig 5.2. Growth synchrony: relative difference (N − N_cont)/N_cont between the cell "
@@ -911,18 +912,28 @@ def fig_temporal_omega_sweep(ctx: _Context) -> Figure:
 
 
 def fig_temporal_lifetimes(ctx: _Context) -> Figure:
-    """Lifetime distributions of the closed domains per birth generation."""
-    closed = temporal_closed_lifetimes(ctx.tables)
-    gens = sorted(closed["birth_generation"].unique())
-    data = [closed.loc[closed["birth_generation"] == g, "lifetime"].astype(float).to_numpy() for g in gens]
+    """Kaplan-Meier lifetime survival curves [generations] per birth generation, the domains
+    still alive at the last frame as right-censored marks and each median as a dot."""
+    born, survival = temporal_survival(ctx.tables)
+    medians = temporal_median_lifetimes(survival)
     fig = _figure(5.4, 3.6)
     ax = fig.add_subplot()
-    ax.boxplot(data, positions=gens, widths=0.3, showfliers=True, manage_ticks=False)
-    ax.plot(gens, [d.mean() for d in data], color="C3", marker="o", ms=4, lw=1.2, label="mean")
-    ax.set_xlabel("generation of birth g")
-    ax.set_ylabel("domain lifetime [generations]")
-    ax.legend(fontsize=8)
-    ax.set_title(f"{len(closed)} domains of {closed['colony'].nunique()} colonies", fontsize=10)
+    for k, (g, km) in enumerate(survival.groupby("birth_generation")):
+        colour = f"C{k % 10}"
+        t = np.concatenate([[0.0], km["lifetime"].to_numpy(float)])
+        s = np.concatenate([[1.0], km["survival"].to_numpy(float)])
+        ax.step(t, s, where="post", color=colour, lw=1.3, label=f"g = {g:g} ({int(km['at_risk'].iloc[0])})")
+        cens = km[km["censored"] > 0]
+        ax.plot(cens["lifetime"], cens["survival"], "+", color=colour, ms=7)
+        if np.isfinite(medians[g]):
+            ax.plot([medians[g]], [0.5], "o", color=colour, ms=4)  # on the step where S falls past 1/2
+    ax.axhline(0.5, color="0.6", lw=0.7, ls=":")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("domain lifetime τ [generations]")
+    ax.set_ylabel("S(τ), Kaplan-Meier")
+    ax.legend(fontsize=7, title="birth (domains)", title_fontsize=7)
+    ax.set_title(f"{len(born)} domains born in the window, {int((~born['observed']).sum())} censored, "
+                 f"{born['colony'].nunique()} colonies", fontsize=9)
     return fig
 
 

@@ -549,8 +549,8 @@ class StudySpec(ConfigSection):
         - the AnalysisConfig of every kind of analysis task;
         - every ``[[real]]`` file read by the importer it names, at its frame, with its
           diameter_px (:func:`sessile.study.tasks.run_real`'s import);
-        - with ``[imaging]``, that its modality can image the model's dimensions (a 3D
-          colony only in phase contrast, which images the top layer).
+        - with ``[imaging]``, its optics (:meth:`imaging_params`); a 3D colony is imaged as
+          the top layer (phase contrast) or a sum over z with defocus (fluorescence).
         """
         from .. import preflight
 
@@ -570,9 +570,6 @@ class StudySpec(ConfigSection):
                 where = "model" if s == 0 else f"model (colony {s}, run.seed = {colony.run.seed})"
                 raise InputError(f"{where}: {str(exc).removeprefix('config: ')}") from None
         self._check_margin(cfg, start.n)
-        if self.imaging is not None and cfg.run.dimensions == 3 and self.imaging.modality != "phase":
-            raise InputError(f"imaging.modality: {self.imaging.modality!r} cannot project a 3D colony "
-                             "(model run.dimensions = 3); use 'phase', which images the top layer")
         from .tasks import analysis_config
 
         common = self.common()

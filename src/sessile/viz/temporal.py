@@ -131,7 +131,11 @@ def _draw_frame(ax, result, colony, t: int, colours, limits) -> None:
     plot_colony(colony, color_by="orientation", ax=ax)
     coll = ax.collections[-1]
     coll.set_array(None)  # the capsules take their domain's colour instead of the angle
-    coll.set_facecolor(colours[result.frame_labels(t)])
+    cell_colours = colours[result.frame_labels(t)]
+    if colony.dim == 3:
+        # plot_colony draws 3D cells far to near (by z, stably); the colours follow that order
+        cell_colours = cell_colours[np.argsort(colony.x[:, 2], kind="stable")]
+    coll.set_facecolor(cell_colours)
     ax.set_xlim(limits[0][0], limits[1][0])
     ax.set_ylim(limits[0][1], limits[1][1])
     ax.set_title(f"frame {int(result.data.frames[t])}, t = {result.data.times[t]:.3g}", fontsize=10)
@@ -165,15 +169,27 @@ def ffmpeg_available() -> bool:
     return animation.writers.is_available("ffmpeg")
 
 
+#: Size [inch] and resolution [dpi] of the movie's frames: 600 x 600 pixels, even on both
+#: sides as the H.264 encoder's yuv420p format needs.
+MOVIE_FIGSIZE, MOVIE_DPI = (5, 5), 120
+
+
 def write_colony_movie(result, colonies, out_dir, *, fps: int = 5, movie: bool | None = None) -> list[Path]:
-    """Write the colony over time to ``out_dir``: ``colony.mp4`` (``FFMpegWriter``, ``fps``
-    frames per second) when ffmpeg exists (or ``movie=True``), else
-    ``colony_frames/frame_<k>.png`` with k the trajectory frame index. Returns the paths."""
+    """Write the colony over time to ``out_dir``: ``colony.mp4`` (``FFMpegWriter``, H.264,
+    ``fps`` frames per second, one frame per analysed frame) when ffmpeg exists (or
+    ``movie=True``), else ``colony_frames/frame_<k>.png`` with k the trajectory frame index.
+    The movie is encoded under a temporary name and renamed into place, so a failed encoding
+    leaves no truncated ``colony.mp4``. Returns the paths."""
     from ..reporting.report import save_figure
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    if isinstance(fps, bool) or not isinstance(fps, (int, np.integer)) or fps < 1:
+        raise InputError(f"fps: expected a whole number of frames per second >= 1, got {fps!r}")
     use_movie = ffmpeg_available() if movie is None else bool(movie)
+    if use_movie and not ffmpeg_available():
+        raise InputError("movie: an MP4 needs ffmpeg, which matplotlib does not find "
+                         "(install it, or set rcParams['animation.ffmpeg_path'])")
+    out.mkdir(parents=True, exist_ok=True)
     if not use_movie:
         paths = []
         for t, fig in enumerate(colony_frames(result, colonies)):
@@ -184,14 +200,20 @@ def write_colony_movie(result, colonies, out_dir, *, fps: int = 5, movie: bool |
     colonies = _checked_colonies(result, colonies)
     colours, limits = domain_colours(result), _frame_limits(colonies)
     path = out / "colony.mp4"
-    fig = Figure(figsize=(5, 5))
+    # ffmpeg picks the container from the extension, so the temporary name keeps ".mp4"
+    tmp = out / ".colony.partial.mp4"
+    fig = Figure(figsize=MOVIE_FIGSIZE)
     ax = fig.add_axes((0.12, 0.1, 0.85, 0.82))
     writer = FFMpegWriter(fps=int(fps))
-    with writer.saving(fig, str(path), dpi=120):
-        for t, colony in enumerate(colonies):
-            ax.clear()  # one Figure is recorded; each frame is drawn into it afresh
-            _draw_frame(ax, result, colony, t, colours, limits)
-            writer.grab_frame()
+    try:
+        with writer.saving(fig, str(tmp), dpi=MOVIE_DPI):
+            for t, colony in enumerate(colonies):
+                ax.clear()  # one Figure is recorded; each frame is drawn into it afresh
+                _draw_frame(ax, result, colony, t, colours, limits)
+                writer.grab_frame()
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return [path]
 
 
