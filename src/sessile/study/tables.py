@@ -207,6 +207,19 @@ def _exact_floats(pd) -> dict:
     return {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
 
 
+def _read_bytes(path) -> bytes:
+    """The bytes of a study product; :class:`~sessile.errors.InputError` naming the file when
+    it is missing or cannot be read."""
+    from ..errors import InputError
+
+    try:
+        return Path(path).read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: missing; {_AGAIN}") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot be read ({exc.strerror}); {_AGAIN}") from None
+
+
 def read_table(path, name: str):
     """The table ``name`` from the CSV file ``path`` (a DataFrame; without rows or columns
     when it was written empty). Raises :class:`~sessile.errors.InputError` naming the file
@@ -215,14 +228,8 @@ def read_table(path, name: str):
 
     from ..errors import InputError
 
-    path = Path(path)
     where = str(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{where}: missing; {_AGAIN}") from None
-    except OSError as exc:
-        raise InputError(f"{where}: cannot be read ({exc.strerror}); {_AGAIN}") from None
+    data = _read_bytes(path)
     if not data:
         raise InputError(f"{where}: empty (truncated); {_AGAIN}")
     if not data.endswith(b"\n"):
@@ -255,14 +262,8 @@ def read_consensus(path) -> dict:
 
     from ..errors import InputError
 
-    path = Path(path)
     where = str(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{where}: missing; {_AGAIN}") from None
-    except OSError as exc:
-        raise InputError(f"{where}: cannot be read ({exc.strerror}); {_AGAIN}") from None
+    data = _read_bytes(path)
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             out = {k: npz[k] for k in npz.files}
