@@ -13,7 +13,7 @@ from pathlib import Path
 import numba
 import pytest
 
-from sessile import jit
+from sessile import jit, sources
 
 HELPER = "from numba import njit\n\n@njit(inline='always', cache=True)\ndef g():\n    return {value}\n"
 KERNEL = "from numba import njit\n\nfrom .helper import g\n\n@njit(cache=True)\ndef f():\n    return g()\n"
@@ -58,6 +58,30 @@ def test_an_edit_of_an_inlined_callee_recompiles_only_when_stamped(tmp_path, sta
         assert value == 1
 
 
+def test_a_kernel_compiled_by_a_process_that_predates_an_edit_is_not_loaded_after_it(tmp_path):
+    """A process that loaded the old callee, then saw the file edited, then compiled the kernel,
+    must not file that kernel (built from the old callee) under the new sources' stamp: a fresh
+    process after it compiles the new callee (sessile.sources.process_stamp)."""
+    _package(tmp_path, 1)
+    assert _call(tmp_path, True) == 1
+    code = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(tmp_path)!r})
+        from sessile.jit import stamp_caches
+        stamp_caches({str(tmp_path / 'pkg')!r})
+        import pkg.helper                                   # the old callee is loaded,
+        open({str(tmp_path / 'pkg' / 'helper.py')!r}, "w").write({HELPER.format(value=22)!r})  # then edited,
+        from pkg.kernel import f                            # then the kernel is compiled
+        print(f())
+    """)
+    env = dict(os.environ)
+    env.pop("NUMBA_CACHE_DIR", None)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert int(out.stdout.split()[-1]) == 1  # its own modules are the old ones
+    assert _call(tmp_path, True) == 22
+
+
 def _cached_dispatchers(module):
     for name, obj in vars(module).items():
         if isinstance(obj, numba.core.registry.CPUDispatcher) and obj.__module__ == module.__name__:
@@ -80,7 +104,7 @@ def test_every_cached_sessile_kernel_carries_the_package_digest(name):
     root = str(Path(jit.__file__).resolve().parent)
     for fname, locator in found:
         assert type(locator).__name__.startswith("Stamped"), f"{name}.{fname}: {type(locator).__name__}"
-        assert locator.get_source_stamp()[1] == jit.kernel_sources_digest(root)
+        assert locator.get_source_stamp()[1] == sources.kernel_sources_digest(root)
 
 
 def test_the_digest_covers_physics_and_kernel_files_only(tmp_path):
@@ -88,12 +112,12 @@ def test_the_digest_covers_physics_and_kernel_files_only(tmp_path):
     (tmp_path / "physics" / "law.py").write_text("x = 1\n")
     (tmp_path / "kernels.py").write_text("from numba import njit\n")
     (tmp_path / "cli.py").write_text("print('hello')\n")
-    before = jit.kernel_sources_digest(str(tmp_path))
+    before = sources.kernel_sources_digest(str(tmp_path))
     (tmp_path / "cli.py").write_text("print('changed')\n")
-    assert jit.kernel_sources_digest(str(tmp_path)) == before
+    assert sources.kernel_sources_digest(str(tmp_path)) == before
     for path in ("physics/law.py", "kernels.py"):
         (tmp_path / path).write_text((tmp_path / path).read_text() + "# edited\n")
-        changed = jit.kernel_sources_digest(str(tmp_path))
+        changed = sources.kernel_sources_digest(str(tmp_path))
         assert changed != before, path
         before = changed
 
@@ -119,7 +143,7 @@ def test_an_editors_lock_file_does_not_break_the_digest(tmp_path):
     or files that vanish, instead of failing the import."""
     (tmp_path / "physics").mkdir()
     (tmp_path / "physics" / "law.py").write_text("x = 1\n")
-    before = jit.kernel_sources_digest(str(tmp_path))
+    before = sources.kernel_sources_digest(str(tmp_path))
     (tmp_path / "physics" / ".#law.py").symlink_to(tmp_path / "nowhere" / "lock")
     (tmp_path / "physics" / "folder.py").mkdir()
-    assert jit.kernel_sources_digest(str(tmp_path)) == before
+    assert sources.kernel_sources_digest(str(tmp_path)) == before

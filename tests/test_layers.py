@@ -28,7 +28,7 @@ PACKAGE = Path(sessile.__file__).resolve().parent
 #: engine never imports it); calibrate sits above study because it runs its trials on the
 #: study executor.
 LAYERS: list[tuple[str, ...]] = [
-    ("errors", "interrupts"), ("jit",), ("colony",), ("physics",), ("config",), ("engine",), ("checks",), ("io",),
+    ("errors", "interrupts", "sources"), ("jit",), ("colony",), ("physics",), ("config",), ("engine",), ("checks",), ("io",),
     ("analysis",), ("simulation", "seeding", "stepper", "writers", "preflight"), ("reporting", "imaging"), ("viz",), ("study",), ("calibrate",),
     ("commands",), ("cli", "__main__"),
 ]

@@ -16,6 +16,10 @@ import sys as _sys
 
 __version__ = "0.1.0"
 
+# the sources as this process starts with them, before any physics is imported (sessile.jit's
+# cache stamps: kernels compiled after an edit of the files are not filed under the new files)
+from . import sources as _sources  # noqa: E402,F401
+
 
 def _is_sessile_command() -> bool:
     """True when this process is the ``sessile`` command (console script or ``python -m sessile``)."""

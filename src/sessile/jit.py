@@ -12,67 +12,24 @@ kernel with the source of the one file that defines it, but our kernels inline t
 physics of other files (``physics/``, the ``device`` modules, helpers in sibling
 modules): after an edit of ``physics/contact.py`` alone, ``cache=True`` would silently
 load kernels compiled from the old contact law. Importing this module registers cache
-locators that add a digest of every kernel-bearing source file of a package to the stamp,
-so any such edit recompiles everything that might inline it.
+locators that add a digest of every kernel-bearing source file of a package to the stamp
+(:mod:`sessile.sources`), so any such edit recompiles everything that might inline it, and
+a process that was running during the edit files its kernels under a stamp of its own.
 """
 from __future__ import annotations
 
-import functools
-import hashlib
 import os
-import stat
 import types
 import warnings
 from pathlib import Path
 
-__all__ = ["compile_functions", "kernel_sources_digest", "stamp_caches"]
+from .sources import process_stamp, snapshot
 
-#: Text that marks a source file as kernel-bearing (compiled, or compiling others).
-_KERNEL_MARKERS = (b"jit", b"compile_functions")
-
-
-def _kernel_sources(root: str) -> tuple:
-    """(relative path, mtime_ns, size) of the kernel-bearing candidates under ``root``: regular
-    ``.py`` files, not hidden ones (an editor's lock file ``.#contact.py`` is a dangling link)."""
-    out = []
-    base = Path(root)
-    for path in sorted(base.rglob("*.py")):
-        rel = path.relative_to(base)
-        if any(part.startswith(".") for part in rel.parts):
-            continue
-        try:
-            st = path.stat()
-        except OSError:
-            continue
-        if stat.S_ISREG(st.st_mode):
-            out.append((rel.as_posix(), st.st_mtime_ns, st.st_size))
-    return tuple(out)
-
-
-@functools.lru_cache(maxsize=None)
-def _digest(root: str, listing: tuple) -> bytes:
-    digest = hashlib.sha256()
-    for rel, _, _ in listing:
-        try:
-            data = (Path(root) / rel).read_bytes()
-        except OSError:  # gone since the listing: it cannot be inlined either
-            continue
-        if rel.startswith("physics/") or any(m in data for m in _KERNEL_MARKERS):
-            digest.update(rel.encode() + b"\0" + data + b"\0")
-    return digest.digest()
-
-
-def kernel_sources_digest(root: str) -> bytes:
-    """sha256 over the relative paths and bytes of the kernel-bearing ``.py`` files under
-    ``root`` (those that mention numba's jit or :func:`compile_functions`, and all of
-    ``physics/``), in sorted order; recomputed when a file's mtime or size changes (a
-    module reloaded after an edit gets a fresh stamp), as numba's own stamp is."""
-    return _digest(str(root), _kernel_sources(str(root)))
-
+__all__ = ["compile_functions", "stamp_caches"]
 
 def _stamped_locator(base, root: str):
     """A subclass of numba's cache locator ``base`` for the files under ``root`` whose
-    source stamp also carries :func:`kernel_sources_digest` of ``root``."""
+    source stamp also carries :func:`sessile.sources.process_stamp` of ``root``."""
     prefix = os.path.join(str(Path(root).resolve()), "")
 
     class Stamped(base):
@@ -83,7 +40,7 @@ def _stamped_locator(base, root: str):
             return super().from_function(py_func, py_file)
 
         def get_source_stamp(self):
-            return super().get_source_stamp(), kernel_sources_digest(root)
+            return super().get_source_stamp(), process_stamp(root)
 
     Stamped.__name__ = Stamped.__qualname__ = f"Stamped{base.__name__}"
     return Stamped
@@ -100,6 +57,7 @@ def stamp_caches(root: str | Path, caching=None) -> None:
         from numba.core import caching
 
     root = str(Path(root).resolve())
+    snapshot(root)
     classes = caching.CacheImpl._locator_classes
     if any(getattr(c, "_sessile_root", None) == root for c in classes):
         return
