@@ -334,7 +334,8 @@ def main(argv=None) -> list[dict]:
             sizes = [10_000, 100_000, 1_000_000] if cuda_run else [1_000, 10_000, 100_000]
         grow = args.grow if args.grow is not None else ([1_000_000] if cuda_run else [10_000, 100_000])
     print(f"# {platform.processor() or platform.machine()}, {numba.config.NUMBA_NUM_THREADS} hardware threads, "
-          f"numba {numba.__version__}, backend {args.backend}{device_line(args.backend)}")
+          f"numba {numba.__version__}, backend {args.backend}{device_line(args.backend)}; growth law: "
+          + (", ".join(f"growth.{k} = {v}" for k, v in GROWTH_OVERRIDES.items()) or f"the preset's, growth.pressure_law = {load_config(preset=args.preset).growth.pressure_law}"))
     results = []
     substeps = args.substeps if args.substeps == "auto" else int(args.substeps)
     if cuda_run and not args.contended:

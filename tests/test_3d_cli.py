@@ -50,7 +50,7 @@ def test_3d_simulate_writes_3d_frames_and_resumes_bit_exact(tmp_path, capsys):
     assert code == 0, err
     with Trajectory(straight) as traj:
         assert traj.dim == 3 and traj.format_version == 3
-        assert set(traj.extra_names) == {"force", "torque", "q"}
+        assert set(traj.extra_names) == {"force", "torque", "q", "pressure"}  # the default's growth law
         col = traj.frame(-1)
         assert col.x.shape == (col.n, 3) and col.omega.shape == (col.n, 3) and col.n > 2
         q = traj.extra(-1, "q")
@@ -292,10 +292,11 @@ def test_render_draws_top_view_by_height_and_side_view(run3d, tmp_path, capsys):
     top = plot_colony(col, color_by="height", view="top", ax=Figure().add_subplot())
     side = plot_colony(col, color_by="height", view="side", ax=Figure().add_subplot())
     assert top.get_ylabel() == "y [d]" and side.get_ylabel() == "z [d]"
-    # the side view spans the heights (cells of diameter 1 on z = 0), the top view the y extent
+    # the side view spans the heights (capsules of diameter 1, tilted by u_z), the top view the y extent
     lo, hi = side.get_ylim()
     pad = 0.02 * (side.get_xlim()[1] - side.get_xlim()[0])  # plot_colony's margin, about 2 %
-    bottom, top_edge = col.x[:, 2].min() - 0.5, col.x[:, 2].max() + 0.5  # flat capsules of radius d/2
+    reach = np.abs(col.u[:, 2]) * (col.length - 1.0) / 2 + 0.5  # highest/lowest point above/below the centre
+    bottom, top_edge = (col.x[:, 2] - reach).min(), (col.x[:, 2] + reach).max()
     assert lo < bottom < lo + 1.1 * pad and hi - 1.1 * pad < top_edge < hi
     assert top.get_ylim()[1] - top.get_ylim()[0] > 3.0
     # colours are the centre heights, drawn lowest first

@@ -336,7 +336,8 @@ def test_division_tiles_the_mother_and_keeps_momentum():
 
 
 def _colony_2d(cells):
-    cfg = load_config(overrides={"run": {"seed": 3}})
+    # a fixed model (the length fit), so that the tolerances below do not follow the default's values
+    cfg = load_config(preset="k12-lengths", overrides={"run": {"seed": 3}})
     sim = Simulation(cfg)
     sim.run(until_cells=cells)
     return sim.colony(), cfg

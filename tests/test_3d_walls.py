@@ -179,7 +179,7 @@ def test_the_3d_wall_tables_are_data():
     with pytest.raises(InputError, match="radius"):
         _backend([[WALL_CYLINDER_INSIDE, 0, 0, 0, 0, 0, 0.4]])
     with pytest.raises(InputError, match="wall kind"):
-        _backend([[2.0, 0, 0, 0, 0, 0, 1.0]])
+        _backend([[9.0, 0, 0, 0, 0, 0, 1.0]])  # (kind 2 is a pad)
 
 
 def test_a_colony_growing_in_a_3d_well_never_leaves_it():

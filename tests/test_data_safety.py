@@ -408,7 +408,7 @@ def test_substep_cap_of_an_overdamped_run_names_its_own_remedies():
     sim.stepper.rate2 = 2.5e6  # lambda [sqrt(g/d)]: 2500 sub-steps of dt = 1e-3
     with pytest.raises(BlowUpError, match=r"need 2500 sub-steps per step, above the cap of 1000: "
                                           r"physics\.stiffness = 2e\+06 against the overdamped friction "
-                                          r"\(zeta = 2\.19\).*raise physics\.friction_length") as info:
+                                          r"\(zeta = 3\.91\).*raise physics\.friction_length") as info:
         sim.run(steps=1, progress=False)
     assert "density" not in str(info.value)
 

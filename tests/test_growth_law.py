@@ -54,6 +54,7 @@ def _loaded(backend, colony):
     ("none", 3.0, 1.0), ("linear", 0.25, 0.75), ("linear", 1.5, 0.0), ("linear", -2.0, 1.0),
     ("exponential", 0.5, math.exp(-0.5)), ("exponential", -1.0, 1.0),
     ("hill", 1.0, 0.5), ("hill", 2.0, 1.0 / 5.0), ("hill", 0.0, 1.0),
+    ("power", 0.5, 0.75), ("power", 0.9, 1.0 - 0.81), ("power", 1.5, 0.0), ("power", -1.0, 1.0),
 ])
 def test_the_laws_take_their_documented_values(name, x, expected):
     law = _law(name, p_stall=40.0)
@@ -187,11 +188,17 @@ def test_bad_growth_law_fields_are_one_line_errors(overrides, field):
     assert field in msg and "\n" not in msg
 
 
-@pytest.mark.parametrize("preset", ["default", "thesis"])
-def test_both_presets_grow_without_a_law(preset):
+@pytest.mark.parametrize("preset", ["thesis", "k12-lengths"])
+def test_the_thesis_and_length_fit_presets_grow_without_a_law(preset):
     cfg = load_config(preset=preset)
     assert cfg.growth.pressure_law == "none"
     assert cfg.engine_physics().growth_law[0] == 0.0
+
+
+def test_the_default_limits_growth_with_the_power_law():
+    cfg = load_config()
+    assert (cfg.growth.pressure_law, cfg.growth.p_stall, cfg.growth.hill_n) == ("power", 1.0e4, 4.0)
+    assert cfg.engine_physics().growth_law == (PRESSURE_LAWS["power"], 1.0e4, 4.0)
 
 
 def _run(cfg, path, steps):

@@ -286,9 +286,10 @@ def test_auto_substeps_survive_a_large_time_step():
     for over in ({}, {"run": {"dimensions": 3}, "walls": {"kind": "substrate"}}):
         run = {"dt": 1e-2, "threads": 1, **over.get("run", {})}
         sim = Simulation(load_config(overrides={**over, "run": run}))
-        assert sim.stepper.substep_floor == 9
+        floor = sim.stepper.substep_floor  # 9-10 for the fitted defaults (their lightest contact)
+        assert 5 <= floor <= 20
         sim.run(until_cells=300, progress=False)  # raised BlowUpError at N ~ 17 before
-        assert sim.n >= 300 and sim.mean_substeps >= 9
+        assert sim.n >= 300 and sim.mean_substeps >= floor
 
 
 def test_a_compressed_colony_is_not_reported_as_an_unstable_step():
@@ -305,7 +306,7 @@ def test_a_compressed_colony_is_not_reported_as_an_unstable_step():
     sim = Simulation(load_config(overrides={"run": {"threads": 1, "max_overlap": 0.05}}))
     with pytest.raises(BlowUpError, match=r"overlap 0\.05\d* d > run\.max_overlap = 0\.05 with each sub-step "
                                           r"inside its stability limit .*compressed.*physics\.stiffness = 2e\+06"
-                                          r".*physics\.drag = 2\.79.*run\.max_overlap") as info:
+                                          r".*physics\.drag = 4\.98.*growth\.p_stall = 10000.*run\.max_overlap") as info:
         sim.run(until_cells=5000, progress=False)
     assert "unstable:" not in str(info.value) and "smaller run.dt" not in str(info.value)
     assert 500 < sim.n < 5000  # 1471: the overlaps of a growing colony reach 0.05 d near 2000 cells
@@ -316,7 +317,7 @@ def test_a_compressed_colony_is_not_reported_as_an_unstable_step():
 
 @pytest.mark.parametrize("walls, names", [
     ({"kind": "channel", "width": 8.0, "length": 60.0},
-     r"In a channel .*wall friction.*physics\.friction_wall = 0\.8 or physics\.drag = 2\.79, shorten walls\.length = 60"),
+     r"In a channel .*wall friction.*physics\.friction_wall = 0\.8 or physics\.drag = 4\.98, shorten walls\.length = 60"),
     ({"kind": "well", "radius": 10.0}, r"A well keeps every cell.*widen walls\.radius"),
 ])
 def test_a_compressed_channel_or_well_names_its_own_cause(walls, names):

@@ -217,6 +217,8 @@ def _validate_dimensions(config) -> None:
                          "use kind = 'channel', 'well' or 'none')")
         if w.top is not None:
             raise _error(f"walls.top = {w.top:g} needs run.dimensions = 3 (a 2D {w.kind} has no top surface)")
+        if getattr(w, "pad", False):
+            raise _error(f"walls.pad = true needs run.dimensions = 3 (a 2D {w.kind} has no pad above it)")
         return
     if w.kind == "none" and config.physics.gravity > 0:
         raise _error(f"run.dimensions = 3 with walls.kind = 'none' and physics.gravity = {config.physics.gravity:g}: "
@@ -231,6 +233,9 @@ def _validate_dimensions(config) -> None:
     if w.top is not None and not w.top > d:
         raise _error(f"walls.top = {w.top:g} is not above one cell (physics.diameter = {d:g}): the top surface "
                      "must lie higher than the cells on the substrate")
+    if getattr(w, "pad", False) and not w.pad_height >= d:
+        raise _error(f"walls.pad_height = {w.pad_height:g} is below one cell (physics.diameter = {d:g}): the pad "
+                     "lies on the monolayer, at least one diameter above the substrate")
 
 
 def _validate_walls(config) -> None:
@@ -292,7 +297,7 @@ def _check_walls_clear_3d(x, u, length, config, where: str) -> None:
         raise InputError(f"config: walls.kind = '{w.kind}' with run.dimensions = 3: the {where} cells must be 3D "
                          f"(got {x.shape[-1]}D)")
     table = walls_from_config(w)
-    has_top = w.top is not None
+    has_top = w.top is not None or getattr(w, "pad", False)
     for k, row in enumerate(table):
         worst = float(np.max(wall_overlaps_3d(x, u, length, row, d)))
         if worst <= WALL_SEED_TOLERANCE:
@@ -301,8 +306,9 @@ def _check_walls_clear_3d(x, u, length, config, where: str) -> None:
             raise InputError(f"config: walls.kind = '{w.kind}': the substrate z = 0 cuts the {where} cells "
                              f"(overlap {worst:.3g} d); place the cells above z = 0")
         if k == 1 and has_top:
-            raise InputError(f"config: walls.top = {w.top:g}: the top surface lies below the {where} cells "
-                             f"(overlap {worst:.3g} d); raise walls.top")
+            field = f"walls.top = {w.top:g}" if w.top is not None else f"walls.pad_height = {w.pad_height:g}"
+            raise InputError(f"config: {field}: the top surface lies below the {where} cells "
+                             f"(overlap {worst:.3g} d); raise {field.split(' = ')[0]}")
         field = f"walls.width = {w.width:g}" if w.kind == "channel" else f"walls.radius = {w.radius:g}"
         raise InputError(f"config: {field}: the {w.kind}'s wall intersects the {where} cells (overlap "
                          f"{worst:.3g} d; the walls are centred on the origin); make the {w.kind} wider or "

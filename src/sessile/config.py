@@ -27,9 +27,9 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 __all__ = [
-    "PhysicsConfig", "WallsConfig", "GrowthConfig", "SeedConfig", "RunConfig", "AnalysisConfig", "Config",
+    "PhysicsConfig", "WallsConfig", "GrowthConfig", "NutrientConfig", "SeedConfig", "RunConfig", "AnalysisConfig", "Config",
     "ConfigError", "ConfigSection", "load_config", "dump_toml", "format_validation_error", "clip_value",
-    "PRESETS", "THESIS_PHYSICS", "THESIS_GROWTH", "FITTED_PROVENANCE", "preset_config", "preset_overrides",
+    "PRESETS", "THESIS_PHYSICS", "THESIS_GROWTH", "K12_LENGTHS_PHYSICS", "K12_LENGTHS_GROWTH", "FITTED_PROVENANCE", "preset_config", "preset_overrides",
 ]
 
 #: The literal thesis §2.3 physics (MODEL-NOTES "Units and default parameters").
@@ -47,24 +47,35 @@ THESIS_GROWTH: dict = {
     "pressure_law": "none", "p_stall": 1.0e4, "hill_n": 2.0,
 }
 
+#: The length fit (the default until the domain fit replaced it): fitted to the same K-12 frames
+#: with all 22 statistics, it matches the lengths better and makes 1.3-1.5 times the real
+#: colony's domains (docs/model.md, "Fitting the domains"). Preset ``"k12-lengths"``.
+K12_LENGTHS_PHYSICS: dict = {"drag": 2.79, "friction_cell": 0.824, "damping_normal": 155.0, "damping_tangential": 471.0}
+K12_LENGTHS_GROWTH: dict = {"split_mean": 6.10, "split_std": 1.11, "split_min": 2.77, "split_max": 9.43,
+                            "pressure_law": "none"}
+
 #: Where the fitted default comes from (also in docs/model.md, "Calibration").
 FITTED_PROVENANCE = (
-    "Fitted on 2026-12-15 with `sessile calibrate` to the bundled E. coli K-12 colony "
+    "Fitted on 2026-12-24 with `sessile calibrate` to the bundled E. coli K-12 colony "
     "(src/sessile/data/k12_cellprofiler_frames_86_89.csv, frames 88 and 89 imported with "
     "`sessile import cellprofiler`, N = 356 and 409, d from neighbour spacing), jointly; "
     "fitted: physics.drag, physics.friction_cell, physics.damping_normal, physics.damping_tangential, "
     "growth.split_mean, growth.split_std (split_min/max = max(mean - 3 std, 2.25), mean + 3 std); "
-    "statistics: length mean/std/q10/q50/q90, mean contact number, contact-angle mean/fraction > 0.9/"
-    "q10/q50, heaviside and linear mean domain size N/K and cell-median domain size at c_t 0.8, 0.9, 0.96 "
-    "(22 statistics), each normalised by its spread over 4 seeds; optuna TPE (sampler seed 0), "
-    "budget 2004 simulations = 501 trials x 4 seeds; best distance 3.41 (mean squared z), "
-    "values rounded to 3 significant figures. See docs/model.md, 'Calibration'."
+    "statistics: the heaviside and linear mean domain size N/K at c_t 0.8, 0.9, 0.96 (`--statistics "
+    "'*_mean_size'`, the domain counts), each normalised by its spread over 3 seeds; optuna TPE "
+    "(sampler seed 0), budget 1260 simulations (378 trials x 3 seeds + 126 predictive); chosen: the "
+    "trial whose largest error over the 12 domain statistics of both frames was least (1.25x), "
+    "values rounded to 3 significant figures; checked on 12 fresh seeds with `sessile simulate` + "
+    "`sessile analyze`: every domain count within 0.94-1.17x of frame 89's (0.89-1.21x with the default's "
+    "pressure law, growth.pressure_law = 'power', p_stall 1e4, n 4, chosen after the fit). The earlier length fit "
+    "(all 22 statistics) is preset 'k12-lengths'. See docs/model.md, 'Calibration'."
 )
 
 #: name -> nested overrides applied under a file and explicit overrides.
 PRESETS: dict[str, dict] = {
     "default": {},
     "thesis": {"physics": dict(THESIS_PHYSICS), "growth": dict(THESIS_GROWTH)},
+    "k12-lengths": {"physics": dict(K12_LENGTHS_PHYSICS), "growth": dict(K12_LENGTHS_GROWTH)},
 }
 
 
@@ -117,17 +128,17 @@ class PhysicsConfig(ConfigSection):
     diameter: float = Field(1.0, gt=0, description="cell diameter d [d]")
     density: float = Field(1.0, gt=0, description="mass density rho [rho d^3 / d^3]")
     stiffness: float = Field(2e6, gt=0, description="Hertz stiffness k_n [M g / d^(3/2)] (eq 2.6)")
-    damping_normal: float = Field(155.0, ge=0,
+    damping_normal: float = Field(44.6, ge=0,
         description="normal damping gamma_n [(g/d)^(1/2)] (eq 2.6); fitted to K-12 (thesis: 220)")
-    damping_tangential: float = Field(471.0, ge=0,
+    damping_tangential: float = Field(340.0, ge=0,
         description="tangential damping gamma_t [(g/d)^(1/2)] (eq 2.7); fitted to K-12 (thesis: 220)")
-    friction_cell: float = Field(0.824, ge=0,
+    friction_cell: float = Field(0.0297, ge=0,
         description="Coulomb friction coefficient mu_cc, cell-cell; fitted to K-12 (thesis: 0.1)")
     friction_wall: float = Field(
         0.8, ge=0,
         description="Coulomb friction coefficient mu_cw, cell-wall contacts ([walls]; unused without walls)",
     )
-    drag: float = Field(2.79, ge=0,
+    drag: float = Field(4.98, ge=0,
         description="Stokes drag factor beta [(g/d)^(1/2)] (eq 2.8); fitted to K-12 (thesis: 0.04)")
     dynamics: Literal["inertial", "overdamped"] = Field(
         "inertial", description="'inertial': Newton's equations, velocity Verlet (thesis); 'overdamped': "
@@ -140,6 +151,10 @@ class PhysicsConfig(ConfigSection):
                                "(1 in reduced units; less for buoyancy, 0 for none); unused in 2D")
 
 
+#: Default Young's modulus of the soft pad, walls.pad_modulus [rho d g] (docs/model.md, "The soft agarose pad").
+PAD_MODULUS = 3.0e3
+
+
 class WallsConfig(ConfigSection):
     """Walls (docs/model.md, "Walls and channels", "3D dynamics"): none, a channel or a well
     (2D and 3D), or a substrate (3D, ``run.dimensions = 3``).
@@ -149,6 +164,10 @@ class WallsConfig(ConfigSection):
     a channel adds the side planes y = -+w/2, a well the inside of the vertical cylinder of
     radius R; ``top`` (3D only) adds the confining plane z = h to any of the three.
     Cell-wall contacts use the Hertz law of the cells with mu_cw = ``physics.friction_wall``.
+    ``pad`` (3D only, instead of ``top``) lays a soft agarose pad on the colony: its lower
+    surface is the plane z = ``pad_height``, pressing on cells pushed into it with the Hertz
+    stiffness of a sphere on an elastic half-space of Young's modulus ``pad_modulus``
+    (docs/model.md, "The soft agarose pad").
     """
 
     kind: Literal["none", "channel", "well", "substrate"] = Field(
@@ -164,6 +183,18 @@ class WallsConfig(ConfigSection):
         None, gt=0, description="height h [d] of a confining top plane z = h (an agar overlay; a Hertzian wall "
                                 "with the cells' stiffness), above one diameter (3D: kind = 'substrate', "
                                 "'channel' or 'well')")
+    pad: bool = Field(
+        False, description="lay a soft agarose pad on the colony: a restoring Hertz force on cells pushed above "
+                           "the first layer (3D: kind = 'substrate', 'channel' or 'well'; not with top)")
+    pad_modulus: float = Field(
+        PAD_MODULUS, gt=0, description="Young's modulus E_p of the pad [rho d g] (reduced pressure; 1 rho d g = "
+                                       "9.81 mPa for d = 1 um, rho = 1000 kg/m^3 and the real g); docs/model.md, "
+                                       "'The soft agarose pad'")
+    pad_height: float = Field(
+        1.0, gt=0, description="height h [d] of the pad's lower surface z = h: one diameter, the pad lies on the "
+                               "monolayer (at least physics.diameter)")
+    pad_friction: float | None = Field(
+        None, ge=0, description="Coulomb coefficient of cell-pad contacts; default physics.friction_wall (mu_cw)")
 
     @model_validator(mode="after")
     def _fields(self):
@@ -177,6 +208,12 @@ class WallsConfig(ConfigSection):
                 allowed = " or ".join(f"'{k}'" for k in kinds)
                 raise ValueError(f"{name} = {getattr(self, name):g} is for kind = {allowed}, not "
                                  f"kind = '{self.kind}'")
+        if self.pad and self.kind == "none":
+            raise ValueError("pad = true is for kind = 'substrate', 'channel' or 'well', not kind = 'none' (the pad "
+                             "lies on a colony on the substrate)")
+        if self.pad and self.top is not None:
+            raise ValueError(f"pad = true with top = {self.top:g}: the pad is the colony's top surface; set one "
+                             "of them (pad_height for the pad's height)")
         return self
 
 
@@ -186,27 +223,32 @@ class GrowthConfig(ConfigSection):
     Defaults: split_mean and split_std are **fitted** to the K-12 colony, with the
     truncation [split_min, split_max] = [mean - 3 std, mean + 3 std]
     (:data:`FITTED_PROVENANCE`); the rate and daughter fractions are the §2.3 values
-    (:data:`THESIS_GROWTH`, preset ``"thesis"``: 4, 0.3, [3, 5]).
+    (:data:`THESIS_GROWTH`, preset ``"thesis"``: 4, 0.3, [3, 5]). Growth is limited by
+    pressure (``pressure_law = "power"``, f = 1 - (p/p_stall)^4, p_stall = 10^4): small colonies
+    grow as without a law, the core of a large 2D colony stalls (docs/model.md, "Choosing the
+    default's growth law"); the thesis and ``k12-lengths`` presets grow without a law.
     """
 
     rate: float = Field(2 * math.log(2), gt=0, description="growth rate alpha, dl/dt = alpha l [(g/d)^(1/2)]")
-    split_mean: float = Field(6.10, gt=0, description="mean division length <l_split> [d]; fitted to K-12 (thesis: 4)")
-    split_std: float = Field(1.11, ge=0,
+    split_mean: float = Field(6.27, gt=0, description="mean division length <l_split> [d]; fitted to K-12 (thesis: 4)")
+    split_std: float = Field(1.35, ge=0,
         description="standard deviation sigma_l of the division length [d]; fitted to K-12 (thesis: 0.3)")
-    split_min: float = Field(2.77, gt=0,
-        description="lower truncation of the division-length Gaussian [d]; split_mean - 3 split_std (thesis: 3)")
-    split_max: float = Field(9.43, gt=0,
+    split_min: float = Field(2.25, gt=0,
+        description="lower truncation of the division-length Gaussian [d]; max(split_mean - 3 split_std, 2.25) "
+                    "(thesis: 3)")
+    split_max: float = Field(10.32, gt=0,
         description="upper truncation of the division-length Gaussian [d]; split_mean + 3 split_std (thesis: 5)")
     fraction_min: float = Field(0.45, gt=0, lt=1, description="lower bound of the daughter fraction p")
     fraction_max: float = Field(0.55, gt=0, lt=1, description="upper bound of the daughter fraction p")
-    pressure_law: Literal["none", "linear", "exponential", "hill"] = Field(
-        "none", description="pressure-limited growth alpha(p) = alpha f(p / p_stall), p the cell's contact "
+    pressure_law: Literal["none", "linear", "exponential", "hill", "power"] = Field(
+        "power", description="pressure-limited growth alpha(p) = alpha f(p / p_stall), p the cell's contact "
                             "pressure: 'none' (f = 1), 'linear' (1 - x, clipped at 0), 'exponential' (exp(-x)), "
-                            "'hill' (1 / (1 + x^n)); docs/model.md, 'Pressure-limited growth'")
+                            "'hill' (1 / (1 + x^n)), 'power' (1 - x^n, clipped at 0; the default, n = 4); docs/model.md, 'Pressure-limited growth'")
     p_stall: float = Field(
         1.0e4, gt=0, description="stall pressure p_stall of the pressure law [rho d^2 g in 2D, rho d g in 3D]; "
-                                 "unused with pressure_law = 'none'")
-    hill_n: float = Field(2.0, gt=0, le=64, description="exponent n of the 'hill' pressure law")
+                                 "the default stalls a 2D colony's core and lets it grow to 10^6 cells; it is above "
+                                 "a 3D colony's own pressures; unused with pressure_law = 'none'")
+    hill_n: float = Field(4.0, gt=0, le=64, description="exponent n of the 'hill' and 'power' pressure laws")
 
     @model_validator(mode="after")
     def _ranges(self):
@@ -216,6 +258,51 @@ class GrowthConfig(ConfigSection):
             raise ValueError(f"split_mean ({self.split_mean}) must lie in [split_min, split_max]")
         if self.fraction_min > self.fraction_max:
             raise ValueError(f"fraction_min ({self.fraction_min}) must not exceed fraction_max ({self.fraction_max})")
+        return self
+
+
+class NutrientConfig(ConfigSection):
+    """A diffusing nutrient with Monod growth (docs/model.md, "Nutrient-limited growth"); off
+    by default and in every preset.
+
+    Concentrations are in units of the reservoir's c0. The field c lives on a square grid in
+    the plane of the colony (3D: the substrate plane, each cell taking up from the column
+    below it), centred on the origin, with c = c0 on its edge (the reservoir), and obeys
+    dc/dt = D lap c - q phi c / (K + c), phi the cells' area fraction at a node (3D: their
+    volume per area [d]). Each cell grows at alpha c / (K + c), times the pressure law's factor.
+    The penetration depth of the nutrient into a packed layer is lambda = sqrt(D c0 / q) [d].
+    """
+
+    kind: Literal["none", "monod"] = Field(
+        "none", description="'none': growth is not nutrient-limited; 'monod': alpha(c) = alpha c / (K + c) with "
+                            "c the nutrient field at the cell's centre")
+    half_saturation: float = Field(0.1, gt=0, description="half-saturation concentration K [c0] of the Monod law")
+    diffusion: float = Field(
+        1000.0, gt=0, description="diffusion coefficient D [d^2 / sqrt(d/g)] (a reduced value: docs/model.md)")
+    uptake: float = Field(
+        20.0, gt=0, description="uptake rate q [c0 / sqrt(d/g)] per unit area fraction of cells (3D: per d of "
+                                "cell volume per area) at saturation")
+    spacing: float = Field(1.0, gt=0, description="grid spacing h [d]; at most half the penetration depth "
+                                                  "sqrt(D / q)")
+    box: float = Field(256.0, gt=0, description="side L [d] of the square grid centred on the origin, whose edge "
+                                                "is the reservoir c = c0 (rounded up to whole spacings)")
+    every: int = Field(10, ge=1, description="the field is advanced (and each cell's Monod factor updated) every "
+                                             "this many steps of run.dt")
+    substeps: int | Literal["auto"] = Field(
+        "auto", description="explicit diffusion steps per update, each of every * run.dt / substeps; 'auto': the "
+                            "fewest with every * run.dt / substeps <= h^2 / (4 D) (the FTCS stability limit)")
+
+    @model_validator(mode="after")
+    def _resolution(self):
+        if isinstance(self.substeps, int) and self.substeps < 1:
+            raise ValueError(f"substeps must be >= 1 or 'auto', got {self.substeps}")
+        depth = math.sqrt(self.diffusion / self.uptake)
+        if self.kind != "none" and self.spacing > 0.5 * depth:
+            raise ValueError(f"spacing = {self.spacing:g} d is too coarse for the penetration depth sqrt(diffusion / "
+                             f"uptake) = {depth:.3g} d: the growing rim needs at least two grid points across it "
+                             f"(spacing <= {0.5 * depth:.3g})")
+        if self.kind != "none" and self.box < 4.0 * self.spacing:
+            raise ValueError(f"box = {self.box:g} d must span at least 4 grid spacings (spacing = {self.spacing:g})")
         return self
 
 
@@ -302,6 +389,7 @@ class Config(ConfigSection):
     run: RunConfig = RunConfig()
     analysis: AnalysisConfig = AnalysisConfig()
     walls: WallsConfig = WallsConfig()
+    nutrient: NutrientConfig = NutrientConfig()
 
     def engine_physics(self):
         """What a backend is configured with (its ``physics`` argument): the fields of

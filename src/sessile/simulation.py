@@ -34,6 +34,7 @@ from . import checks
 from .colony import Colony
 from .config import Config, clip_value
 from .engine.backend import get_backend
+from .engine.nutrient import STATE_KEY as NUTRIENT_KEY, NutrientField
 from .errors import InputError
 from .seeding import draw_split, seed_colony
 from .stepper import Stepper
@@ -119,7 +120,9 @@ def check_resumed_walls(colony: Colony, config: Config, path) -> None:
         from .engine.cpu3d.backend import walls_from_config
         from .physics.contact3d import wall_overlaps_3d
 
-        depth = wall_overlaps_3d(colony.x, colony.u, colony.length, walls_from_config(walls), d)
+        # a soft pad may be indented deeper than run.max_overlap (its indentation is no overlap of cells)
+        depth = wall_overlaps_3d(colony.x, colony.u, colony.length,
+                                 walls_from_config(walls.model_copy(update={"pad": False})), d)
     else:
         from .physics.walls import wall_overlaps, wall_table
 
@@ -177,6 +180,10 @@ class Simulation:
         checks.check_walls_clear(colony.x, colony.u, colony.length, config, where)
         self._open_backend(backend)
         self._load(colony)
+        if self.nutrient is not None:  # the reservoir's c0 everywhere, and each cell's m in it
+            a = self.backend.snapshot(self.state, ("x", "u", "length"))
+            self.nutrient.uptake_density(a["x"], a["u"], a["length"])  # refuses a colony off the grid
+            self.backend.set_monod(self.state, self.nutrient.factors(a["x"]))
         ids = colony.id
         self.next_id = int(ids.max()) + 1 if colony.n else 0
         self.backend.rebuild(self.state)
@@ -191,6 +198,9 @@ class Simulation:
         self.config = config
         self.dim = int(config.run.dimensions)
         self.rng = np.random.default_rng(config.run.seed)
+        #: the nutrient field of Monod growth (nutrient.kind = "monod"), else None; refuses an
+        #: unstable diffusion step here, before any kernel is compiled
+        self.nutrient = NutrientField(config) if config.nutrient.kind != "none" else None
         self.exited = 0  # cells removed through the channel's open ends since this Simulation was built
         #: 3D: {"step", "t", "n"} at the first check (every CHECK_EVERY steps) that found a cell out
         #: of the first layer (axis wholly above z = 1 d, :mod:`sessile.analysis.measures.layers`)
@@ -312,10 +322,17 @@ class Simulation:
             force, torque = traj.extra(-1, "force"), traj.extra(-1, "torque")
             # the contact pressure of the last evaluation, stored with a pressure law (growth reads it)
             stored = {"pressure": traj.extra(-1, "pressure")} if "pressure" in traj.extra_names else {}
+            if config.nutrient.kind != "none":  # each cell's Monod factor of the field's last update
+                if "monod" not in traj.extra_names:
+                    raise InputError(f"{path}: nutrient.kind = {config.nutrient.kind!r} but the frames store no "
+                                     "Monod factors (extra/monod)")
+                stored["monod"] = traj.extra(-1, "monod")
             orientation = traj.extra(-1, ORIENTATION[traj.dim][0])
             state = traj.state(-1)
         sim = cls.__new__(cls)
         sim._configure(config, f"{path}: run.threads (stored; give threads to change it)")
+        if sim.nutrient is not None:
+            sim.nutrient.load_state(state.get(NUTRIENT_KEY, {}), f"{path}: state.{NUTRIENT_KEY}")
         sim._open_backend(backend)
         # the integrated orientation itself, not one computed from u: theta is unwrapped, and
         # cos/sin of a wrapped angle differ in the last bit (3D: the quaternion q); the axis is
@@ -339,6 +356,8 @@ class Simulation:
                  "next_id": self.next_id, "rate2": self.stepper.rate2}
         if self.dim == 3:
             state["first_extrusion"] = self.first_extrusion
+        if self.nutrient is not None:
+            state[NUTRIENT_KEY] = self.nutrient.to_state()
         return state
 
     # ------------------------------------------------------------------ output
@@ -376,7 +395,16 @@ class Simulation:
         if self.step % SORT_EVERY == 0 or (SORT_GROWTH and self.n >= SORT_MIN_CELLS
                                             and _sort_bucket(self.n) > _sort_bucket(n_before)):
             self.backend.rebuild(self.state, sort=True)
+        if self.nutrient is not None and self.step % self.config.nutrient.every == 0:
+            self._update_nutrient()
         return divisions, exits
+
+    def _update_nutrient(self) -> None:
+        """Advance the nutrient field by nutrient.every steps with the cells' uptake, and give
+        each cell its Monod factor in the new field (docs/model.md, "Nutrient-limited growth");
+        at a step fixed by the step count alone, so a resumed run updates where the first did."""
+        a = self.backend.snapshot(self.state, ("x", "u", "length"), copy=False)
+        self.backend.set_monod(self.state, self.nutrient.update(a["x"], a["u"], a["length"]))
 
     def _note_extrusion(self) -> None:
         """Record step, time and N the first time a cell is out of the first layer (3D)."""
@@ -443,7 +471,9 @@ class Simulation:
         5. divide every cell with l >= l_split;
         6. every SORT_EVERY steps (and, if SORT_GROWTH > 0, whenever divisions took N
            across a power of 1 + SORT_GROWTH), re-sort the slots by bin and rebuild the list;
-        7. fire writers whose interval has elapsed.
+        7. with a nutrient field, every nutrient.every steps advance it and update each cell's
+           Monod factor (:meth:`_update_nutrient`);
+        8. fire writers whose interval has elapsed.
 
         The final state is always written as the last frame. Ctrl-C stops at the
         end of the current step, writes that state and closes the file.

@@ -254,5 +254,9 @@ class Stepper:
         if walls.kind == "well":
             return ("A well keeps every cell, so its pressure rises until the colony fills it",
                     "stop earlier (run.until_cells) or widen walls.radius")
-        return ("Its growth pressure rises with its radius (the fitted default gets here near N = 4.9e4 "
-                "in open growth, docs/model.md)", f"lower physics.drag = {p.drag:g}")
+        g = self.config.growth
+        law = ("limit growth by pressure (growth.pressure_law = 'power', the default)" if g.pressure_law == "none"
+               else f"lower growth.p_stall = {g.p_stall:g}")
+        return ("Its growth pressure rises with its radius (without a growth law the fitted default gets here "
+                "near N = 1.8e4 in open growth; with its law it grows past 10^6, docs/model.md)",
+                f"lower physics.drag = {p.drag:g}, {law}")

@@ -162,6 +162,8 @@ class TrajectoryOutput(WriterBase):
                  orientation: arrays[orientation]}
         if sim.config.growth.pressure_law != "none":  # the next step's growth reads it: resume needs it
             extra["pressure"] = arrays["pressure"]
+        if sim.config.nutrient.kind != "none":  # each cell's Monod factor, read by the next steps' growth
+            extra["monod"] = arrays["monod"]
         self._writer.append_frame(sim.colony(arrays), extra=extra, state=sim.resume_state())
 
     def close(self, failed: bool = False) -> None:

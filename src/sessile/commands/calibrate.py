@@ -24,7 +24,7 @@ def register(app: typer.Typer) -> None:
         seeds: int = typer.Option(3, "--seeds", help="colonies (distinct seeds) per candidate"),
         workers: Optional[int] = typer.Option(None, "--workers", help="local worker processes (default: cores)"),
         scheduler: Optional[str] = typer.Option(None, "--scheduler", help="dask scheduler: tcp://host:port or 'local'"),
-        preset: str = typer.Option("default", "--preset", help="base config preset: default or thesis"),
+        preset: str = typer.Option("default", "--preset", help="base config preset: default, k12-lengths or thesis"),
         config: Optional[Path] = typer.Option(None, "--config", help="base TOML config (over the preset)"),
         ct: str = typer.Option("0.8,0.9,0.96", "--ct", help="threshold contact angles of the domain statistics"),
         sampler_seed: int = typer.Option(0, "--sampler-seed", help="seed of the TPE sampler, 0 <= S < 2^32"),

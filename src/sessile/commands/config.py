@@ -19,7 +19,8 @@ def register(app: typer.Typer) -> None:
     @group.command("default")
     def default(
         preset: str = typer.Option("default", "--preset",
-                                   help="'default' (fitted to the K-12 colony) or 'thesis' (literal §2.3)"),
+                                   help="'default' (fitted to the K-12 colony's domains), 'k12-lengths' (fitted to its "
+                                        "lengths) or 'thesis' (literal §2.3)"),
         study: bool = typer.Option(False, "--study", help="print the default study file instead (sessile study)"),
     ) -> None:
         """Print the configuration of a preset as TOML (default: the fitted default)."""

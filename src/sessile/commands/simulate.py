@@ -41,7 +41,8 @@ def register(app: typer.Typer) -> None:
         config: Optional[Path] = typer.Argument(None, help="TOML configuration; the preset's values if left out"),
         preset: Optional[str] = typer.Option(
             None, "--preset", help="parameter preset under the config file: 'default' (fitted to the K-12 "
-                                   "colony) or 'thesis' (literal §2.3); default: the file's preset, else 'default'"),
+                                   "colony's domains), 'k12-lengths' (fitted to its lengths) or 'thesis' (literal "
+                                   "§2.3); default: the file's preset, else 'default'"),
         out: Path = typer.Option(Path("run.h5"), "--out", "-o", help="trajectory file to write"),
         until_cells: Optional[int] = typer.Option(None, "--until-cells", help="stop at this many cells"),
         until_time: Optional[float] = typer.Option(None, "--until-time", help="stop at this simulated time"),

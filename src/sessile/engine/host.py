@@ -83,10 +83,11 @@ class HostBackend:
         """An empty state with room for ``capacity`` rods."""
         return self.state_type.allocate(capacity)
 
-    def _load_common(self, state, colony, force, pressure=None) -> tuple:
+    def _load_common(self, state, colony, force, pressure=None, monod=None) -> tuple:
         """Fill the fields that 2D and 3D load alike: the count, centres, lengths, half-lengths,
         velocities, masses, ``force`` and ``pressure`` (n,) (the last evaluation's on a resume,
-        else zero) and the lineage. Returns (rods, n) for the orientation, spin, inertia and
+        else zero), the Monod factors ``monod`` (n,) (a frame's with a nutrient field, else
+        exactly 1) and the lineage. Returns (rods, n) for the orientation, spin, inertia and
         torque."""
         diameter, density = self.body
         n = colony.n
@@ -100,11 +101,17 @@ class HostBackend:
         r.mass[:n] = bodies.mass(colony.length, diameter, density)
         r.force[:n] = 0.0 if force is None else force
         r.pressure[:n] = 0.0 if pressure is None else np.reshape(pressure, n)
+        r.monod[:n] = 1.0 if monod is None else np.reshape(monod, n)
         g.l_split[:n] = colony.l_split
         g.ids[:n] = colony.id
         g.parent[:n] = colony.parent
         g.birth_time[:n] = colony.birth_time
         return r, n
+
+    def set_monod(self, state, monod) -> None:
+        """Store the Monod factors ``monod`` (n,) of the live rods (the nutrient field's
+        update, :mod:`sessile.engine.nutrient`); the next drifts grow each rod by its own."""
+        state.rods.monod[: state.n] = monod
 
     def snapshot(self, state, names=None, *, copy: bool = True) -> dict:
         """Host arrays of the live slots: ``names`` from the keys of ``SNAPSHOT`` (default:

@@ -23,6 +23,9 @@ by :class:`EngineState`; a backend acts on it and keeps no state of its own.
   pressure     (cap,)      contact pressure of the last evaluation, W/(2A)
                            [rho d^2 g]; computed only with a pressure law
                            (:mod:`sessile.physics.growth`), else 0
+  monod        (cap,)      Monod factor m = c / (K + c) of the nutrient field
+                           at the last update (:mod:`sessile.engine.nutrient`);
+                           exactly 1 without a field
   ===========  ==========  ===============================================
 
 - :class:`Lineage` (namedtuple): ``l_split`` (cap,) division length [d], ``ids``
@@ -57,6 +60,7 @@ ROD_ARRAYS = {
     "mass": ((), np.float64),
     "inertia": ((), np.float64),
     "pressure": ((), np.float64),
+    "monod": ((), np.float64),
 }
 #: per-slot division length, identity and birth time: name -> (trailing shape, dtype), in 2D and 3D
 LINEAGE_ARRAYS = {

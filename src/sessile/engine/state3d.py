@@ -20,6 +20,8 @@
   inertia_perp  (cap,)      I_perp, about a normal through the centre [rho d^5]
   pressure      (cap,)      contact pressure of the last evaluation, W/(3V) [rho d g];
                             computed only with a pressure law, else 0
+  monod         (cap,)      Monod factor of the nutrient field at the last update
+                            (:mod:`sessile.engine.nutrient`); exactly 1 without one
   ============  ==========  ================================================
 
 - :class:`~sessile.engine.state.Lineage` (shared with 2D): ``l_split``, ``ids``,
@@ -54,6 +56,7 @@ _ROD_ARRAYS_3D = {
     "inertia_axis": ((), np.float64),
     "inertia_perp": ((), np.float64),
     "pressure": ((), np.float64),
+    "monod": ((), np.float64),
 }
 
 Rods3 = namedtuple("Rods3", list(_ROD_ARRAYS_3D))

@@ -11,24 +11,29 @@ m_i m_j/(m_i + m_j), friction mu_cc, force applied at the midpoint of the sphere
 centres, relative velocity there including omega x a for both bodies.
 
 Rod-wall (MODEL-NOTES, "3D, substrate, walls"): walls are rows of a (n_walls, 7) table
-(:data:`WALL_COLUMNS_3D`), two kinds of primitive:
+(:data:`WALL_COLUMNS_3D`), three kinds of primitive:
 
 - ``WALL_PLANE`` = 0: columns 1-6 a point p (3) and the unit normal n (3); the cells
   live where (x - p)·n > 0.
 - ``WALL_CYLINDER_INSIDE`` = 1: columns 1-3 a point p on the axis, columns 4-6 the
   vector a = R e, the unit axis direction e scaled by the radius R [d]; the cells live
   inside, closer than R to the axis.
+- ``WALL_PAD`` = 2: a soft agarose pad lying on the colony, the horizontal plane z = h
+  (column 1) with the normal -e_z, and its own Hertz stiffness k_pad [rho d^3 g / d^(3/2)]
+  (column 2) and Coulomb coefficient mu_pad (column 3); columns 4-6 are 0. The other kinds
+  use the law passed to :func:`sphere_wall_force` (the cells' k_n and mu_cw);
+  :func:`sessile.physics.walls.pad_stiffness` derives k_pad from the pad's Young's modulus.
 
 The 3D substrate, its top, a channel's side walls are planes; a well is the inside of
-a vertical cylinder, a = (0, 0, R). For both kinds the depth of a point of the rod's
-axis segment is largest at an end of the segment: the height above a plane is linear
+a vertical cylinder, a = (0, 0, R); a pad is a plane. For every kind the depth of a point of
+the rod's axis segment is largest at an end of the segment: the height above a plane is linear
 along the segment, and the distance from a cylinder's axis is the norm of an affine
 function of the segment parameter, hence convex (the 2D argument for
 :data:`sessile.physics.walls.CIRCLE_INSIDE`). So each end sphere of a rod is tested on
 its own: a tilted rod touches with its deeper end, a rod lying flat with both, and the
 two contacts fade out continuously as the rod tilts. The wall has infinite mass
-(reduced mass m_i), is at rest, and uses mu_cw. For the sphere centre c the overlap is
-delta = d/2 - (c - p)·n (plane) or rho + d/2 - R (cylinder, rho = |c_perp| the distance
+(reduced mass m_i), is at rest, and uses mu_cw (a pad its own mu_pad). For the sphere centre c the overlap is
+delta = d/2 - (c - p)·n (plane), d/2 - (h - c_z) (pad) or rho + d/2 - R (cylinder, rho = |c_perp| the distance
 of c from the axis, c_perp = (c - p) - ((c - p)·e) e), with the normal n = -c_perp/rho
 towards the axis; the force acts at the middle of the overlap, c - (d/2 - delta/2) n,
 the same rule as the midpoint of two sphere centres.
@@ -43,15 +48,17 @@ import math
 from .contact import contact_law
 from .geometry import segment_parameters
 
-__all__ = ["WALL_PLANE", "WALL_CYLINDER_INSIDE", "WALL_KINDS_3D", "WALL_COLUMNS_3D", "pair_force_3d",
+__all__ = ["WALL_PLANE", "WALL_CYLINDER_INSIDE", "WALL_PAD", "WALL_KINDS_3D", "WALL_COLUMNS_3D", "pair_force_3d",
            "sphere_wall_depth", "sphere_wall_force", "wall_overlaps_3d"]
 
 #: Wall primitive kinds, column 0 of a wall row (see :func:`sphere_wall_force`).
 WALL_PLANE = 0.0
 #: The inside of a cylinder (a well in 3D): point on the axis, axis direction times the radius.
 WALL_CYLINDER_INSIDE = 1.0
+#: A soft pad on top of the colony: the plane z = h, normal -e_z, with its own stiffness and friction.
+WALL_PAD = 2.0
 #: Every kind of the 3D wall table.
-WALL_KINDS_3D = (WALL_PLANE, WALL_CYLINDER_INSIDE)
+WALL_KINDS_3D = (WALL_PLANE, WALL_CYLINDER_INSIDE, WALL_PAD)
 #: Columns of a row of the 3D wall table: kind, point (3), unit normal (3).
 WALL_COLUMNS_3D = 7
 
@@ -183,6 +190,8 @@ def sphere_wall_depth(cx, cy, cz, wall, radius):
         if rho > 0.0:
             return rho + radius - big_r, -px / rho, -py / rho, -pz / rho
         return radius - big_r, 0.0, 0.0, 0.0
+    if wall[0] == WALL_PAD:
+        return radius - (wall[1] - cz), 0.0, 0.0, -1.0
     nx = wall[4]
     ny = wall[5]
     nz = wall[6]
@@ -200,8 +209,10 @@ def sphere_wall_force(cx, cy, cz, xx, xy, xz, vx, vy, vz, wx, wy, wz, mass, wall
     kind :data:`WALL_PLANE` ``(0, px, py, pz, nx, ny, nz)``, a point p on the plane and
     the unit normal n into the cells' side, or :data:`WALL_CYLINDER_INSIDE` ``(1, px,
     py, pz, R ex, R ey, R ez)``, a point on the axis and the axis direction times the
-    radius (:func:`sphere_wall_depth`). ``law = (diameter, stiffness, damping_normal,
-    damping_tangential, friction)`` with friction mu_cw.
+    radius (:func:`sphere_wall_depth`), or :data:`WALL_PAD` ``(2, h, k_pad, mu_pad, 0, 0,
+    0)``. ``law = (diameter, stiffness, damping_normal, damping_tangential, friction)`` with
+    friction mu_cw; a pad row replaces the stiffness and the friction with its own (the
+    dampings stay the cells').
 
     Returns ``(fx, fy, fz, tx, ty, tz, overlap)`` [rho d^3 g], [rho d^4 g], [d] (zeros
     and overlap <= 0 out of contact).
@@ -210,6 +221,9 @@ def sphere_wall_force(cx, cy, cz, xx, xy, xz, vx, vy, vz, wx, wy, wz, mass, wall
     overlap, nx, ny, nz = sphere_wall_depth(cx, cy, cz, wall, 0.5 * diameter)
     if overlap <= 0.0:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, overlap
+    if wall[0] == WALL_PAD:
+        stiffness = wall[2]
+        friction = wall[3]
     reach = 0.5 * diameter - 0.5 * overlap
     ax = cx - reach * nx - xx
     ay = cy - reach * ny - xy
@@ -230,7 +244,7 @@ def wall_overlaps_3d(x, u, length, table, diameter):
     """Largest overlap [d] of each rod's end spheres with any wall, (N,), plain numpy (checks, tests).
 
     ``x`` (N, 3) centres, ``u`` (N, 3) unit axes, ``length`` (N,) [d]; ``table`` the
-    (n_walls, 7) wall table (planes and cylinder insides). -inf when there are no walls.
+    (n_walls, 7) wall table (planes, cylinder insides, a pad). -inf when there are no walls.
     The 3D counterpart of :func:`sessile.physics.walls.wall_overlaps`, for the check that
     seeds clear the walls (an independent numpy transcription, not the kernel's function).
     """
@@ -247,6 +261,8 @@ def wall_overlaps_3d(x, u, length, table, diameter):
             c = x + sign * h[:, None] * u
             if wall[0] == WALL_PLANE:
                 depth = 0.5 * diameter - (c - wall[1:4]) @ wall[4:7]
+            elif wall[0] == WALL_PAD:
+                depth = 0.5 * diameter - (wall[1] - c[:, 2])
             else:
                 e = wall[4:7] / np.linalg.norm(wall[4:7])
                 r = c - wall[1:4]

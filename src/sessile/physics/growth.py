@@ -21,11 +21,13 @@ rate scaled), with x = max(p / p_stall, 0) (a cell under tension grows at the fr
     "linear":       f = max(1 - x, 0)       (growth stops at p = p_stall)
     "exponential":  f = exp(-x)
     "hill":         f = 1 / (1 + x^n)       (f = 1/2 at p = p_stall)
+    "power":        f = max(1 - x^n, 0)     (growth stops at p = p_stall; for n > 1 small pressures
+                                             slow growth little, f ~ 1 - x^n; n = 1 is "linear")
     "none":         f = 1                   (the unlimited growth of the thesis)
 
 ``law`` in the functions below is the tuple ``(code, p_stall, hill_n)`` of floats: the code of
 :data:`PRESSURE_LAWS` (as a float, so that the tuple is homogeneous, as numba's parallel kernels
-need), p_stall [the pressure unit of the dimension] and the Hill exponent n.
+need), p_stall [the pressure unit of the dimension] and the exponent n of "hill" and "power".
 """
 from __future__ import annotations
 
@@ -36,7 +38,7 @@ from .bodies import area, volume
 __all__ = ["PRESSURE_LAWS", "NO_LAW", "pressure_factor", "growth_factor", "pressure_2d", "pressure_3d"]
 
 #: name of a growth law (``growth.pressure_law``) -> its code in the kernels' ``law`` tuple
-PRESSURE_LAWS = {"none": 0, "linear": 1, "exponential": 2, "hill": 3}
+PRESSURE_LAWS = {"none": 0, "linear": 1, "exponential": 2, "hill": 3, "power": 4}
 
 #: The ``law`` tuple of unlimited growth: kernels then grow every rod by the step's factor alone.
 NO_LAW = (0.0, 1.0, 1.0)
@@ -55,6 +57,8 @@ def pressure_factor(pressure, law):
         return math.exp(-x)
     if code == 3:
         return 1.0 / (1.0 + x ** hill_n)
+    if code == 4:
+        return max(1.0 - x ** hill_n, 0.0)
     return 1.0
 
 

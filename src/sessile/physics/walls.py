@@ -28,6 +28,11 @@ closest to the centre: one sphere. The overlap of a sphere of centre c is
 delta = d/2 - (c - p)·n (line), |c - centre| + d/2 - R (inside), R + d/2 - |c - centre|
 (outside); n is the wall's normal at the contact, pointing into the cells' side; the
 force acts at the middle of the overlap, c - (d/2 - delta/2) n, as for two cells.
+
+**The soft pad (3D).** :func:`cell_modulus` and :func:`pad_stiffness` turn the Young's
+modulus of an agarose pad into the Hertz stiffness of a cell's virtual sphere pressed into
+it (docs/model.md, "The soft agarose pad"); the pad itself is a row of the 3D wall table
+(:data:`sessile.physics.contact3d.WALL_PAD`).
 """
 from __future__ import annotations
 
@@ -38,13 +43,44 @@ import numpy as np
 from .contact import contact_law
 
 __all__ = ["LINE", "CIRCLE_INSIDE", "CIRCLE_OUTSIDE", "WALL_COLUMNS", "sphere_wall_force_2d",
-           "rod_wall_force_2d", "wall_table", "wall_overlaps"]
+           "rod_wall_force_2d", "wall_table", "wall_overlaps", "CELL_POISSON", "PAD_POISSON", "cell_modulus",
+           "pad_stiffness"]
 
 LINE = 0.0
 CIRCLE_INSIDE = 1.0
 CIRCLE_OUTSIDE = 2.0
 #: Columns of a row of the wall table.
 WALL_COLUMNS = 6
+#: Poisson ratio nu_c of a cell, taken incompressible (its volume is water under turgor).
+CELL_POISSON = 0.5
+#: Poisson ratio nu_p of an agarose pad, taken incompressible (a water-swollen gel indented faster
+#: than the water drains out of it).
+PAD_POISSON = 0.5
+
+
+def cell_modulus(stiffness, diameter):
+    """Young's modulus E_c [rho d g] of the cells implied by their Hertz stiffness k_n.
+
+    Two virtual spheres of radius R = d/2 touch with the effective radius R_eff = d/4 and the
+    effective modulus E* = E_c / (2 (1 - nu_c^2)); Hertz's F = (4/3) E* R_eff^(1/2) delta^(3/2)
+    is thesis eq 2.6 with k_n = (4/3) E* (d/4)^(1/2), hence E_c = 3 (1 - nu_c^2) k_n / d^(1/2).
+    ``stiffness`` k_n [rho d^3 g / d^(3/2)], ``diameter`` d [d]; nu_c = :data:`CELL_POISSON`.
+    """
+    return 3.0 * (1.0 - CELL_POISSON ** 2) * stiffness / math.sqrt(diameter)
+
+
+def pad_stiffness(modulus, stiffness, diameter):
+    """Hertz stiffness k_pad [rho d^3 g / d^(3/2)] of a cell's virtual sphere (radius d/2)
+    pressed into an elastic half-space of Young's modulus ``modulus`` E_p [rho d g].
+
+    F = k_pad delta^(3/2) with k_pad = (4/3) E* (d/2)^(1/2) and 1/E* = (1 - nu_c^2)/E_c +
+    (1 - nu_p^2)/E_p (Hertz, sphere on a half-space, both bodies elastic), E_c the cells'
+    modulus from their k_n (:func:`cell_modulus`, ``stiffness`` k_n, ``diameter`` d [d]), nu_c
+    = :data:`CELL_POISSON`, nu_p = :data:`PAD_POISSON`. A pad much softer than the cells gives
+    k_pad ~ (4/3) E_p/(1 - nu_p^2) (d/2)^(1/2): the pad, not the cell, deforms.
+    """
+    compliance = (1.0 - CELL_POISSON ** 2) / cell_modulus(stiffness, diameter) + (1.0 - PAD_POISSON ** 2) / modulus
+    return (4.0 / 3.0) * math.sqrt(0.5 * diameter) / compliance
 
 
 def sphere_wall_force_2d(cx, cy, xx, xy, vx, vy, w, mass, nx, ny, overlap, law):

@@ -136,7 +136,8 @@ def _check_mappings(values: list[str]) -> list[str]:
 class ModelSpec(ConfigSection):
     """The model: a preset, an optional config file, and overrides on top."""
 
-    preset: Literal["default", "thesis"] = Field("default", description="'default' (fitted to K-12) or 'thesis' (§2.3)")
+    preset: Literal["default", "k12-lengths", "thesis"] = Field(
+        "default", description="'default' (fitted to the K-12 domains), 'k12-lengths' (to its lengths) or 'thesis' (§2.3)")
     config: str | None = Field(None, description="a sessile config TOML (relative to the study file)")
     physics: dict = Field(default_factory=dict, description="[physics] overrides")
     growth: dict = Field(default_factory=dict, description="[growth] overrides")

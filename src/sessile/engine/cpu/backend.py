@@ -44,7 +44,7 @@ _SNAPSHOT = {
     "x": ("rods", "pos"), "u": ("rods", "axis"), "theta": ("rods", "theta"), "length": ("rods", "length"),
     "v": ("rods", "vel"), "omega": ("rods", "omega"), "force": ("rods", "force"), "torque": ("rods", "torque"),
     "l_split": ("lineage", "l_split"), "id": ("lineage", "ids"), "parent": ("lineage", "parent"),
-    "birth_time": ("lineage", "birth_time"), "pressure": ("rods", "pressure"),
+    "birth_time": ("lineage", "birth_time"), "pressure": ("rods", "pressure"), "monod": ("rods", "monod"),
 }
 
 
@@ -206,17 +206,19 @@ class CPUBackend(HostBackend):
             self.mode = "walls" if self.wall_table.shape[0] else "plain"
 
     # ------------------------------------------------------------------ state
-    def load(self, state: EngineState, colony, *, theta=None, force=None, torque=None, pressure=None) -> None:
+    def load(self, state: EngineState, colony, *, theta=None, force=None, torque=None, pressure=None,
+             monod=None) -> None:
         """Fill ``state`` with ``colony`` (its l_split and birth_time must be finite).
 
         Without ``theta`` the angle is atan2(u) and the axis (cos, sin) of it; with the
         stored, unwrapped ``theta`` of a frame (resume) the axis is the frame's u as it
         was integrated, bit for bit. ``force`` (n, 2) and ``torque`` (n,) are the last
         evaluation's (resume); otherwise zero, as is ``pressure`` (n,) unless given (a
-        frame's, with a pressure law). The neighbour list is not built.
+        frame's, with a pressure law), and ``monod`` (n,) is exactly 1 unless given (a frame's
+        Monod factors, with a nutrient field). The neighbour list is not built.
         """
         diameter, density = self.body
-        r, n = self._load_common(state, colony, force, pressure)
+        r, n = self._load_common(state, colony, force, pressure, monod)
         if theta is None:
             r.theta[:n] = np.arctan2(colony.u[:, 1], colony.u[:, 0])
             r.axis[:n] = np.column_stack([np.cos(r.theta[:n]), np.sin(r.theta[:n])])

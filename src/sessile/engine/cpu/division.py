@@ -106,6 +106,7 @@ def divide(n, mothers, draws, t, body, rods, lineage, lists):
         force[d2, 1] = force[m, 1] * mass_[d2] / m_mother
         torque[d2] = torque[m] * inertia[d2] / i_mother
         rods.pressure[d2] = rods.pressure[m]
+        rods.monod[d2] = rods.monod[m]  # the mother's, until the nutrient field's next update
         l_split[d2] = new_split[2 * q + 1]
         ids[d2] = new_ids[2 * q + 1]
         parent[d2] = mother_id
@@ -186,7 +187,7 @@ def remove(n, slots, rods, lineage):
             arr[write, 0] = arr[read, 0]
             arr[write, 1] = arr[read, 1]
         for arr in (rods.theta, rods.length, rods.half, rods.omega, rods.torque, rods.mass, rods.inertia,
-                    rods.pressure, lineage.l_split, lineage.birth_time):
+                    rods.pressure, rods.monod, lineage.l_split, lineage.birth_time):
             arr[write] = arr[read]
         lineage.ids[write] = lineage.ids[read]
         lineage.parent[write] = lineage.parent[read]

@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit, prange
 
 from ...physics.growth import NO_LAW
-from .device import (friction_rotational, friction_translational, growth_factor, inertia_perp, mass,
+from .device import (friction_rotational, friction_translational, inertia_perp, mass, nutrient_growth_factor,
                      pair_contact_2d, pressure_2d, rod_wall_force_2d)
 from .twins import serial_twin
 
@@ -56,8 +56,8 @@ def drift(n, nchunks, dt, growth, rods, body, ref_ends, moves, reference, pressu
     cx, cy, lam_floor = reference
     sum_now, sum_ref, finite = _drift_parallel(n, nchunks, dt, growth, pressure_law, rods.pos, rods.theta,
                                                rods.axis, rods.vel, rods.omega, rods.force, rods.torque, rods.mass,
-                                               rods.inertia, rods.length, rods.half, rods.pressure, ref_ends, body,
-                                               (cx, cy))
+                                               rods.inertia, rods.length, rods.half, rods.pressure, rods.monod,
+                                               ref_ends, body, (cx, cy))
     largest, lam = _skin_moves(n, nchunks, sum_now, sum_ref, lam_floor, rods.pos, rods.axis, rods.half, ref_ends,
                                (cx, cy), moves)
     return largest, lam, finite
@@ -77,7 +77,8 @@ def drift_overdamped(n, nchunks, dt, growth, rods, body, lists, moves, reference
     sum_now, sum_ref, finite = _drift_overdamped_parallel(n, nchunks, dt, growth, pressure_law, rods.pos,
                                                           rods.theta, rods.axis, rods.vel, rods.omega, rods.force,
                                                           rods.torque, rods.mass, rods.inertia, rods.length,
-                                                          rods.half, rods.pressure, lists.ref_ends, body, (cx, cy))
+                                                          rods.half, rods.pressure, rods.monod, lists.ref_ends, body,
+                                                          (cx, cy))
     largest, lam = _skin_moves(n, nchunks, sum_now, sum_ref, lam_floor, rods.pos, rods.axis, rods.half,
                                lists.ref_ends, (cx, cy), moves)
     return largest, lam, finite
@@ -110,10 +111,11 @@ def chunk_sums(sums, nchunks):
 
 @njit(inline="always", cache=True)
 def _move_rod(i, vx, vy, w, dt, growth, pos, theta, axis, vel, omega, length, half, mass_, inertia, pressure,
-              diameter, density):
+              monod, diameter, density):
     """Set rod i's velocities to (vx, vy, w), move it by dt, rotate its axis by dt w and grow
-    it, l *= the factor of ``growth = (1 + alpha dt, pressure_law)`` at its ``pressure``
-    (:func:`~sessile.physics.growth.growth_factor`; mass, inertia and half-length follow l).
+    it, l *= the factor of ``growth = (1 + alpha dt, pressure_law)`` at its ``pressure`` and
+    Monod factor ``monod`` (:func:`~sessile.physics.nutrient.nutrient_growth_factor`; mass,
+    inertia and half-length follow l).
     Returns (x, y, theta)."""
     vel[i, 0] = vx
     vel[i, 1] = vy
@@ -140,7 +142,7 @@ def _move_rod(i, vx, vy, w, dt, growth, pos, theta, axis, vel, omega, length, ha
     fix = 1.5 - 0.5 * (ux * ux + uy * uy)
     axis[i, 0] = ux * fix
     axis[i, 1] = uy * fix
-    ll = length[i] * growth_factor(growth[0], pressure[i], growth[1])
+    ll = length[i] * nutrient_growth_factor(growth[0], pressure[i], growth[1], monod[i])
     length[i] = ll
     half[i] = 0.5 * (ll - diameter)
     mass_[i] = mass(ll, diameter, density)
@@ -150,13 +152,14 @@ def _move_rod(i, vx, vy, w, dt, growth, pos, theta, axis, vel, omega, length, ha
 
 @njit(parallel=True, cache=True)
 def _drift_parallel(n, nchunks, dt, growth, pressure_law, pos, theta, axis, vel, omega, force, torque, mass_, inertia, length, half,
-                    pressure, ref_ends, body, centre):
+                    pressure, monod, ref_ends, body, centre):
     """First half of a velocity-Verlet step, then growth (eq 3.11).
 
     v += dt/2 F/m, omega += dt/2 T/I, x += dt v, theta += dt omega (the axis u is
     rotated by dt omega), l *= the rod's growth factor, and mass, inertia and half-length
     follow l. ``growth`` = 1 + alpha dt and ``pressure_law`` give each rod's factor at its
-    ``pressure`` (cap,) of the last evaluation (:func:`_move_rod`); ``body = (diameter, density)``.
+    ``pressure`` (cap,) of the last evaluation and its Monod factor ``monod`` (cap,) (:func:`_move_rod`);
+    ``body = (diameter, density)``.
 
     Returns ``(sum_now, sum_ref, finite)`` for :func:`_skin_moves`: the sums over the rods
     of the squared distance of the centres from ``centre`` now and of the reference
@@ -175,7 +178,7 @@ def _drift_parallel(n, nchunks, dt, growth, pressure_law, pos, theta, axis, vel,
             vy = vel[i, 1] + 0.5 * dt * force[i, 1] / mass_[i]
             w = omega[i] + 0.5 * dt * torque[i] / inertia[i]
             x, y, th = _move_rod(i, vx, vy, w, dt, (growth, pressure_law), pos, theta, axis, vel, omega, length, half, mass_,
-                                 inertia, pressure, diameter, density)
+                                 inertia, pressure, monod, diameter, density)
             now, ref = _expansion_terms(i, x, y, ref_ends, cx, cy)
             r2_now += now
             r2_ref += ref
@@ -189,7 +192,7 @@ def _drift_parallel(n, nchunks, dt, growth, pressure_law, pos, theta, axis, vel,
 
 @njit(parallel=True, cache=True)
 def _drift_overdamped_parallel(n, nchunks, dt, growth, pressure_law, pos, theta, axis, vel, omega, force, torque, mass_, inertia,
-                               length, half, pressure, ref_ends, body, centre):
+                               length, half, pressure, monod, ref_ends, body, centre):
     """Overdamped step: v = F / zeta_t(l), omega = T / zeta_r(l) (zeta_t = zeta l,
     zeta_r = zeta l^3 / 12, :mod:`sessile.physics.overdamped`) with the forces and the
     length of the last evaluation, then x += dt v, theta += dt omega and growth as in
@@ -208,8 +211,8 @@ def _drift_overdamped_parallel(n, nchunks, dt, growth, pressure_law, pos, theta,
             zt = friction_translational(length[i], zeta)
             zr = friction_rotational(length[i], zeta)
             x, y, th = _move_rod(i, force[i, 0] / zt, force[i, 1] / zt, torque[i] / zr, dt, (growth, pressure_law),
-                                 pos, theta, axis, vel, omega, length, half, mass_, inertia, pressure, diameter,
-                                 density)
+                                 pos, theta, axis, vel, omega, length, half, mass_, inertia, pressure, monod,
+                                 diameter, density)
             now, ref = _expansion_terms(i, x, y, ref_ends, cx, cy)
             r2_now += now
             r2_ref += ref

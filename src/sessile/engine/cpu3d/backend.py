@@ -3,8 +3,8 @@
 The methods are those of :class:`sessile.engine.backend.Backend` with the same
 meaning as in 2D; what differs is the state (positions and velocities in R^3, unit
 quaternions, space-frame angular velocities and torques, both moments of inertia)
-and the external field: gravity g along -z and a table of wall primitives (planes and
-cylinder insides: the substrate, a top, a channel's side walls, a well). Channel exits
+and the external field: gravity g along -z and a table of wall primitives (planes,
+cylinder insides and a soft pad: the substrate, a top or a pad, a channel's side walls, a well). Channel exits
 (:meth:`CPU3DBackend.leaving`, :meth:`CPU3DBackend.remove`) are those of 2D, with the
 Verlet list compacted rather than rebuilt.
 """
@@ -19,7 +19,8 @@ import numpy as np
 
 from ...errors import InputError
 from ...physics import bodies, rigid
-from ...physics.contact3d import WALL_CYLINDER_INSIDE, WALL_PLANE
+from ...physics.contact3d import WALL_CYLINDER_INSIDE, WALL_PAD, WALL_PLANE
+from ...physics.walls import pad_stiffness
 from ..host import HostBackend
 from ..state3d import EngineState3
 from ..warmup import NOTICE_AFTER, compile_with_notice
@@ -27,7 +28,7 @@ from . import division, kernels, neighbours
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CPU3DBackend", "substrate_walls", "channel_walls", "well_walls", "walls_from_config",
+__all__ = ["CPU3DBackend", "substrate_walls", "channel_walls", "well_walls", "pad_wall", "walls_from_config",
            "exit_bound_from_config", "PARALLEL_MIN_CELLS", "warm_up"]
 
 #: The "compiling 3D kernels" line is logged when loading the kernels takes longer than this [s].
@@ -41,7 +42,7 @@ _SNAPSHOT = {
     "x": ("rods", "pos"), "u": ("rods", "axis"), "q": ("rods", "quat"), "length": ("rods", "length"),
     "v": ("rods", "vel"), "omega": ("rods", "omega"), "force": ("rods", "force"), "torque": ("rods", "torque"),
     "l_split": ("lineage", "l_split"), "id": ("lineage", "ids"), "parent": ("lineage", "parent"),
-    "birth_time": ("lineage", "birth_time"), "pressure": ("rods", "pressure"),
+    "birth_time": ("lineage", "birth_time"), "pressure": ("rods", "pressure"), "monod": ("rods", "monod"),
 }
 
 
@@ -84,23 +85,54 @@ def well_walls(radius: float, top: float | None = None) -> np.ndarray:
     return np.vstack([substrate_walls(top), cylinder])
 
 
-def walls_from_config(walls) -> np.ndarray:
+def pad_wall(height: float, stiffness: float, friction: float) -> np.ndarray:
+    """The wall row (1, 7) of a soft pad whose lower surface is the plane z = ``height`` h [d]
+    (> 0), pressing down with the Hertz stiffness ``stiffness`` k_pad [rho d^3 g / d^(3/2)] (> 0;
+    :func:`sessile.physics.walls.pad_stiffness`) and the Coulomb coefficient ``friction``
+    mu_pad (>= 0): ``(WALL_PAD, h, k_pad, mu_pad, 0, 0, 0)`` (:mod:`sessile.physics.contact3d`)."""
+    height, stiffness, friction = float(height), float(stiffness), float(friction)
+    if not (math.isfinite(height) and height > 0.0):
+        raise InputError(f"walls.pad_height: the pad must lie above the substrate (> 0 d), got {height!r}")
+    if not (math.isfinite(stiffness) and stiffness > 0.0):
+        raise InputError(f"walls.pad_modulus: the pad's stiffness must be a positive number, got {stiffness!r}")
+    if not (math.isfinite(friction) and friction >= 0.0):
+        raise InputError(f"walls.pad_friction: must be a number >= 0, got {friction!r}")
+    return np.array([(WALL_PAD, height, stiffness, friction, 0.0, 0.0, 0.0)], dtype=np.float64)
+
+
+def walls_from_config(walls, physics=None) -> np.ndarray:
     """The 3D wall table of a ``[walls]`` section (any object with ``kind`` and the fields
-    ``width``, ``radius``, ``top`` of :class:`sessile.config.WallsConfig`; None: no walls):
-    "none" gives no walls, "substrate" :func:`substrate_walls`, "channel"
-    :func:`channel_walls`, "well" :func:`well_walls`; all three lie on the substrate z = 0,
-    with the optional top z = h."""
+    ``width``, ``radius``, ``top``, ``pad``, ``pad_modulus``, ``pad_height``, ``pad_friction``
+    of :class:`sessile.config.WallsConfig`; None: no walls): "none" gives no walls,
+    "substrate" :func:`substrate_walls`, "channel" :func:`channel_walls`, "well"
+    :func:`well_walls`; all three lie on the substrate z = 0, with the optional top z = h.
+    With ``pad`` true the row of :func:`pad_wall` follows the substrate (row 1, where a top
+    would be): its k_pad is :func:`sessile.physics.walls.pad_stiffness` of ``pad_modulus``
+    and of ``physics`` (``stiffness``, ``diameter``), its friction ``pad_friction`` or, when
+    that is None, ``physics.friction_wall``. Without ``physics`` (the overlap checks, which
+    need the geometry only) the defaults of :class:`sessile.config.PhysicsConfig` stand in."""
     kind = "none" if walls is None else getattr(walls, "kind", "none")
     top = getattr(walls, "top", None)
     if kind == "none":
         return np.zeros((0, 7))
     if kind == "substrate":
-        return substrate_walls(top)
-    if kind == "channel":
-        return channel_walls(walls.width, top)
-    if kind == "well":
-        return well_walls(walls.radius, top)
-    raise InputError(f"walls.kind = {kind!r}: the 3D backend has 'substrate', 'channel' and 'well'")
+        table = substrate_walls(top)
+    elif kind == "channel":
+        table = channel_walls(walls.width, top)
+    elif kind == "well":
+        table = well_walls(walls.radius, top)
+    else:
+        raise InputError(f"walls.kind = {kind!r}: the 3D backend has 'substrate', 'channel' and 'well'")
+    if not getattr(walls, "pad", False):
+        return table
+    if physics is None:
+        from ...config import PhysicsConfig
+
+        physics = PhysicsConfig()
+    friction = walls.pad_friction if walls.pad_friction is not None else physics.friction_wall
+    row = pad_wall(walls.pad_height, pad_stiffness(float(walls.pad_modulus), float(physics.stiffness),
+                                                   float(physics.diameter)), friction)
+    return np.vstack([table[:1], row, table[1:]])
 
 
 def exit_bound_from_config(walls) -> float:
@@ -113,14 +145,17 @@ def exit_bound_from_config(walls) -> float:
 def _check_walls(walls, diameter: float) -> np.ndarray:
     """The wall table as a C-contiguous (nwalls, 7) float64 array, each row checked: a known
     kind, finite, a unit plane normal, a cylinder radius above d/2 (so that a sphere on the
-    axis is out of contact and every contact has a normal)."""
+    axis is out of contact and every contact has a normal), a pad with a positive stiffness
+    and a friction >= 0."""
     table = np.ascontiguousarray(np.asarray(walls, dtype=np.float64).reshape(-1, 7))
     for row in table:
-        if row[0] not in (WALL_PLANE, WALL_CYLINDER_INSIDE):
-            raise InputError(f"walls: unknown wall kind {row[0]!r} (planes, kind {WALL_PLANE:g}, and cylinder "
-                             f"insides, kind {WALL_CYLINDER_INSIDE:g})")
+        if row[0] not in (WALL_PLANE, WALL_CYLINDER_INSIDE, WALL_PAD):
+            raise InputError(f"walls: unknown wall kind {row[0]!r} (planes, kind {WALL_PLANE:g}, cylinder "
+                             f"insides, kind {WALL_CYLINDER_INSIDE:g}, and pads, kind {WALL_PAD:g})")
         if not np.isfinite(row).all():
             raise InputError(f"walls: a wall row is not finite: {row.tolist()}")
+        if row[0] == WALL_PAD and not (row[2] > 0.0 and row[3] >= 0.0):
+            raise InputError(f"walls: a pad needs a stiffness > 0 and a friction >= 0, got {row[2]!r} and {row[3]!r}")
         if row[0] == WALL_PLANE and abs(np.linalg.norm(row[4:7]) - 1.0) > 1e-12:
             raise InputError(f"walls: a wall normal must be a unit vector, got {row[4:7].tolist()}")
         if row[0] == WALL_CYLINDER_INSIDE and not np.linalg.norm(row[4:7]) > 0.5 * diameter:
@@ -143,8 +178,9 @@ class CPU3DBackend(HostBackend):
     section (with ``dynamics``, if present, "inertial"). ``gravity`` g [g] acts along -z
     (default ``physics.gravity`` if present, else 1 in reduced units; 0 for free space);
     ``walls`` is the (nwalls, 7) wall table (:func:`substrate_walls`, :func:`channel_walls`,
-    :func:`well_walls`; empty: no walls), default :func:`walls_from_config` of
-    ``physics.walls`` if present, else none. ``exit_bound`` [d]: rods whose centre has
+    :func:`well_walls`, with a :func:`pad_wall` row for a soft pad; empty: no walls), default
+    :func:`walls_from_config` of ``physics.walls`` (and ``physics`` for the pad's law) if
+    present, else none. ``exit_bound`` [d]: rods whose centre has
     |x| beyond it leave through a channel's open ends (:meth:`leaving`), default
     :func:`exit_bound_from_config` of ``physics.walls`` (inf: none).
     ``threads`` and the fixed chunking are as in :class:`sessile.engine.cpu.backend.CPUBackend`:
@@ -169,7 +205,7 @@ class CPU3DBackend(HostBackend):
             raise InputError(f"physics.dynamics = {dynamics!r}: the 3D backend integrates the inertial "
                              "(Newtonian) dynamics only")
         if walls is None:
-            walls = walls_from_config(getattr(physics, "walls", None))
+            walls = walls_from_config(getattr(physics, "walls", None), physics)
         if gravity is None:
             gravity = getattr(physics, "gravity", 1.0)
         if _warm:
@@ -190,20 +226,21 @@ class CPU3DBackend(HostBackend):
 
     # ------------------------------------------------------------------ state
     def load(self, state: EngineState3, colony, *, quaternion=None, force=None, torque=None,
-             pressure=None) -> None:
+             pressure=None, monod=None) -> None:
         """Fill ``state`` with a 3D ``colony`` (finite l_split and birth_time).
 
         Without ``quaternion`` (n, 4) each orientation is the shortest rotation of e_z
         onto the colony's u (:func:`sessile.physics.rigid.quat_from_axis`), and the axis
         is recomputed from it; with the stored quaternions of a frame (resume) the axis
         is the frame's u. ``force``/``torque`` (n, 3): the last evaluation's (resume),
-        otherwise zero, as is ``pressure`` (n,) unless given (a frame's, with a pressure law).
-        The neighbour list is not built.
+        otherwise zero, as is ``pressure`` (n,) unless given (a frame's, with a pressure law);
+        ``monod`` (n,) exactly 1 unless given (a frame's, with a nutrient field). The neighbour
+        list is not built.
         """
         if colony.dim != 3:
             raise InputError(f"colony: the 3D backend needs a 3D colony, got a {colony.dim}D one")
         diameter, density = self.body
-        r, n = self._load_common(state, colony, force, pressure)
+        r, n = self._load_common(state, colony, force, pressure, monod)
         if quaternion is None:
             for i in range(n):
                 q = rigid.quat_from_axis(*colony.u[i])

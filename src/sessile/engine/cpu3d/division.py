@@ -116,6 +116,7 @@ def divide(n, mothers, draws, t, body, rods, lineage, lists):
             torque[slot, 2] = taz * fa + tnz * fp
             # the mother's pressure, intensive, for the first growth after division
             rods.pressure[slot] = rods.pressure[m]
+            rods.monod[slot] = rods.monod[m]  # the mother's, until the nutrient field's next update
             l_split[slot] = split
             ids[slot] = new_id
             parent[slot] = mother_id
@@ -192,7 +193,7 @@ def remove(n, slots, rods, lineage, lists, moves):
         for c in range(7):
             ref_ends[w, c] = ref_ends[read, c]
         for arr1 in (rods.length, rods.half, rods.mass, rods.inertia_axis, rods.inertia_perp, rods.pressure,
-                     lineage.l_split, lineage.birth_time, moves):
+                     rods.monod, lineage.l_split, lineage.birth_time, moves):
             arr1[w] = arr1[read]
         lineage.ids[w] = lineage.ids[read]
         lineage.parent[w] = lineage.parent[read]

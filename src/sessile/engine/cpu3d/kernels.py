@@ -24,8 +24,9 @@ from numba import njit, prange
 
 from ..cpu.kernels import chunk_sums
 from ..cpu.twins import serial_twin
+from ...physics.contact3d import WALL_PAD
 from ...physics.growth import NO_LAW
-from .device import (free_rotation, growth_factor, inertia_axis, inertia_perp, kick, mass, pair_force_3d,
+from .device import (free_rotation, inertia_axis, inertia_perp, kick, mass, nutrient_growth_factor, pair_force_3d,
                      pressure_3d, sphere_wall_force)
 
 __all__ = ["drift", "forces", "drift_serial", "forces_serial", "distance_to_segment"]
@@ -52,12 +53,12 @@ def drift(n, nchunks, dt, growth, rods, body, ref_ends, moves, centre, pressure_
     alpha dt at its pressure of the last evaluation. Returns ``(max_move, lam, finite)``."""
     return _drift_parallel(n, nchunks, dt, growth, pressure_law, rods.pos, rods.quat, rods.axis, rods.vel,
                            rods.omega, rods.force, rods.torque, rods.mass, rods.inertia_axis, rods.inertia_perp,
-                           rods.length, rods.half, rods.pressure, ref_ends, body, centre, moves)
+                           rods.length, rods.half, rods.pressure, rods.monod, ref_ends, body, centre, moves)
 
 
 @njit(cache=True)
 def _chunk_drift(lo, hi, dt, growth, pos, quat, axis, vel, omega, force, torque, mass_, i_axis, i_perp, length, half,
-                 pressure, ref_ends, body, centre):
+                 pressure, monod, ref_ends, body, centre):
     """The kick, drift, rotation and growth of rods lo..hi-1 (one chunk of
     :func:`_drift_parallel`); returns the chunk's ``(r2_now, r2_ref, flag)``: the sums of
     the squared distances of the centres from ``centre`` now and of the reference
@@ -99,7 +100,7 @@ def _chunk_drift(lo, hi, dt, growth, pos, quat, axis, vel, omega, force, torque,
         omega[i, 0] = wx
         omega[i, 1] = wy
         omega[i, 2] = wz
-        ll = length[i] * growth_factor(growth[0], pressure[i], growth[1])
+        ll = length[i] * nutrient_growth_factor(growth[0], pressure[i], growth[1], monod[i])
         length[i] = ll
         half[i] = 0.5 * (ll - diameter)
         mass_[i] = mass(ll, diameter, density)
@@ -117,14 +118,15 @@ def _chunk_drift(lo, hi, dt, growth, pos, quat, axis, vel, omega, force, torque,
 
 @njit(parallel=True, cache=True)
 def _drift_parallel(n, nchunks, dt, growth, pressure_law, pos, quat, axis, vel, omega, force, torque, mass_, i_axis, i_perp,
-                    length, half, pressure, ref_ends, body, centre, moves):
+                    length, half, pressure, monod, ref_ends, body, centre, moves):
     """Half kick, drift, exact free rotation, growth, and the skin test (3D).
 
     v += dt/2 F/m; omega += dt/2 I^-1 T (I at the current orientation and length);
     x += dt v; (q, u, omega) <- the torque-free symmetric top after dt (angular
     momentum L = I omega conserved, omega re-evaluated at the new orientation);
     l *= the rod's growth factor, and half-length, m, I_axis, I_perp follow l (``growth`` =
-    1 + alpha dt and ``pressure_law`` at each rod's ``pressure`` (cap,) of the last evaluation).
+    1 + alpha dt and ``pressure_law`` at each rod's ``pressure`` (cap,) of the last evaluation and
+    its Monod factor ``monod`` (cap,), :func:`~sessile.physics.nutrient.nutrient_growth_factor`).
 
     ``moves[i]`` is the largest distance of rod i's current axis ends from its
     reference segment (the axis at the last build) **dilated by lam about
@@ -142,7 +144,7 @@ def _drift_parallel(n, nchunks, dt, growth, pressure_law, pos, quat, axis, vel, 
     for c in prange(nchunks):
         r2_now, r2_ref, flag = _chunk_drift(c * n // nchunks, (c + 1) * n // nchunks, dt, (growth, pressure_law),
                                             pos, quat, axis, vel, omega, force, torque, mass_, i_axis, i_perp,
-                                            length, half, pressure, ref_ends, body, centre)
+                                            length, half, pressure, monod, ref_ends, body, centre)
         sums[c, 0] = r2_now
         sums[c, 1] = r2_ref
         sums[c, 2] = flag
@@ -285,9 +287,14 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, i_perp, nbr, nbr_c
                 buf[i, 3] += tx
                 buf[i, 4] += ty
                 buf[i, 5] += tz
-                if overlap > max_overlap:
+                kw = stiffness
+                if table[w, 0] == WALL_PAD:
+                    # a soft pad's indentation is the gel's deformation, not an overlap of the
+                    # cells, so it is left out of the blow-up test; its own stiffness bounds the step
+                    kw = table[w, 2]
+                elif overlap > max_overlap:
                     max_overlap = overlap
-                rate2 = 1.5 * stiffness * math.sqrt(overlap) * inv_i
+                rate2 = 1.5 * kw * math.sqrt(overlap) * inv_i
                 if rate2 > max_rate2:
                     max_rate2 = rate2
     return top, max_overlap, max_rate2
@@ -306,10 +313,11 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, i_axis, i_p
     weight -m g e_z, Stokes drag F = -beta m v and T = -beta I omega (= -beta L, the
     3D form of the 2D -beta I_perp omega).
 
-    Returns ``(max_overlap, max_rate2)``: the largest overlap [d] of any contact, and a
-    bound on the largest squared contact frequency, 1.5 k_n delta^(1/2) times
-    sum(1/m + (h + d/2)^2 / I_perp) over the bodies in contact (a wall, of infinite mass,
-    adds no term of its own; a curved wall is no stiffer than a plane at the same overlap).
+    Returns ``(max_overlap, max_rate2)``: the largest overlap [d] of any contact but a pad's
+    (a soft gel's indentation is not an overlap of cells), and a bound on the largest squared
+    contact frequency, 1.5 k delta^(1/2) times sum(1/m + (h + d/2)^2 / I_perp) over the bodies
+    in contact, k = k_n, or k_pad for a pad (a wall, of infinite mass, adds no term of its own;
+    a curved wall is no stiffer than a plane at the same overlap).
 
     When ``virial`` is true, ``pressure_out`` (cap,) receives each rod's contact pressure
     W / (3 V(l)) [rho d g], its pair virials summed over the chunks in chunk order

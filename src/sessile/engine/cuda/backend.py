@@ -42,7 +42,7 @@ _SNAPSHOT = {
     "x": ("rods", "pos"), "u": ("rods", "axis"), "theta": ("rods", "theta"), "length": ("rods", "length"),
     "v": ("rods", "vel"), "omega": ("rods", "omega"), "force": ("rods", "force"), "torque": ("rods", "torque"),
     "l_split": ("lineage", "l_split"), "id": ("lineage", "ids"), "parent": ("lineage", "parent"),
-    "birth_time": ("lineage", "birth_time"), "pressure": ("rods", "pressure"),
+    "birth_time": ("lineage", "birth_time"), "pressure": ("rods", "pressure"), "monod": ("rods", "monod"),
 }
 
 
@@ -188,7 +188,8 @@ class CUDABackend:
             setattr(nl, name, _grown(getattr(nl, name), cap, n))
         self._scratch(state)
 
-    def load(self, state: EngineState, colony, *, theta=None, force=None, torque=None, pressure=None) -> None:
+    def load(self, state: EngineState, colony, *, theta=None, force=None, torque=None, pressure=None,
+             monod=None) -> None:
         """Fill ``state`` with ``colony`` (finite l_split and birth_time), as the CPU backend does:
         theta = atan2(u) and u = (cos, sin) theta, or the stored theta and u of a frame
         (resume); ``force`` (n, 2), ``torque`` (n,) the last evaluation's, else zero. half,
@@ -210,6 +211,8 @@ class CUDABackend:
             ("rods", "force"): np.zeros((n, 2)) if force is None else force,
             ("rods", "torque"): np.zeros(n) if torque is None else np.reshape(torque, n),
             ("rods", "pressure"): np.zeros(n) if pressure is None else np.reshape(pressure, n),
+            # exactly 1 without a nutrient field (growth is then the pressure law's alone)
+            ("rods", "monod"): np.ones(n) if monod is None else np.reshape(monod, n),
             ("lineage", "l_split"): colony.l_split, ("lineage", "ids"): colony.id,
             ("lineage", "parent"): colony.parent, ("lineage", "birth_time"): colony.birth_time,
         }
@@ -217,6 +220,14 @@ class CUDABackend:
             arr = getattr(getattr(state, group), field)
             arr[:n].copy_to_device(np.ascontiguousarray(values, dtype=arr.dtype))
         kernels.derive[launch(n)](state.rods, self.body, n)
+
+    def set_monod(self, state: EngineState, monod) -> None:
+        """Copy the Monod factors ``monod`` (n,) of the live rods to the device (the nutrient
+        field is advanced on the host, :mod:`sessile.engine.nutrient`: 8 bytes per cell each
+        update, after a snapshot of x, u and l, 40 bytes per cell)."""
+        n = state.n
+        if n:
+            state.rods.monod[:n].copy_to_device(np.ascontiguousarray(monod, dtype=np.float64))
 
     def snapshot(self, state: EngineState, names=None, *, copy: bool = True) -> dict:
         """Host copies of the live slots: ``names`` from x, u, theta, length, v, omega (n,),

@@ -24,10 +24,11 @@ except ImportError:  # pragma: no cover - an older numba-cuda without it
     _cuda_caching = None
 if _cuda_caching is not None and hasattr(_cuda_caching, "CacheImpl"):
     stamp_caches(Path(__file__).resolve().parents[2], _cuda_caching)
-from ...physics import bodies, contact, geometry, growth
+from ...physics import bodies, contact, geometry, growth, nutrient
 
 __all__ = ["SIMULATOR", "THREADS", "launch", "pair_contact_2d", "mass", "inertia_perp",
-           "segment_parameters", "distance_to_segment", "mul_rn", "derived", "growth_factor", "pressure_2d"]
+           "segment_parameters", "distance_to_segment", "mul_rn", "derived", "growth_factor", "nutrient_growth_factor",
+           "pressure_2d"]
 
 #: True under the CUDA simulator (``NUMBA_ENABLE_CUDASIM=1``), where every GPU thread is a
 #: Python thread and every ``syncthreads`` a round of polling: launches then default to one
@@ -83,10 +84,11 @@ MAX_BLOCKS = _geometry("SESSILE_CUDA_BLOCKS", 1 if SIMULATOR else 65536, MAX_GRI
 _compiled = compile_functions(
     [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_contact_2d,
      bodies.mass, bodies.inertia_perp, bodies.area, growth.pressure_factor, growth.growth_factor,
-     growth.pressure_2d],
+     growth.pressure_2d, nutrient.nutrient_growth_factor],
     cuda.jit(device=True),
 )
 growth_factor = _compiled["growth_factor"]
+nutrient_growth_factor = _compiled["nutrient_growth_factor"]
 pressure_2d = _compiled["pressure_2d"]
 
 clamp = _compiled["clamp"]

@@ -78,6 +78,7 @@ def divide(mothers, draws, n, t, body, rods, lineage, ref_ends):
         force[d2, 1] = force[m, 1] * mass_[d2] / m_mother
         torque[d2] = torque[m] * inertia[d2] / i_mother
         rods.pressure[d2] = rods.pressure[m]  # intensive: the mother's, until the next evaluation
+        rods.monod[d2] = rods.monod[m]  # the mother's, until the nutrient field's next update
         l_split[d2] = new_split[2 * q + 1]
         ids[d2] = new_ids[2 * q + 1]
         parent[d2] = mother_id

@@ -26,7 +26,7 @@ import math
 
 from numba import cuda, float64
 
-from .device import SHARED, derived, distance_to_segment, growth_factor, mul_rn, pair_contact_2d, pressure_2d
+from .device import SHARED, derived, distance_to_segment, mul_rn, nutrient_growth_factor, pair_contact_2d, pressure_2d
 from .reduce import block_max
 
 __all__ = ["reset_stats", "drift", "extent", "moves", "forces", "kick", "derive"]
@@ -57,7 +57,8 @@ def drift(rods, ref_ends, body, centre, dt, growth, n, partial, stats, pressure_
     v += dt/2 F/m, omega += dt/2 T/I, x += dt v, theta += dt omega (the axis rotated by
     dt omega with the CPU backend's series), l *= the rod's growth factor
     (:func:`sessile.physics.growth.growth_factor` of ``growth`` = 1 + alpha dt at its
-    pressure of the last evaluation, ``pressure_law = (code, p_stall, hill_n)``); mass,
+    pressure of the last evaluation, ``pressure_law = (code, p_stall, hill_n)``, and its Monod
+    factor ``rods.monod``, :func:`sessile.physics.nutrient.nutrient_growth_factor`); mass,
     inertia and half follow l.
     ``body = (diameter, density)``; ``centre`` (2,) the dilation centre [d]. Writes
     ``partial[i] = (|x_i - c|^2, |m_i - c|^2)`` with m_i the midpoint of the reference
@@ -98,7 +99,7 @@ def drift(rods, ref_ends, body, centre, dt, growth, n, partial, stats, pressure_
         axis[i, 0] = ux * fix
         axis[i, 1] = uy * fix
         # rounded: what is stored is what the rest is derived from
-        ll = mul_rn(rods.length[i], growth_factor(growth, rods.pressure[i], pressure_law))
+        ll = mul_rn(rods.length[i], nutrient_growth_factor(growth, rods.pressure[i], pressure_law, rods.monod[i]))
         rods.length[i] = ll
         rods.half[i], rods.mass[i], rods.inertia[i] = derived(ll, diameter, density)
         partial[i, 0] = (x - cx) ** 2 + (y - cy) ** 2
