@@ -55,7 +55,7 @@ def _reference(n, nchunks, rods, nbr, count, law, table, wall_law, drag):
                 # the bound 1.5 k_n delta^(1/2) (c_i + c_j), the root taken of the largest square
                 max_peak = max(max_peak, overlap * both * both)
             for w in range(table.shape[0]):
-                fx, fy, ti, overlap, stiff = rod_wall_force_2d(pos[i, 0], pos[i, 1], axis[i, 0], axis[i, 1], half[i],
+                fx, fy, ti, overlap, stiff, _ = rod_wall_force_2d(pos[i, 0], pos[i, 1], axis[i, 0], axis[i, 1], half[i],
                                                                vel[i, 0], vel[i, 1], omega[i], mass[i], table[w],
                                                                wall_law)
                 if overlap <= 0.0:

@@ -214,13 +214,15 @@ def sphere_wall_force(cx, cy, cz, xx, xy, xz, vx, vy, vz, wx, wy, wz, mass, wall
     friction mu_cw; a pad row replaces the stiffness and the friction with its own (the
     dampings stay the cells').
 
-    Returns ``(fx, fy, fz, tx, ty, tz, overlap)`` [rho d^3 g], [rho d^4 g], [d] (zeros
-    and overlap <= 0 out of contact).
+    Returns ``(fx, fy, fz, tx, ty, tz, overlap, virial)`` [rho d^3 g], [rho d^4 g], [d],
+    [rho d^4 g] (zeros and overlap <= 0 out of contact): ``virial`` = 2 F . (x - x_c), x_c =
+    c - (d/2 - delta/2) n the contact point, the pair virial F_ij . (x_i - x_j) of the rod and
+    its mirror image across the wall (the contact pressure of pressure-limited growth).
     """
     diameter, stiffness, damping_normal, damping_tangential, friction = law
     overlap, nx, ny, nz = sphere_wall_depth(cx, cy, cz, wall, 0.5 * diameter)
     if overlap <= 0.0:
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, overlap
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, overlap, 0.0
     if wall[0] == WALL_PAD:
         stiffness = wall[2]
         friction = wall[3]
@@ -237,7 +239,8 @@ def sphere_wall_force(cx, cy, cz, xx, xy, xz, vx, vy, vz, wx, wy, wz, mass, wall
     fx = fn * nx + ftx
     fy = fn * ny + fty
     fz = fn * nz + ftz
-    return fx, fy, fz, ay * fz - az * fy, az * fx - ax * fz, ax * fy - ay * fx, overlap
+    return (fx, fy, fz, ay * fz - az * fy, az * fx - ax * fz, ax * fy - ay * fx, overlap,
+            -2.0 * (ax * fx + ay * fy + az * fz))
 
 
 def wall_overlaps_3d(x, u, length, table, diameter):

@@ -28,6 +28,9 @@ closest to the centre: one sphere. The overlap of a sphere of centre c is
 delta = d/2 - (c - p)·n (line), |c - centre| + d/2 - R (inside), R + d/2 - |c - centre|
 (outside); n is the wall's normal at the contact, pointing into the cells' side; the
 force acts at the middle of the overlap, c - (d/2 - delta/2) n, as for two cells.
+Each contact also returns its term of the contact pressure of pressure-limited growth,
+2 F . (x - x_c): the pair term of the rod and its mirror image across the wall, so that a
+cell pressed only by a wall is as pressed as one pressed by a cell.
 
 **The soft pad (3D).** :func:`cell_modulus` and :func:`pad_stiffness` turn the Young's
 modulus of an agarose pad into the Hertz stiffness of a cell's virtual sphere pressed into
@@ -92,9 +95,12 @@ def sphere_wall_force_2d(cx, cy, xx, xy, vx, vy, w, mass, nx, ny, overlap, law):
     normal at the contact, towards the cell; ``overlap`` delta > 0 [d]. ``law =
     (diameter, stiffness, damping_normal, damping_tangential, mu_cw)``.
 
-    Returns ``(fx, fy, torque)`` [rho d^3 g], [rho d^4 g]: F = F_n n + F_t (eqs 2.5-2.7,
-    :func:`~sessile.physics.contact.contact_law`) applied at c - (d/2 - delta/2) n, with
-    the velocity of that point of the rod, v + omega x a, as the relative velocity.
+    Returns ``(fx, fy, torque, virial)`` [rho d^3 g], [rho d^4 g], [rho d^4 g]: F = F_n n + F_t
+    (eqs 2.5-2.7, :func:`~sessile.physics.contact.contact_law`) applied at the contact point
+    x_c = c - (d/2 - delta/2) n, with the velocity of that point of the rod, v + omega x a
+    (a = x_c - x), as the relative velocity; ``virial`` = 2 F . (x - x_c), the pair virial
+    F_ij . (x_i - x_j) of the rod and its mirror image across the wall, whose centre lies twice
+    as far from x as the contact point (docs/model.md, "Pressure-limited growth").
     """
     diameter, stiffness, damping_normal, damping_tangential, friction = law
     reach = 0.5 * diameter - 0.5 * overlap
@@ -107,7 +113,7 @@ def sphere_wall_force_2d(cx, cy, xx, xy, vx, vy, w, mass, nx, ny, overlap, law):
                                     damping_normal, damping_tangential, friction)
     fx = fn * nx + ftx
     fy = fn * ny + fty
-    return fx, fy, ax * fy - ay * fx
+    return fx, fy, ax * fy - ay * fx, -2.0 * (ax * fx + ay * fy)
 
 
 def _sphere_depth(cx, cy, wall, radius):
@@ -139,11 +145,12 @@ def rod_wall_force_2d(xx, xy, ux, uy, h, vx, vy, w, mass, wall, law):
     one row (6,) of the wall table (module docstring); ``law``: as in
     :func:`sphere_wall_force_2d`, with mu_cw.
 
-    Returns ``(fx, fy, torque, overlap, stiff)``: the force and torque summed over the
+    Returns ``(fx, fy, torque, overlap, stiff, virial)``: the force and torque summed over the
     rod's spheres in contact (both ends for a line or a well, the closest axis point for a
     pillar; one sphere when h = 0), the largest overlap delta [d] (<= 0 when no sphere
-    touches; then the force is zero) and sum over the contacts of delta^(1/2), for the
-    sub-step bound (a flat rod on a wall has two contacts in parallel).
+    touches; then the force is zero), the sum over the contacts of delta^(1/2), for the
+    sub-step bound (a flat rod on a wall has two contacts in parallel), and the wall's
+    contact virial [rho d^4 g], summed over the same contacts (:func:`sphere_wall_force_2d`).
     """
     radius = 0.5 * law[0]
     fx = 0.0
@@ -151,6 +158,7 @@ def rod_wall_force_2d(xx, xy, ux, uy, h, vx, vy, w, mass, wall, law):
     tz = 0.0
     deepest = -math.inf
     stiff = 0.0
+    virial = 0.0
     if wall[0] == CIRCLE_OUTSIDE:
         s = (wall[1] - xx) * ux + (wall[2] - xy) * uy
         if s > h:
@@ -168,13 +176,14 @@ def rod_wall_force_2d(xx, xy, ux, uy, h, vx, vy, w, mass, wall, law):
         if overlap > deepest:
             deepest = overlap
         if overlap > 0.0:
-            gx, gy, gt = sphere_wall_force_2d(cx, cy, xx, xy, vx, vy, w, mass, nx, ny, overlap, law)
+            gx, gy, gt, gw = sphere_wall_force_2d(cx, cy, xx, xy, vx, vy, w, mass, nx, ny, overlap, law)
             fx += gx
             fy += gy
             tz += gt
             stiff += math.sqrt(overlap)
+            virial += gw
         s = h
-    return fx, fy, tz, deepest, stiff
+    return fx, fy, tz, deepest, stiff, virial
 
 
 def wall_overlaps(x, u, length, table, diameter):

@@ -285,8 +285,9 @@ def forces(n, nchunks, rods, lists, law, drag, buffer, dt, pressure_law=NO_LAW):
 @njit(cache=True)
 def forces_walls(n, nchunks, rods, lists, law, walls, drag, buffer, dt, pressure_law=NO_LAW):
     """:func:`forces` with walls: ``walls = (table, wall_law)``, the (n_walls, 6) primitive
-    table of :mod:`sessile.physics.walls` and the law with mu_cw in place of mu_cc (wall
-    contacts add no pressure: it is the other cells'). The rest as in :func:`forces`."""
+    table of :mod:`sessile.physics.walls` and the law with mu_cw in place of mu_cc (with a
+    pressure law a wall contact adds its mirror-image virial to the rod's pressure, as a cell
+    would). The rest as in :func:`forces`."""
     table, wall_law = walls
     return _forces_parallel(n, nchunks, rods.pos, rods.axis, rods.half, rods.vel, rods.omega, rods.mass,
                             rods.inertia, lists.nbr, lists.count, law, table, wall_law, drag, buffer,
@@ -448,22 +449,27 @@ def _stage(m, i, j, rod_i, pos, axis, half, vel, omega, mass_, staged, pairs):
 
 @njit(cache=True)
 def _wall_rows(first, last, pos, axis, half, vel, omega, mass_, inertia, table, wall_law, stiffness, radius, buf,
-               max_overlap, max_rate2):
+               max_overlap, max_rate2, virial):
     """Add the wall contacts of rods first..last-1 into ``buf``; returns the running maxima.
+    With ``virial`` each contact's mirror-image virial 2 F_w . (x_i - x_c)
+    (:func:`~sessile.physics.walls.rod_wall_force_2d`) is added into column 3, after the rod's
+    pairs, so a rod's virial is summed in the same order as its forces.
 
     A call, not inlined: it runs once per block, and inlining the wall law at its two call
     sites made numba's inlining pass over :func:`_chunk_forces` take 5-6 s of the first
     run's compilation (0.3 s without)."""
     for i in range(first, last):
         for w in range(table.shape[0]):
-            fx, fy, ti, overlap, stiff = rod_wall_force_2d(pos[i, 0], pos[i, 1], axis[i, 0], axis[i, 1], half[i],
-                                                           vel[i, 0], vel[i, 1], omega[i], mass_[i], table[w],
-                                                           wall_law)
+            fx, fy, ti, overlap, stiff, wv = rod_wall_force_2d(pos[i, 0], pos[i, 1], axis[i, 0], axis[i, 1],
+                                                               half[i], vel[i, 0], vel[i, 1], omega[i], mass_[i],
+                                                               table[w], wall_law)
             if overlap <= 0.0:
                 continue
             buf[i, 0] += fx
             buf[i, 1] += fy
             buf[i, 2] += ti
+            if virial:
+                buf[i, 3] += wv
             if overlap > max_overlap:
                 max_overlap = overlap
             arm_i = half[i] + radius
@@ -478,7 +484,8 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_
                   staged, out, pairs, compliance, virial):
     """The contact forces of rows lo..hi-1 into ``buf`` (one chunk of :func:`_forces_parallel`),
     with ``staged`` (18, BLOCK), ``out`` (5, BLOCK) and ``pairs`` (2, BLOCK) its block and
-    ``compliance`` (cap,) scratch; with ``virial`` also the contact virials, into column 3.
+    ``compliance`` (cap,) scratch; with ``virial`` also the contact virials of the pairs and
+    the walls, into column 3.
 
     Rows are ascending, so the last entry of a row is its largest neighbour: only rows
     lo..top-1 of ``buf`` are written, and only those are zeroed. Returns ``(top,
@@ -539,12 +546,12 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, inertia, nbr, nbr_
                 if has_walls:  # rows before i are complete now
                     max_overlap, max_rate2 = _wall_rows(walls_from, i, pos, axis, half, vel, omega, mass_, inertia,
                                                         table, wall_law, stiffness, radius, buf, max_overlap,
-                                                        max_rate2)
+                                                        max_rate2, virial)
                     walls_from = i
     max_overlap, max_peak = _flush(m, staged, out, pairs, law, buf, compliance, max_overlap, max_peak, virial)
     if has_walls:
         max_overlap, max_rate2 = _wall_rows(walls_from, hi, pos, axis, half, vel, omega, mass_, inertia, table,
-                                            wall_law, stiffness, radius, buf, max_overlap, max_rate2)
+                                            wall_law, stiffness, radius, buf, max_overlap, max_rate2, virial)
     return top, max_overlap, max(max_rate2, 1.5 * stiffness * math.sqrt(max_peak))
 
 
@@ -578,7 +585,7 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, inertia, nb
     in parallel). The driver uses the latter for automatic sub-stepping.
 
     When ``virial`` is true, ``pressure_out`` (cap,) receives each rod's contact pressure
-    W / (2 A(l)) [rho d^2 g], its pair virials summed over the chunks in chunk order
+    W / (2 A(l)) [rho d^2 g], its pair and wall virials summed over the chunks in chunk order
     (:func:`sessile.physics.growth.pressure_2d`; ``length`` (cap,) the rods' lengths).
     """
     diameter = law[0]

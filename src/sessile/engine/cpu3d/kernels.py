@@ -205,8 +205,10 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, i_perp, nbr, nbr_c
     """The contacts of rows lo..hi-1 (one chunk of :func:`_forces_parallel`) into ``buf``
     (cap, 6): rod-rod pairs j > i from the list, then each rod's wall contacts. Rows are
     ascending, so only rows lo..top-1 are written (and zeroed). With ``virial`` each pair's
-    F_ij . (x_i - x_j) is added into column 6 of both rods (``buf`` (cap, 7); walls add
-    none). Returns ``(top, max_overlap, max_rate2)``.
+    F_ij . (x_i - x_j) is added into column 6 of both rods (``buf`` (cap, 7)), and each wall
+    contact's mirror-image virial 2 F_w . (x_i - x_c) into column 6 of its rod, after the rod's
+    pairs: side walls, the substrate and a pad all press the cell
+    (:func:`~sessile.physics.contact3d.sphere_wall_force`). Returns ``(top, max_overlap, max_rate2)``.
 
     A function of its own rather than the body of the prange loop: the serial and the
     parallel kernel share one compilation of it, and numba's parfor lowering of the large
@@ -275,7 +277,7 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, i_perp, nbr, nbr_c
         for w in range(nwalls):
             for e in range(ends):
                 sign = -1.0 if e == 0 else 1.0
-                fx, fy, fz, tx, ty, tz, overlap = sphere_wall_force(
+                fx, fy, fz, tx, ty, tz, overlap, wv = sphere_wall_force(
                     xi + sign * hh * axis[i, 0], yi + sign * hh * axis[i, 1], zi + sign * hh * axis[i, 2],
                     xi, yi, zi, vel[i, 0], vel[i, 1], vel[i, 2], omega[i, 0], omega[i, 1], omega[i, 2],
                     mass_[i], table[w], wall_law)
@@ -287,6 +289,8 @@ def _chunk_forces(lo, hi, pos, axis, half, vel, omega, mass_, i_perp, nbr, nbr_c
                 buf[i, 3] += tx
                 buf[i, 4] += ty
                 buf[i, 5] += tz
+                if virial:
+                    buf[i, 6] += wv
                 kw = stiffness
                 if table[w, 0] == WALL_PAD:
                     # a soft pad's indentation is the gel's deformation, not an overlap of the
@@ -320,7 +324,7 @@ def _forces_parallel(n, nchunks, pos, axis, half, vel, omega, mass_, i_axis, i_p
     a curved wall is no stiffer than a plane at the same overlap).
 
     When ``virial`` is true, ``pressure_out`` (cap,) receives each rod's contact pressure
-    W / (3 V(l)) [rho d g], its pair virials summed over the chunks in chunk order
+    W / (3 V(l)) [rho d g], its pair and wall virials summed over the chunks in chunk order
     (:func:`sessile.physics.growth.pressure_3d`; ``length`` (cap,) the rods' lengths).
     """
     diameter = law[0]
