@@ -25,9 +25,10 @@ but the force kernel is branch-free (a pair whose bounding circles meet costs th
 whether or not it touches), so the cost per cell follows the pairs per cell, which the cell
 lengths and the compression set, not the contacts (docs/performance.md, "Known limits").
 
-The fitted default cannot be grown past ~4.9x10^4 cells at run.dt = 1e-3 with its own
-run.max_overlap = 0.5 d (docs/model.md, compression); ``--max-overlap 1.0`` lets it reach 10^5
-(largest overlap there about 0.52 d), which is how the comparison at 10^5 is run.
+Without a growth law a compressed preset cannot be grown far at run.dt = 1e-3 with its own
+run.max_overlap = 0.5 d (the length fit, ``--preset k12-lengths``: ~4.9x10^4 cells; docs/model.md,
+compression); ``--max-overlap 1.0`` lets it reach 10^5 (largest overlap there about 0.52 d). The
+default's pressure law stalls its core and reaches 10^6 within 0.5 d (``bench_large.py``).
 """
 from __future__ import annotations
 
