@@ -113,6 +113,34 @@ def _dense_2d(rng, n, box):
     return np.array(x), np.array(u), np.array(length)
 
 
+def _engine_and_pair_pressures(backend, x, u, length):
+    """The engine's pressures of the rods (x, u, length) at rest under ``backend``, and the NumPy
+    reference's pair part (no walls) of the same: two (n,) arrays."""
+    s = _loaded(backend, _colony(x, u, length))
+    backend.compute_forces(s)
+    got = backend.snapshot(s, ["pressure"])["pressure"]
+    half = 0.5 * (length - 1.0)
+    k = PHYS["stiffness"]
+    pair = pressures(x, u, length, 1.0, lambda i, j: static_pair_force(x[i], u[i], half[i], x[j], u[j], half[j],
+                                                                        1.0, k))
+    return got, pair
+
+
+def _engine_and_pair_pressures_3d(backend, x, u, length):
+    """The 3D engine's snapshot (x, u, length, pressure; the rebuild re-sorts the slots) of the
+    rods at rest, and the NumPy reference's pair pressures of the snapshot's rods."""
+    s = backend.allocate(len(x))
+    backend.load(s, _colony(x, u, length))
+    backend.rebuild(s)
+    backend.compute_forces(s)
+    snap = backend.snapshot(s, ["x", "u", "length", "pressure"])
+    xs, us, ls = snap["x"], snap["u"], snap["length"]
+    hs = 0.5 * (ls - 1.0)
+    pair = pressures(xs, us, ls, 1.0, lambda i, j: static_pair_force(xs[i], us[i], hs[i], xs[j], us[j], hs[j],
+                                                                     1.0, PHYS["stiffness"]))
+    return snap, pair
+
+
 @pytest.mark.parametrize("threads", [1, 2])
 def test_2d_pressure_at_rest_matches_an_independent_numpy_reference(threads):
     rng = np.random.default_rng(5)
@@ -159,15 +187,7 @@ def test_3d_pressure_at_rest_matches_an_independent_numpy_reference():
     length = rng.uniform(1.0, 4.5, n)
     b = CPU3DBackend(SimpleNamespace(**PHYS, growth_law=_law("linear")), skin=0.5, threads=2, gravity=0.0,
                      walls=None)
-    s = b.allocate(n)
-    b.load(s, _colony(x, u, length))
-    b.rebuild(s)
-    b.compute_forces(s)
-    snap = b.snapshot(s, ["x", "u", "length", "pressure"])
-    xs, us, ls = snap["x"], snap["u"], snap["length"]  # the rebuild re-sorted the slots
-    hs = 0.5 * (ls - 1.0)
-    ref = pressures(xs, us, ls, 1.0, lambda i, j: static_pair_force(xs[i], us[i], hs[i], xs[j], us[j], hs[j],
-                                                                    1.0, PHYS["stiffness"]))
+    snap, ref = _engine_and_pair_pressures_3d(b, x, u, length)
     assert (ref > 0).sum() > 60
     np.testing.assert_allclose(snap["pressure"], ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
 
@@ -222,13 +242,8 @@ def test_2d_wall_contacts_add_the_mirror_image_virial_on_a_line_wall(threads):
     length = np.array([3.0, 3.2, 2.6, 2.4, 2.0])
     x[1, 1] = -3.0 + 0.5 - 0.03 + 1.1 * np.sin(0.4)  # the lower end 0.03 d into the wall
     b = _walled_cpu(_law("hill"), SimpleNamespace(kind="channel", width=6.0, length=None), threads)
-    s = _loaded(b, _colony(x, u, length))
-    b.compute_forces(s)
-    got = b.snapshot(s, ["pressure"])["pressure"]
-    half = 0.5 * (length - 1.0)
+    got, pair = _engine_and_pair_pressures(b, x, u, length)
     k = PHYS["stiffness"]
-    pair = pressures(x, u, length, 1.0, lambda i, j: static_pair_force(x[i], u[i], half[i], x[j], u[j], half[j],
-                                                                        1.0, k))
     walls = [("line", ((0.0, -3.0), (0.0, 1.0)), k), ("line", ((0.0, 3.0), (0.0, -1.0)), k)]
     ref = pair + _static_wall_virial(x, u, length, 1.0, walls) / (2.0 * _cell_size(length, 2))
     assert (ref[:4] > 0).all() and ref[4] == 0.0
@@ -249,13 +264,8 @@ def test_2d_wall_contacts_add_the_mirror_image_virial_in_a_well():
     inside = np.linalg.norm(x, axis=1) < 4.8  # many of these reach past the rim
     x, u, length = x[inside], u[inside], length[inside]
     b = _walled_cpu(_law("linear", 1e9), SimpleNamespace(kind="well", radius=5.0), threads=2)
-    s = _loaded(b, _colony(x, u, length))
-    b.compute_forces(s)
-    got = b.snapshot(s, ["pressure"])["pressure"]
-    half = 0.5 * (length - 1.0)
+    got, pair = _engine_and_pair_pressures(b, x, u, length)
     k = PHYS["stiffness"]
-    pair = pressures(x, u, length, 1.0, lambda i, j: static_pair_force(x[i], u[i], half[i], x[j], u[j], half[j],
-                                                                        1.0, k))
     wall = _static_wall_virial(x, u, length, 1.0, [("disc", ((0.0, 0.0), 5.0), k)]) / (2.0 * _cell_size(length, 2))
     assert (wall > 0).sum() > 10 and wall.max() > 0.1 * pair.max()
     ref = pair + wall
@@ -288,15 +298,8 @@ def test_3d_wall_contacts_add_the_mirror_image_virial_side_wall_substrate_and_pa
                       [WALL_PAD, 0.97, k_pad, 0.5, 0.0, 0.0, 0.0]])
     b = CPU3DBackend(SimpleNamespace(**PHYS, growth_law=_law("linear", 1e9)), skin=0.5, threads=2, gravity=0.0,
                      walls=table)
-    s = b.allocate(len(x))
-    b.load(s, _colony(x, u, length))
-    b.rebuild(s)
-    b.compute_forces(s)
-    snap = b.snapshot(s, ["x", "u", "length", "pressure"])
-    xs, us, ls = snap["x"], snap["u"], snap["length"]  # the rebuild re-sorted the slots
-    hs = 0.5 * (ls - 1.0)
-    pair = pressures(xs, us, ls, 1.0, lambda i, j: static_pair_force(xs[i], us[i], hs[i], xs[j], us[j], hs[j],
-                                                                     1.0, k))
+    snap, pair = _engine_and_pair_pressures_3d(b, x, u, length)
+    xs, us, ls = snap["x"], snap["u"], snap["length"]
     walls = [("line", ((0.0, -3.0, 0.0), (0.0, 1.0, 0.0)), k), ("line", ((0.0, 0.0, 0.0), (0.0, 0.0, 1.0)), k),
              ("pad", 0.97, k_pad)]
     per_wall = [_static_wall_virial(xs, us, ls, 1.0, [w]) / (3.0 * _cell_size(ls, 3)) for w in walls]
