@@ -53,6 +53,7 @@ import numpy as np
 from sessile import Colony, load_config
 from sessile.analysis.synthetic import patches_for_cells, planted_domains
 from sessile.errors import BlowUpError
+from sessile.physics.growth import PRESSURE_LAWS
 from sessile.simulation import Simulation
 
 
@@ -316,8 +317,8 @@ def main(argv=None) -> list[dict]:
                     help="growth to the first --grow target idle and with one busy competitor process")
     ap.add_argument("--repeats", type=int, default=3, help="repeats of each --contended run")
     ap.add_argument("--competitor-s", type=float, default=600.0, help="upper bound on the competitor's life [s]")
-    ap.add_argument("--pressure-law", default=None, choices=["none", "linear", "exponential", "hill"],
-                    help="growth.pressure_law of every run (default: the preset's, 'none')")
+    ap.add_argument("--pressure-law", default=None, choices=list(PRESSURE_LAWS),
+                    help="growth.pressure_law of every run (default: the preset's; the default's is 'power')")
     ap.add_argument("--p-stall", type=float, default=None, help="growth.p_stall with --pressure-law")
     args = ap.parse_args(argv)
     GROWTH_OVERRIDES.clear()

@@ -309,7 +309,7 @@ def test_a_compressed_colony_is_not_reported_as_an_unstable_step():
                                           r".*physics\.drag = 4\.98.*growth\.p_stall = 10000.*run\.max_overlap") as info:
         sim.run(until_cells=5000, progress=False)
     assert "unstable:" not in str(info.value) and "smaller run.dt" not in str(info.value)
-    assert 500 < sim.n < 5000  # 1471: the overlaps of a growing colony reach 0.05 d near 2000 cells
+    assert 200 < sim.n < 5000  # the overlaps of a growing default colony reach 0.05 d near 500 cells
     unstable = Simulation(load_config(overrides={"run": {"threads": 1, "dt": 0.004, "substeps": 1}}))
     with pytest.raises(BlowUpError, match=r"The integration is unstable: the time step run\.dt = 0\.004"):
         unstable.run(until_cells=5000, progress=False)

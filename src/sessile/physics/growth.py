@@ -35,13 +35,26 @@ import math
 
 from .bodies import area, volume
 
-__all__ = ["PRESSURE_LAWS", "NO_LAW", "pressure_factor", "growth_factor", "pressure_2d", "pressure_3d"]
+__all__ = ["PRESSURE_LAWS", "NO_LAW", "stall_power", "pressure_factor", "growth_factor", "pressure_2d", "pressure_3d"]
 
 #: name of a growth law (``growth.pressure_law``) -> its code in the kernels' ``law`` tuple
 PRESSURE_LAWS = {"none": 0, "linear": 1, "exponential": 2, "hill": 3, "power": 4}
 
 #: The ``law`` tuple of unlimited growth: kernels then grow every rod by the step's factor alone.
 NO_LAW = (0.0, 1.0, 1.0)
+
+
+def stall_power(x, n):
+    """x^n for x >= 0; n = 1, 2, 4 by multiplication, since a general power is several times a
+    multiply's cost and runs once per cell and step (the default's law has n = 4)."""
+    if n == 4.0:
+        y = x * x
+        return y * y
+    if n == 2.0:
+        return x * x
+    if n == 1.0:
+        return x
+    return x ** n
 
 
 def pressure_factor(pressure, law):
@@ -56,9 +69,9 @@ def pressure_factor(pressure, law):
     if code == 2:
         return math.exp(-x)
     if code == 3:
-        return 1.0 / (1.0 + x ** hill_n)
+        return 1.0 / (1.0 + stall_power(x, hill_n))
     if code == 4:
-        return max(1.0 - x ** hill_n, 0.0)
+        return max(1.0 - stall_power(x, hill_n), 0.0)
     return 1.0
 
 

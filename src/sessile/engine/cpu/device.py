@@ -15,7 +15,7 @@ _compiled = compile_functions(
     [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_contact_2d, contact.pair_force_2d,
      bodies.mass, bodies.inertia_perp,
      walls.sphere_wall_force_2d, walls._sphere_depth, walls.rod_wall_force_2d, overdamped.friction_translational,
-     overdamped.friction_rotational, bodies.area, growth.pressure_factor, growth.growth_factor,
+     overdamped.friction_rotational, bodies.area, growth.stall_power, growth.pressure_factor, growth.growth_factor,
      growth.pressure_2d, nutrient.nutrient_growth_factor],
     numba.njit(inline="always", cache=True),
 )

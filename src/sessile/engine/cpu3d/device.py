@@ -16,7 +16,7 @@ _compiled = compile_functions(
     [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact3d.pair_force_3d,
      contact3d.sphere_wall_depth, contact3d.sphere_wall_force, bodies.mass, bodies.inertia_axis,
      bodies.inertia_perp, rigid.quat_multiply, rigid.quat_normalise, rigid.quat_axis, rigid.angular_momentum,
-     rigid.angular_velocity, rigid.kick, rigid.free_rotation, bodies.volume, growth.pressure_factor,
+     rigid.angular_velocity, rigid.kick, rigid.free_rotation, bodies.volume, growth.stall_power, growth.pressure_factor,
      growth.growth_factor, growth.pressure_3d, nutrient.nutrient_growth_factor],
     numba.njit(inline="always", cache=True),
 )

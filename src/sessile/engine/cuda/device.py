@@ -83,7 +83,7 @@ MAX_BLOCKS = _geometry("SESSILE_CUDA_BLOCKS", 1 if SIMULATOR else 65536, MAX_GRI
 
 _compiled = compile_functions(
     [geometry.clamp, geometry.segment_parameters, contact.contact_law, contact.pair_contact_2d,
-     bodies.mass, bodies.inertia_perp, bodies.area, growth.pressure_factor, growth.growth_factor,
+     bodies.mass, bodies.inertia_perp, bodies.area, growth.stall_power, growth.pressure_factor, growth.growth_factor,
      growth.pressure_2d, nutrient.nutrient_growth_factor],
     cuda.jit(device=True),
 )
